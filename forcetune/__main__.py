@@ -1,0 +1,6 @@
+"""Allow ``python -m forcetune``."""
+
+from forcetune.cli import main
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,38 @@
+"""The typer application and its commands."""
+
+from __future__ import annotations
+
+import typer
+
+from forcetune import __version__
+from forcetune.cli import excite
+
+app = typer.Typer(
+    name="forcetune",
+    help=(
+        "Dynamic force control with servo-hydraulic actuators and added compliance:"
+        " excite -> simulate/run the rig -> identify -> tune -> verify -> report."
+    ),
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+    context_settings={"help_option_names": ["-h", "--help"]},
+)
+
+
+def _version(value: bool) -> None:
+    if value:
+        typer.echo(f"forcetune {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(
+    version: bool = typer.Option(
+        False, "--version", callback=_version, is_eager=True, help="Print the version and exit."
+    ),
+) -> None:
+    """forcetune command line."""
+
+
+app.command("excite")(excite.excite)

@@ -1,0 +1,138 @@
+"""``forcetune excite``: design a multisine, check it against the rig, write its files."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from forcetune.cli.common import handle_errors, print_json, print_table
+from forcetune.excitation import RigLimits
+from forcetune.excitation.spectrum import load_amplitudes
+from forcetune.pipeline.excite import excite as run_excite
+
+
+@handle_errors
+def excite(
+    sample_rate: float = typer.Option(
+        1024.0, "--fs", help="Sample rate, Hz (the rig's outer-loop rate)."
+    ),
+    period: float = typer.Option(8.0, "--period", help="Period, s (a whole number of samples)."),
+    period_samples: int = typer.Option(
+        None, "--period-samples", help="Period in samples (overrides --period)."
+    ),
+    band: tuple[float, float] = typer.Option(
+        (0.5, 20.0), "--band", help="Excited band F_LO F_HI, Hz."
+    ),
+    grid: str = typer.Option(
+        "full", "--grid", help="Line grid: full, odd, random-odd or quasi-log."
+    ),
+    ratio: float = typer.Option(1.1, "--ratio", help="Ratio between lines of the quasi-log grid."),
+    shape: str = typer.Option(
+        "flat",
+        "--shape",
+        help="Amplitude spectrum: flat (constant displacement), velocity or acceleration.",
+    ),
+    amplitudes: Path = typer.Option(
+        None,
+        "--amplitudes",
+        help="User amplitudes: one per line, or 'frequency_hz, amplitude' rows.",
+    ),
+    peak: float = typer.Option(
+        None, "--peak", help="Target peak in the signal's unit (default 2 mm / 200 N)."
+    ),
+    rms: float = typer.Option(
+        None, "--rms", help="Target RMS in the signal's unit (instead of --peak)."
+    ),
+    kind: str = typer.Option(
+        "position", "--kind", help="position (drives x_cmd, m) or force (drives f_des, N)."
+    ),
+    periods: int = typer.Option(4, "--periods", help="Measured periods."),
+    transient_periods: int = typer.Option(
+        1, "--transient-periods", help="Periods before the measured ones."
+    ),
+    fade: float = typer.Option(2.0, "--fade", help="Fade-in and fade-out length, s."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the phase search and random-odd grid."),
+    phases: str = typer.Option("optimised", "--phases", help="optimised, schroeder or random."),
+    starts: int = typer.Option(40, "--starts", help="Random starts of the crest-factor search."),
+    stroke: float = typer.Option(
+        None, "--stroke", help="Rig limit: displacement from mid-stroke, m."
+    ),
+    max_velocity: float = typer.Option(
+        None, "--max-velocity", help="Rig limit: piston velocity, m/s."
+    ),
+    max_acceleration: float = typer.Option(
+        None, "--max-acceleration", help="Rig limit: acceleration, m/s^2."
+    ),
+    max_force: float = typer.Option(None, "--max-force", help="Rig limit: force, N."),
+    out: Path = typer.Option(
+        Path("excitation"), "--out", "-o", help="Output stem: STEM.json, STEM.csv, ..."
+    ),
+    formats: list[str] = typer.Option(
+        ["csv", "npz", "mat"], "--format", help="Signal formats to write (repeat): csv, npz, mat."
+    ),
+    plot: bool = typer.Option(
+        False, "--plot", help="Also write STEM.png (time signal and spectrum)."
+    ),
+    force: bool = typer.Option(False, "--force", help="Replace existing output files."),
+    json_out: bool = typer.Option(False, "--json", help="Print a machine-readable summary."),
+) -> None:
+    """Design a crest-factor-minimised multisine and write it for the rig."""
+    result = run_excite(
+        out,
+        limits=RigLimits(stroke, max_velocity, max_acceleration, max_force),
+        formats=formats,
+        plot=plot,
+        force=force,
+        sample_rate_hz=sample_rate,
+        period_s=period,
+        period_samples=period_samples,
+        band_hz=band,
+        grid=grid,
+        ratio=ratio,
+        shape=load_amplitudes(amplitudes) if amplitudes else shape,
+        peak=peak,
+        rms=rms,
+        kind=kind,
+        periods=periods,
+        transient_periods=transient_periods,
+        fade_s=fade,
+        seed=seed,
+        phase_method=phases,
+        starts=starts,
+    )
+    summary = result.summary()
+    if json_out:
+        print_json(summary)
+        return
+    ms = result.excitation
+    typer.echo(
+        f"{ms.id}: {ms.kind} multisine, {ms.lines.size} lines"
+        f" {summary['f_lo_hz']:g}-{summary['f_hi_hz']:g} Hz ({ms.grid} grid,"
+        f" {ms.frequency_resolution_hz:g} Hz spacing), {ms.duration_s:g} s"
+    )
+    rows = [
+        [
+            "crest factor",
+            f"{ms.crest_factor:.4f}",
+            f"inter-sample {ms.crest_factor_intersample:.4f}",
+        ],
+        ["peak", f"{ms.peak:.6g} {ms.unit}", f"inter-sample {ms.peak_intersample:.6g} {ms.unit}"],
+        ["rms", f"{ms.rms:.6g} {ms.unit}", ""],
+        [
+            "periods",
+            f"{ms.transient_periods} transient + {ms.periods} measured",
+            f"{ms.period_s:g} s each",
+        ],
+    ]
+    rows += [
+        [
+            f"limit: {c.quantity}",
+            f"{c.value:.4g} / {c.limit:.4g} {c.unit}",
+            f"margin {100 * c.margin:.1f} %",
+        ]
+        for c in result.checks
+    ]
+    print_table(rows)
+    for f in result.files:
+        typer.echo(f"wrote {f}")

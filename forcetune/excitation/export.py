@@ -1,0 +1,170 @@
+"""Excitation files: the JSON definition and the signal as CSV, NPZ, MATLAB and PNG."""
+
+from __future__ import annotations
+
+import io
+import os
+from collections.abc import Callable, Iterable
+from pathlib import Path
+from typing import BinaryIO
+
+import numpy as np
+
+from forcetune.errors import InputError
+from forcetune.excitation.multisine import Multisine
+from forcetune.fileio import write_outputs
+
+SIGNAL_FORMATS = ("csv", "npz", "mat")
+
+
+def _csv(ms: Multisine) -> Callable[[BinaryIO], None]:
+    def write(fh: BinaryIO) -> None:
+        data = np.column_stack([ms.time(), ms.signal()])
+        buf = io.StringIO()
+        np.savetxt(
+            buf,
+            data,
+            fmt=("%.10g", "%.12g"),
+            delimiter=",",
+            header=f"time_s,{ms.signal_name}_{ms.unit}",
+            comments="",
+        )
+        fh.write(buf.getvalue().encode("ascii"))
+
+    return write
+
+
+def _npz(ms: Multisine) -> Callable[[BinaryIO], None]:
+    def write(fh: BinaryIO) -> None:
+        np.savez(
+            fh,
+            time_s=ms.time(),
+            **{ms.signal_name: ms.signal()},
+            sample_rate_hz=ms.sample_rate_hz,
+            definition=np.array(ms.to_json()),
+        )
+
+    return write
+
+
+def _mat(ms: Multisine) -> Callable[[BinaryIO], None]:
+    def write(fh: BinaryIO) -> None:
+        from scipy.io import savemat
+
+        savemat(
+            fh,
+            {
+                "time_s": ms.time()[:, None],
+                ms.signal_name: ms.signal()[:, None],
+                "sample_rate_hz": ms.sample_rate_hz,
+                "lines_hz": ms.frequencies_hz[:, None],
+                "amplitudes": ms.amplitudes[:, None],
+                "phases_rad": ms.phases[:, None],
+                "definition": ms.to_json(),
+            },
+            do_compression=True,
+        )
+
+    return write
+
+
+def _png(ms: Multisine) -> Callable[[BinaryIO], None]:
+    def write(fh: BinaryIO) -> None:
+        plot_excitation(ms).savefig(fh, format="png", dpi=110)
+
+    return write
+
+
+def plot_excitation(ms: Multisine):
+    """Figure of the time signal and the amplitude spectrum of one measured period.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(9, 6.5), layout="constrained")
+    FigureCanvasAgg(fig)
+    ax_t, ax_f = fig.subplots(2, 1)
+    t, x = ms.time(), ms.signal()
+    ax_t.plot(t, x, lw=0.5, color="C0")
+    for edge in (ms.measured_start, ms.measured_stop):
+        ax_t.axvline(edge / ms.sample_rate_hz, color="0.5", ls="--", lw=0.8)
+    ax_t.set_xlabel("time (s)")
+    ax_t.set_ylabel(f"{ms.signal_name} ({ms.unit})")
+    ax_t.set_title(
+        f"{ms.id}: {ms.lines.size} lines, crest factor {ms.crest_factor:.3f}"
+        f" (inter-sample {ms.crest_factor_intersample:.3f})"
+    )
+    one = x[ms.measured_start : ms.measured_start + ms.period_samples]
+    spec = np.abs(np.fft.rfft(one)) * 2 / ms.period_samples
+    f = np.arange(spec.size) * ms.frequency_resolution_hz
+    top = min(f[-1], 2.5 * ms.frequencies_hz[-1])
+    keep = f <= top
+    floor = spec.max() * 1e-12
+    ax_f.semilogy(
+        f[keep], np.maximum(spec[keep], floor), ".", ms=2, color="0.6", label="other bins"
+    )
+    ax_f.semilogy(ms.frequencies_hz, spec[ms.lines], "o", ms=3, color="C1", label="excited lines")
+    ax_f.set_xlabel("frequency (Hz)")
+    ax_f.set_ylabel(f"amplitude ({ms.unit})")
+    ax_f.legend(loc="upper right")
+    return fig
+
+
+def output_paths(stem: str | os.PathLike, formats: Iterable[str], plot: bool) -> dict[str, Path]:
+    """Files that :func:`write_excitation` writes for a stem, by format."""
+    stem = Path(stem)
+    if stem.suffix == ".json":
+        stem = stem.with_suffix("")
+    out = {"json": stem.with_name(stem.name + ".json")}
+    for fmt in formats:
+        if fmt not in SIGNAL_FORMATS:
+            raise InputError(
+                f"unknown signal format {fmt!r}; choose from {', '.join(SIGNAL_FORMATS)}"
+            )
+        out[fmt] = stem.with_name(f"{stem.name}.{fmt}")
+    if plot:
+        out["png"] = stem.with_name(stem.name + ".png")
+    return out
+
+
+def write_excitation(
+    ms: Multisine,
+    stem: str | os.PathLike,
+    formats: Iterable[str] = SIGNAL_FORMATS,
+    plot: bool = False,
+    force: bool = False,
+) -> list[Path]:
+    """Write the definition and the signal files, all or none.
+
+    Parameters
+    ----------
+    ms : Multisine
+    stem : path-like
+        Output name without extension; ``.json``, ``.csv``, ``.npz``, ``.mat`` and
+        ``.png`` are added.
+    formats : iterable of {"csv", "npz", "mat"}
+        Signal formats to write next to the JSON definition.
+    plot : bool
+        Also write a PNG of the time signal and its amplitude spectrum.
+    force : bool
+        Replace existing files.
+
+    Returns
+    -------
+    list of Path
+        The files written.
+    """
+    paths = output_paths(stem, formats, plot)
+    makers = {
+        "json": lambda fh: fh.write(ms.to_json().encode()),
+        "csv": _csv(ms),
+        "npz": _npz(ms),
+        "mat": _mat(ms),
+    }
+    if plot:
+        makers["png"] = _png(ms)
+    return write_outputs({paths[k]: makers[k] for k in paths}, force=force)

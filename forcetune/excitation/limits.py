@@ -1,0 +1,203 @@
+"""Rig-limit check of an excitation before it goes to the hardware.
+
+The values checked are those of the continuous signal a servo-valve's analogue input
+sees: the band-limited reconstruction between samples (16x oversampled), including the
+fades.  Velocity and acceleration are the exact time derivatives of that reconstruction
+(spectral derivatives of the multisine times the analytic envelope and its derivatives).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from forcetune.errors import InputError
+from forcetune.excitation.crest import periodic_signal
+from forcetune.excitation.multisine import OVERSAMPLE, Multisine
+
+#: What each limit bounds: (unit, kinds it applies to, what it means).
+LIMIT_QUANTITIES = {
+    "stroke": ("m", ("position",), "displacement from mid-stroke"),
+    "velocity": ("m/s", ("position",), "piston velocity"),
+    "acceleration": ("m/s^2", ("position",), "piston acceleration"),
+    "force": ("N", ("force",), "force"),
+}
+
+
+@dataclass(frozen=True)
+class RigLimits:
+    """Limits of a rig that an excitation must respect (``None``: not checked).
+
+    Attributes
+    ----------
+    stroke : float, optional
+        Largest displacement from mid-stroke, m (half the total stroke).
+    velocity : float, optional
+        Largest piston velocity, m/s.
+    acceleration : float, optional
+        Largest piston acceleration, m/s^2.
+    force : float, optional
+        Largest force, N.
+    """
+
+    stroke: float | None = None
+    velocity: float | None = None
+    acceleration: float | None = None
+    force: float | None = None
+
+    def __post_init__(self) -> None:
+        for name, value in asdict(self).items():
+            if value is not None and not (np.isfinite(value) and value > 0):
+                raise InputError(f"{name} limit must be positive, got {value!r}")
+
+    def given(self) -> dict[str, float]:
+        """The limits that are set, by name."""
+        return {k: v for k, v in asdict(self).items() if v is not None}
+
+
+@dataclass(frozen=True)
+class LimitCheck:
+    """One limit compared with the signal.
+
+    Attributes
+    ----------
+    quantity : str
+        ``stroke``, ``velocity``, ``acceleration`` or ``force``.
+    value : float
+        Largest absolute value the signal reaches, in ``unit``.
+    limit : float
+        The rig's limit, in ``unit``.
+    unit : str
+    """
+
+    quantity: str
+    value: float
+    limit: float
+    unit: str
+
+    @property
+    def margin(self) -> float:
+        """Fraction of the limit left unused (negative when exceeded)."""
+        return 1.0 - self.value / self.limit
+
+    @property
+    def ok(self) -> bool:
+        """True when the signal stays within the limit."""
+        return self.value <= self.limit
+
+    def describe(self) -> str:
+        """One line: quantity, value, limit and margin."""
+        return (
+            f"{self.quantity} {self.value:.4g} {self.unit} vs limit {self.limit:.4g} {self.unit}"
+            f" (margin {100 * self.margin:+.1f} %)"
+        )
+
+    def to_dict(self) -> dict:
+        """JSON-ready summary."""
+        return {
+            "value": self.value,
+            "limit": self.limit,
+            "unit": self.unit,
+            "margin": self.margin,
+            "ok": self.ok,
+        }
+
+
+def signal_extremes(ms: Multisine) -> dict[str, float]:
+    """Largest absolute value, velocity and acceleration of the continuous signal.
+
+    Parameters
+    ----------
+    ms : Multisine
+
+    Returns
+    -------
+    dict
+        ``value`` (signal unit), ``rate`` (unit/s) and ``rate2`` (unit/s^2), maxima over
+        the whole file including the fades, on a 16x oversampled reconstruction.
+    """
+    n_over = ms.period_samples * OVERSAMPLE
+    w = 2 * np.pi * ms.frequencies_hz
+    # Spectral derivatives: d/dt cos(w t + phi) = w cos(w t + phi + pi/2).
+    m = [
+        periodic_signal(ms.lines, ms.amplitudes * w**d, ms.phases + d * np.pi / 2, n_over)
+        for d in range(3)
+    ]
+    extremes = {
+        name: float(np.max(np.abs(x)))
+        for name, x in zip(("value", "rate", "rate2"), m, strict=True)
+    }
+    dt = 1.0 / (ms.sample_rate_hz * OVERSAMPLE)
+    fades = (
+        (0, ms.fade_in_samples),
+        (ms.measured_stop, ms.measured_stop + ms.fade_out_samples),
+    )
+    for start, stop in fades:
+        j = np.arange(start * OVERSAMPLE, stop * OVERSAMPLE + 1)
+        t = j * dt
+        mj = [x[j % n_over] for x in m]
+        env = [ms.envelope(t, d) for d in range(3)]
+        series = {
+            "value": env[0] * mj[0],
+            "rate": env[1] * mj[0] + env[0] * mj[1],
+            "rate2": env[2] * mj[0] + 2 * env[1] * mj[1] + env[0] * mj[2],
+        }
+        for name, x in series.items():
+            extremes[name] = max(extremes[name], float(np.max(np.abs(x))))
+    return extremes
+
+
+def check_limits(ms: Multisine, limits: RigLimits) -> list[LimitCheck]:
+    """Compare an excitation with a rig's limits.
+
+    Parameters
+    ----------
+    ms : Multisine
+    limits : RigLimits
+
+    Returns
+    -------
+    list of LimitCheck
+        One entry per limit that applies to the signal's kind.
+
+    Raises
+    ------
+    InputError
+        If a limit is given that does not apply to this kind of signal.
+    """
+    given = limits.given()
+    for name in given:
+        _, kinds, meaning = LIMIT_QUANTITIES[name]
+        if ms.kind not in kinds:
+            raise InputError(
+                f"a {name} limit ({meaning}) does not apply to a {ms.kind} excitation"
+                + (
+                    "; the stroke a force test needs is checked by `forcetune tune`"
+                    if ms.kind == "force"
+                    else ""
+                )
+            )
+    ext = signal_extremes(ms)
+    source = {"stroke": "value", "velocity": "rate", "acceleration": "rate2", "force": "value"}
+    return [
+        LimitCheck(name, ext[source[name]], value, LIMIT_QUANTITIES[name][0])
+        for name, value in given.items()
+    ]
+
+
+def enforce_limits(ms: Multisine, limits: RigLimits) -> list[LimitCheck]:
+    """Like :func:`check_limits`, but refuse a signal that exceeds any limit.
+
+    Raises
+    ------
+    InputError
+        Naming every limit exceeded, with its value and margin.
+    """
+    checks = check_limits(ms, limits)
+    over = [c for c in checks if not c.ok]
+    if over:
+        raise InputError(
+            "excitation exceeds the rig's limits: " + "; ".join(c.describe() for c in over)
+        )
+    return checks

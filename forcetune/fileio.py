@@ -1,0 +1,137 @@
+"""Safe output files: atomic writes and no silent overwrites.
+
+Every file forcetune writes goes through :func:`atomic_write` (or
+:func:`write_outputs`), so a run that fails midway never leaves a half-written file
+under the final name, and an existing file is only replaced when the caller says so.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import tempfile
+from collections.abc import Callable, Iterable, Iterator
+from pathlib import Path
+from typing import BinaryIO
+
+from forcetune.errors import InputError
+
+
+def check_new(paths: Iterable[str | os.PathLike], force: bool = False) -> None:
+    """Refuse to go on if any of ``paths`` exists and ``force`` is false.
+
+    Parameters
+    ----------
+    paths : iterable of path-like
+        Output files that are about to be written.
+    force : bool
+        Allow replacing existing files.
+
+    Raises
+    ------
+    InputError
+        If a file exists (and ``force`` is false), is a directory, or its parent is a file.
+    """
+    for p in map(Path, paths):
+        if p.is_dir():
+            raise InputError(f"{p} is a directory, not a file")
+        if p.exists() and not force:
+            raise InputError(f"{p} already exists (use --force to replace it)")
+        for parent in p.parents:
+            if parent.exists():
+                if not parent.is_dir():
+                    raise InputError(f"cannot write {p}: {parent} is not a directory")
+                break
+
+
+@contextlib.contextmanager
+def atomic_write(path: str | os.PathLike, force: bool = False) -> Iterator[BinaryIO]:
+    """Open a temporary file next to ``path`` and move it into place on success.
+
+    Parameters
+    ----------
+    path : path-like
+        Final file name.
+    force : bool
+        Replace ``path`` if it exists.
+
+    Yields
+    ------
+    file
+        A binary file object.  If the block raises, the temporary file is removed and
+        ``path`` is untouched.
+    """
+    path = Path(path)
+    check_new([path], force)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            yield fh
+            fh.flush()
+            os.fsync(fh.fileno())
+        if not force and path.exists():
+            raise InputError(f"{path} appeared while it was being written; not replaced")
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        raise
+
+
+def write_bytes(path: str | os.PathLike, data: bytes, force: bool = False) -> Path:
+    """Write ``data`` to ``path`` atomically; return the path."""
+    with atomic_write(path, force) as fh:
+        fh.write(data)
+    return Path(path)
+
+
+def write_text(path: str | os.PathLike, text: str, force: bool = False) -> Path:
+    """Write UTF-8 ``text`` to ``path`` atomically; return the path."""
+    return write_bytes(path, text.encode("utf-8"), force)
+
+
+def write_outputs(
+    writers: dict[str | os.PathLike, Callable[[BinaryIO], None]], force: bool = False
+) -> list[Path]:
+    """Write several files, all or none.
+
+    Every target is checked before anything is written; each file is written to a
+    temporary name, and only when all of them succeeded are they moved into place.
+
+    Parameters
+    ----------
+    writers : dict
+        Maps each output path to a function that writes the file's content to a binary
+        file object.
+    force : bool
+        Replace existing files.
+
+    Returns
+    -------
+    list of Path
+        The paths written, in the order given.
+    """
+    paths = [Path(p) for p in writers]
+    check_new(paths, force)
+    if len(set(paths)) != len(paths):
+        raise InputError("two outputs have the same file name")
+    for p in paths:
+        p.parent.mkdir(parents=True, exist_ok=True)
+    temps: list[tuple[str, Path]] = []
+    try:
+        for path, write in zip(paths, writers.values(), strict=True):
+            fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
+            temps.append((tmp, path))
+            with os.fdopen(fd, "wb") as fh:
+                write(fh)
+                fh.flush()
+                os.fsync(fh.fileno())
+        for tmp, path in temps:
+            os.replace(tmp, path)
+    except BaseException:
+        for tmp, _ in temps:
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(tmp)
+        raise
+    return paths

@@ -1,0 +1,1 @@
+"""Orchestration of the workflow stages (excite, identify, tune, verify, report)."""

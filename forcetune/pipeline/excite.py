@@ -1,0 +1,104 @@
+"""The excite stage: design a multisine, check it against the rig's limits, write its files."""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import time
+from collections.abc import Iterable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from forcetune.excitation import (
+    SIGNAL_FORMATS,
+    LimitCheck,
+    Multisine,
+    RigLimits,
+    design_multisine,
+    enforce_limits,
+    write_excitation,
+)
+
+
+@dataclass(frozen=True)
+class ExciteResult:
+    """What :func:`excite` produced.
+
+    Attributes
+    ----------
+    excitation : Multisine
+        The definition written (with its limit report).
+    checks : list of LimitCheck
+        The rig limits it was checked against, with margins.
+    files : list of Path
+        Files written.
+    wall_s : float
+        Wall time of design and writing, s.
+    """
+
+    excitation: Multisine
+    checks: list[LimitCheck]
+    files: list[Path]
+    wall_s: float
+
+    def summary(self) -> dict[str, Any]:
+        """JSON-ready summary (the keys of ``forcetune excite --json``)."""
+        ms = self.excitation
+        return {
+            "id": ms.id,
+            "kind": ms.kind,
+            "signal": ms.signal_name,
+            "unit": ms.unit,
+            "crest_factor": ms.crest_factor,
+            "crest_factor_intersample": ms.crest_factor_intersample,
+            "lines": int(ms.lines.size),
+            "f_lo_hz": float(ms.frequencies_hz[0]),
+            "f_hi_hz": float(ms.frequencies_hz[-1]),
+            "frequency_resolution_hz": ms.frequency_resolution_hz,
+            "grid": ms.grid,
+            "periods": ms.periods,
+            "transient_periods": ms.transient_periods,
+            "duration_s": ms.duration_s,
+            "peak": ms.peak,
+            "peak_intersample": ms.peak_intersample,
+            "rms": ms.rms,
+            "limits": {c.quantity: c.to_dict() for c in self.checks},
+            "files": [str(f) for f in self.files],
+            "wall_s": self.wall_s,
+        }
+
+
+def excite(
+    out: str | os.PathLike,
+    *,
+    limits: RigLimits | None = None,
+    formats: Iterable[str] = SIGNAL_FORMATS,
+    plot: bool = False,
+    force: bool = False,
+    **design: Any,
+) -> ExciteResult:
+    """Design, check and write an excitation.
+
+    Parameters
+    ----------
+    out : path-like
+        Output stem (``STEM.json``, ``STEM.csv``, ...).
+    limits : RigLimits, optional
+        Rig limits; a signal over any of them is refused with
+        :class:`~forcetune.errors.InputError` before anything is written.
+    formats, plot, force
+        See :func:`~forcetune.excitation.write_excitation`.
+    **design
+        Keyword arguments of :func:`~forcetune.excitation.design_multisine`.
+
+    Returns
+    -------
+    ExciteResult
+    """
+    t0 = time.perf_counter()
+    ms = design_multisine(**design)
+    checks = enforce_limits(ms, limits or RigLimits())
+    ms = dataclasses.replace(ms, limits={c.quantity: c.to_dict() for c in checks})
+    files = write_excitation(ms, out, formats=formats, plot=plot, force=force)
+    return ExciteResult(ms, checks, files, time.perf_counter() - t0)
