@@ -1,0 +1,255 @@
+"""The compensator coefficient file (``forcetune.coefficients/1``) and its runtime filter.
+
+The file is fixed by ``contracts.md`` because other programs read it::
+
+    {
+      "format": "forcetune.coefficients/1",
+      "sample_rate_hz": 1024.0,
+      "law": "x_cmd[k] = G_r(z) f_des[k] + G_y(z) x_st[k]",
+      "G_r": {"num": [...], "den": [1.0, ...], "unit": "m/N"},
+      "G_y": {"num": [...], "den": [1.0, ...], "unit": "m/m"},
+      "model": { ... the identified model it was designed from ... },
+      "delay": {"method": "thiran|lagrange|pade", "order": 3}
+    }
+
+``num`` and ``den`` are coefficients in powers of ``z^-1`` with ``den[0] == 1``, ready for
+``scipy.signal.lfilter(num, den, x)`` at ``sample_rate_hz``.  ``C2 = 1`` (no compensation)
+is ``G_r = 1/k_lc``, ``G_y = 1``; it has no fractional-delay element, written as a
+zeroth-order Thiran filter (which is the identity).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from forcetune.errors import InputError
+from forcetune.fileio import write_text
+
+FORMAT = "forcetune.coefficients/1"
+LAW = "x_cmd[k] = G_r(z) f_des[k] + G_y(z) x_st[k]"
+DELAY_METHODS = ("thiran", "lagrange", "pade")
+
+
+@dataclass(frozen=True, eq=False)
+class DiscreteTF:
+    """A discrete transfer function in powers of ``z^-1``.
+
+    Attributes
+    ----------
+    num : ndarray, shape (nb,)
+    den : ndarray, shape (na,)
+        ``den[0] == 1``.
+    unit : str
+        Unit of output over input (``m/N`` or ``m/m``).
+    """
+
+    num: np.ndarray
+    den: np.ndarray
+    unit: str
+
+    def __post_init__(self) -> None:
+        num = np.atleast_1d(np.asarray(self.num, dtype=float))
+        den = np.atleast_1d(np.asarray(self.den, dtype=float))
+        if num.ndim != 1 or den.ndim != 1 or num.size == 0 or den.size == 0:
+            raise InputError("num and den must be non-empty lists of numbers")
+        if not (np.all(np.isfinite(num)) and np.all(np.isfinite(den))):
+            raise InputError("num and den must be finite")
+        if abs(den[0] - 1.0) > 1e-12:
+            raise InputError(f"den[0] must be 1, got {den[0]!r}")
+        object.__setattr__(self, "num", num)
+        object.__setattr__(self, "den", den)
+
+    def frequency_response(self, f_hz: np.ndarray, sample_rate_hz: float) -> np.ndarray:
+        """``H(exp(j 2 pi f / fs))`` at ``f_hz`` (Hz)."""
+        zi = np.exp(-2j * np.pi * np.asarray(f_hz, dtype=float) / sample_rate_hz)
+        return np.polyval(self.num[::-1], zi) / np.polyval(self.den[::-1], zi)
+
+    def poles(self) -> np.ndarray:
+        """Poles in the z-plane."""
+        return np.roots(self.den) if self.den.size > 1 else np.array([], dtype=complex)
+
+    def is_stable(self) -> bool:
+        """All poles strictly inside the unit circle."""
+        p = self.poles()
+        return bool(np.all(np.abs(p) < 1.0))
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"num": self.num.tolist(), "den": self.den.tolist(), "unit": self.unit}
+
+
+@dataclass(frozen=True, eq=False)
+class Coefficients:
+    """A discrete outer-loop compensator ``x_cmd = G_r f_des + G_y x_st``.
+
+    Attributes
+    ----------
+    sample_rate_hz : float
+        Rate the filters run at, Hz (the outer-loop rate).
+    g_r : DiscreteTF
+        From desired force to position command, m/N.
+    g_y : DiscreteTF
+        From measured structure displacement to position command, m/m.
+    model : dict
+        The identified model it was designed from (``forcetune.model/1`` content, or the
+        part of it that matters).
+    delay : dict
+        ``{"method": "thiran" | "lagrange" | "pade", "order": int}``.
+    """
+
+    sample_rate_hz: float
+    g_r: DiscreteTF
+    g_y: DiscreteTF
+    model: dict[str, Any] = field(default_factory=dict)
+    delay: dict[str, Any] = field(default_factory=lambda: {"method": "thiran", "order": 0})
+
+    def to_dict(self) -> dict[str, Any]:
+        """Exactly the contract's keys."""
+        return {
+            "format": FORMAT,
+            "sample_rate_hz": self.sample_rate_hz,
+            "law": LAW,
+            "G_r": self.g_r.to_dict(),
+            "G_y": self.g_y.to_dict(),
+            "model": self.model,
+            "delay": self.delay,
+        }
+
+    def to_json(self) -> str:
+        """The coefficient file as indented JSON."""
+        return json.dumps(self.to_dict(), indent=2) + "\n"
+
+    def save(self, path: str | os.PathLike, force: bool = False) -> Path:
+        """Write the file atomically (refusing to replace it unless ``force``)."""
+        return write_text(path, self.to_json(), force=force)
+
+    def filter(self) -> CompensatorFilter:
+        """A fresh (zero-state) runtime filter of this compensator."""
+        return CompensatorFilter(self)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any], source: str = "coefficients") -> Coefficients:
+        """Read and validate the contract's JSON content.
+
+        Raises
+        ------
+        InputError
+            Wrong format, missing key, bad units, non-finite coefficients or ``den[0] != 1``.
+        """
+        if not isinstance(d, dict) or d.get("format") != FORMAT:
+            got = d.get("format") if isinstance(d, dict) else type(d).__name__
+            raise InputError(f"{source}: not a {FORMAT} file (format is {got!r})")
+        try:
+            fs = float(d["sample_rate_hz"])
+            if not (math.isfinite(fs) and fs > 0):
+                raise InputError(f"sample_rate_hz must be positive, got {d['sample_rate_hz']!r}")
+            tfs = {}
+            for key, unit in (("G_r", "m/N"), ("G_y", "m/m")):
+                try:
+                    tf = DiscreteTF(d[key]["num"], d[key]["den"], d[key].get("unit", unit))
+                except InputError as exc:
+                    raise InputError(f"{key}: {exc}") from None
+                if tf.unit != unit:
+                    raise InputError(f"{key}: unit must be {unit}, got {tf.unit!r}")
+                tfs[key] = tf
+            delay = dict(d["delay"])
+            if delay.get("method") not in DELAY_METHODS:
+                raise InputError(f"delay.method must be one of {', '.join(DELAY_METHODS)}")
+            if int(delay.get("order", -1)) < 0:
+                raise InputError("delay.order must be a non-negative integer")
+        except KeyError as exc:
+            raise InputError(f"{source}: missing key {exc.args[0]!r}") from None
+        except InputError as exc:
+            raise InputError(f"{source}: {exc}") from None
+        except (TypeError, ValueError) as exc:
+            raise InputError(f"{source}: invalid value ({exc})") from None
+        return cls(fs, tfs["G_r"], tfs["G_y"], d.get("model") or {}, delay)
+
+
+def c2_one(k_lc: float, sample_rate_hz: float, model: dict[str, Any] | None = None) -> Coefficients:
+    """The uncompensated law ``x_cmd = f_des / k_lc + x_st`` (``C2 = 1``).
+
+    Parameters
+    ----------
+    k_lc : float
+        Stiffness of the added compliance, N/m.
+    sample_rate_hz : float
+        Outer-loop rate, Hz.
+    model : dict, optional
+        Model to record in the file.
+    """
+    if not (math.isfinite(k_lc) and k_lc > 0):
+        raise InputError(f"k_lc must be positive, got {k_lc!r}")
+    return Coefficients(
+        sample_rate_hz=float(sample_rate_hz),
+        g_r=DiscreteTF([1.0 / k_lc], [1.0], "m/N"),
+        g_y=DiscreteTF([1.0], [1.0], "m/m"),
+        model=model or {"compliance": {"k_lc": k_lc}},
+        delay={"method": "thiran", "order": 0},
+    )
+
+
+def load_coefficients(path: str | os.PathLike) -> Coefficients:
+    """Read a ``forcetune.coefficients/1`` file.
+
+    Raises
+    ------
+    InputError
+        If the file is missing, not JSON, or not a valid coefficient file.
+    """
+    path = Path(path)
+    try:
+        d = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise InputError(f"coefficient file {path} does not exist") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise InputError(f"coefficient file {path} is not readable JSON ({exc})") from None
+    return Coefficients.from_dict(d, source=str(path))
+
+
+class _DF2T:
+    """Direct form II transposed filter stepped one sample at a time (plain floats)."""
+
+    __slots__ = ("a", "b", "n", "z")
+
+    def __init__(self, tf: DiscreteTF):
+        n = max(tf.num.size, tf.den.size)
+        self.b = [float(v) for v in np.pad(tf.num, (0, n - tf.num.size))]
+        self.a = [float(v) for v in np.pad(tf.den, (0, n - tf.den.size))]
+        self.n = n
+        self.z = [0.0] * (n - 1)
+
+    def step(self, x: float) -> float:
+        b, a, z = self.b, self.a, self.z
+        if self.n == 1:
+            return b[0] * x
+        y = b[0] * x + z[0]
+        last = self.n - 2
+        for i in range(last):
+            z[i] = b[i + 1] * x - a[i + 1] * y + z[i + 1]
+        z[last] = b[last + 1] * x - a[last + 1] * y
+        return y
+
+
+class CompensatorFilter:
+    """Runs ``x_cmd[k] = G_r(z) f_des[k] + G_y(z) x_st[k]`` one sample at a time.
+
+    Parameters
+    ----------
+    coefficients : Coefficients
+    """
+
+    def __init__(self, coefficients: Coefficients):
+        self.coefficients = coefficients
+        self._r = _DF2T(coefficients.g_r)
+        self._y = _DF2T(coefficients.g_y)
+
+    def step(self, f_des: float, x_st: float) -> float:
+        """Advance one sample: desired force (N) and measured x_st (m) in, x_cmd (m) out."""
+        return self._r.step(f_des) + self._y.step(x_st)

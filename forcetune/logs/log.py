@@ -1,0 +1,274 @@
+"""The in-memory test log every command works on, whatever file it came from.
+
+A :class:`Log` holds sampled :class:`Signal` objects under their canonical names
+(``x_cmd``, ``x_p``, ``f``, ``x_st``, ``f_des``, ``u``, ``dp``; see :data:`SIGNALS`), the
+run metadata, the attachments needed to reproduce the run (rig file, excitation
+definition, coefficient file), limit :class:`Event` records and the warnings raised while
+reading.  Readers (forcetune's own MCAP layout, per-sample MCAP from other loggers, CSV)
+all return this object.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from forcetune.errors import InputError
+
+#: Canonical signals: name -> (unit, meaning).
+SIGNALS: dict[str, tuple[str, str]] = {
+    "x_cmd": ("m", "position command into the inner loop"),
+    "x_p": ("m", "measured piston displacement"),
+    "f": ("N", "load cell, force through the added compliance"),
+    "x_st": ("m", "measured structure displacement"),
+    "f_des": ("N", "desired force (force-control runs)"),
+    "u": ("V", "valve command"),
+    "dp": ("Pa", "differential pressure"),
+}
+
+#: Attachment names used by forcetune's own logs.
+RIG_ATTACHMENT = "rig.toml"
+EXCITATION_ATTACHMENT = "excitation.json"
+COEFFICIENTS_ATTACHMENT = "coefficients.json"
+
+#: Name of the MCAP metadata record describing the run.
+RUN_METADATA = "forcetune.run"
+
+
+@dataclass(frozen=True, eq=False)
+class Signal:
+    """One uniformly sampled signal.
+
+    Attributes
+    ----------
+    name : str
+        Canonical name (see :data:`SIGNALS`).
+    values : ndarray of float64, shape (n,)
+        Samples, in ``unit`` (SI).
+    sample_rate_hz : float
+        Sample rate, Hz.
+    t0_ns : int
+        Time of the first sample on the log's clock, ns.
+    unit : str
+        SI unit of the values.
+    timestamps_ns : ndarray of int64, shape (n,), optional
+        Per-sample time stamps when the source had them (per-sample loggers); ``None``
+        when the signal is uniform by construction (block layout, simulator).
+    """
+
+    name: str
+    values: np.ndarray
+    sample_rate_hz: float
+    t0_ns: int
+    unit: str
+    timestamps_ns: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "values", np.asarray(self.values, dtype=np.float64))
+        if self.values.ndim != 1:
+            raise ValueError(f"signal {self.name}: values must be one-dimensional")
+        if self.timestamps_ns is not None:
+            ts = np.asarray(self.timestamps_ns, dtype=np.int64)
+            if ts.shape != self.values.shape:
+                raise ValueError(f"signal {self.name}: one time stamp per sample is needed")
+            object.__setattr__(self, "timestamps_ns", ts)
+
+    @property
+    def n(self) -> int:
+        """Number of samples."""
+        return int(self.values.size)
+
+    @property
+    def duration_s(self) -> float:
+        """Time from the first to one sample past the last, s."""
+        return self.n / self.sample_rate_hz
+
+    def time_s(self, origin_ns: int | None = None) -> np.ndarray:
+        """Sample times, s, relative to ``origin_ns`` (default: this signal's first sample).
+
+        Uses the per-sample stamps when present, else ``t0 + i / fs``.
+        """
+        origin = self.t0_ns if origin_ns is None else origin_ns
+        if self.timestamps_ns is not None:
+            return (self.timestamps_ns - origin) * 1e-9
+        return (self.t0_ns - origin) * 1e-9 + np.arange(self.n) / self.sample_rate_hz
+
+
+@dataclass(frozen=True)
+class Event:
+    """A limit event or interlock recorded during a run.
+
+    Attributes
+    ----------
+    time_ns : int
+        When it happened, on the log's clock, ns.
+    kind : str
+        ``stroke``, ``force``, ``spool_saturation``, ``interlock``, ...
+    message : str
+        One line for a human.
+    signal : str, optional
+        Signal concerned.
+    value, limit : float, optional
+        The value reached and the limit, in the signal's unit.
+    """
+
+    time_ns: int
+    kind: str
+    message: str
+    signal: str | None = None
+    value: float | None = None
+    limit: float | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready form."""
+        return {
+            "time_ns": self.time_ns,
+            "kind": self.kind,
+            "message": self.message,
+            "signal": self.signal,
+            "value": self.value,
+            "limit": self.limit,
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> Event:
+        """Inverse of :meth:`to_dict`."""
+        return cls(
+            time_ns=int(d["time_ns"]),
+            kind=str(d["kind"]),
+            message=str(d.get("message", "")),
+            signal=d.get("signal"),
+            value=d.get("value"),
+            limit=d.get("limit"),
+        )
+
+
+@dataclass(eq=False)
+class Log:
+    """A test log: signals, metadata, attachments, events and reading warnings.
+
+    Attributes
+    ----------
+    signals : dict of str to Signal
+        By canonical name.
+    metadata : dict of str to str
+        The ``forcetune.run`` record (mode, rig, excitation_id, sample_rate_hz,
+        toolkit_version, start_time, ...), or what a foreign log provides.
+    attachments : dict of str to bytes
+        By name (:data:`RIG_ATTACHMENT`, :data:`EXCITATION_ATTACHMENT`,
+        :data:`COEFFICIENTS_ATTACHMENT`, ...).
+    events : list of Event
+    warnings : list of str
+        What the reader found doubtful (lost chunks, gaps, jitter, ...), one line each.
+    source : str, optional
+        File the log was read from.
+    sha256 : str, optional
+        SHA-256 of that file, hex.
+    """
+
+    signals: dict[str, Signal]
+    metadata: dict[str, str] = field(default_factory=dict)
+    attachments: dict[str, bytes] = field(default_factory=dict)
+    events: list[Event] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
+    source: str | None = None
+    sha256: str | None = None
+
+    @property
+    def name(self) -> str:
+        """Short name for messages: the source file, or ``log``."""
+        return self.source or "log"
+
+    @property
+    def mode(self) -> str | None:
+        """``position`` or ``force`` (from the metadata), if known."""
+        return self.metadata.get("mode")
+
+    def signal(self, name: str) -> Signal:
+        """The signal ``name``.
+
+        Raises
+        ------
+        InputError
+            Naming the missing signal and listing the ones the log holds.
+        """
+        try:
+            return self.signals[name]
+        except KeyError:
+            have = ", ".join(sorted(self.signals)) or "none"
+            raise InputError(f"{self.name}: no signal {name!r} (the log has: {have})") from None
+
+    def aligned(self, names: list[str]) -> tuple[float, int, np.ndarray]:
+        """Samples of several signals on one common time base.
+
+        The rule: signals must share the sample rate (within 1 ppm), and their first
+        samples must coincide to within a tenth of a sample; they are then cut to their
+        common span.  Nothing is resampled or interpolated.
+
+        Parameters
+        ----------
+        names : list of str
+            Canonical names.
+
+        Returns
+        -------
+        sample_rate_hz : float
+        t0_ns : int
+            Time of the first common sample.
+        values : ndarray, shape (len(names), n)
+
+        Raises
+        ------
+        InputError
+            If a signal is missing or the signals are not on one time base.
+        """
+        sigs = [self.signal(n) for n in names]
+        fs = sigs[0].sample_rate_hz
+        for s in sigs[1:]:
+            if abs(s.sample_rate_hz - fs) > 1e-6 * fs:
+                raise InputError(
+                    f"{self.name}: {s.name} is sampled at {s.sample_rate_hz:g} Hz but"
+                    f" {sigs[0].name} at {fs:g} Hz; signals must share one rate"
+                )
+        dt_ns = 1e9 / fs
+        t0 = max(s.t0_ns for s in sigs)
+        offsets = []
+        for s in sigs:
+            k = (t0 - s.t0_ns) / dt_ns
+            if abs(k - round(k)) > 0.1:
+                raise InputError(
+                    f"{self.name}: {s.name} is sampled {abs(k - round(k)):.2f} samples off the"
+                    f" other signals' instants; they are not on one clock"
+                )
+            offsets.append(round(k))
+        n = min(s.n - o for s, o in zip(sigs, offsets, strict=True))
+        if n <= 0:
+            raise InputError(f"{self.name}: signals {', '.join(names)} do not overlap in time")
+        values = np.vstack([s.values[o : o + n] for s, o in zip(sigs, offsets, strict=True)])
+        return fs, t0, values
+
+    def attachment_text(self, name: str) -> str | None:
+        """Attachment ``name`` decoded as UTF-8, or ``None`` if absent."""
+        data = self.attachments.get(name)
+        return None if data is None else data.decode("utf-8")
+
+    def excitation(self):
+        """The excitation definition attached to the log, or ``None``.
+
+        Returns
+        -------
+        forcetune.excitation.Multisine or None
+        """
+        text = self.attachment_text(EXCITATION_ATTACHMENT)
+        if text is None:
+            return None
+        from forcetune.excitation import Multisine
+
+        try:
+            d = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise InputError(f"{self.name}: attached excitation is not JSON ({exc})") from None
+        return Multisine.from_dict(d, source=f"{self.name}:{EXCITATION_ATTACHMENT}")

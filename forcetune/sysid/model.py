@@ -1,0 +1,518 @@
+"""The identified model: what identification produces and tuning consumes.
+
+File format ``forcetune.model/1`` (JSON), per ``contracts.md``: the inner loop (a pure
+delay with gain, and optionally a delay with low-order dynamics), the structure
+(``m_st``, ``c_st``, ``k_st`` with ``f_n``, ``zeta`` and a covariance), the added
+compliance ``k_lc``, the joint covariance of the parameters, the measured FRFs they were
+fitted to, quality figures and warnings, and provenance.
+
+Model forms (``s = j 2 pi f``):
+
+* inner loop, kind ``delay``: ``IL(s) = K exp(-s tau)``;
+* inner loop, kind ``delay-rational``: ``IL(s) = K exp(-s tau) num(s) / den(s)`` with
+  ``num``, ``den`` polynomial coefficients in ``s`` (highest power first) normalised to
+  ``num(0) = den(0) = 1``;
+* structure: ``x_st / f = S(s) = 1 / (m_st s^2 + c_st s + k_st)`` (m/N);
+* compliance: ``f / (x_p - x_st) = k_lc`` (N/m).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from forcetune.errors import InputError
+from forcetune.fileio import write_text
+
+FORMAT = "forcetune.model/1"
+INNER_LOOP_KINDS = ("delay", "delay-rational")
+#: Order of the parameters in :attr:`IdentifiedModel.covariance`.
+COVARIANCE_PARAMETERS = ("tau_s", "m_st", "c_st", "k_st", "k_lc")
+
+
+def _finite(x: float) -> float | None:
+    return float(x) if x is not None and math.isfinite(x) else None
+
+
+@dataclass(frozen=True, eq=False)
+class FRF:
+    """A frequency response measured at the excited lines.
+
+    Attributes
+    ----------
+    f_hz : ndarray, shape (L,)
+        Line frequencies, Hz.
+    h : ndarray of complex, shape (L,)
+        Estimate of ``output / input`` at each line.
+    std : ndarray, shape (L,)
+        Standard deviation of ``h`` (``sqrt(E|h_hat - h|^2)``), same unit as ``h``.
+    coherence : ndarray, shape (L,), optional
+        Coherence at each line (0 ... 1).
+    input, output : str
+        Canonical names, e.g. ``x_cmd`` and ``x_p``; ``output`` may be an expression such
+        as ``x_p-x_st``.
+    unit : str
+        Unit of ``h`` (e.g. ``m/m``, ``m/N``, ``N/m``).
+    periods : int
+        Periods averaged.
+    """
+
+    f_hz: np.ndarray
+    h: np.ndarray
+    std: np.ndarray
+    input: str
+    output: str
+    unit: str
+    coherence: np.ndarray | None = None
+    periods: int = 0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "f_hz", np.asarray(self.f_hz, dtype=float))
+        object.__setattr__(self, "h", np.asarray(self.h, dtype=complex))
+        object.__setattr__(self, "std", np.asarray(self.std, dtype=float))
+        if self.coherence is not None:
+            object.__setattr__(self, "coherence", np.asarray(self.coherence, dtype=float))
+        if not (self.f_hz.shape == self.h.shape == self.std.shape):
+            raise ValueError("FRF: f_hz, h and std must have the same shape")
+
+    def band(self, f_lo: float, f_hi: float) -> FRF:
+        """The lines within ``[f_lo, f_hi]`` Hz."""
+        keep = (self.f_hz >= f_lo) & (self.f_hz <= f_hi)
+        return FRF(
+            self.f_hz[keep],
+            self.h[keep],
+            self.std[keep],
+            self.input,
+            self.output,
+            self.unit,
+            None if self.coherence is None else self.coherence[keep],
+            self.periods,
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready form (real and imaginary parts as separate lists)."""
+        return {
+            "input": self.input,
+            "output": self.output,
+            "unit": self.unit,
+            "periods": self.periods,
+            "f_hz": self.f_hz.tolist(),
+            "re": self.h.real.tolist(),
+            "im": self.h.imag.tolist(),
+            "std": self.std.tolist(),
+            "coherence": None if self.coherence is None else self.coherence.tolist(),
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> FRF:
+        """Inverse of :meth:`to_dict`."""
+        return cls(
+            f_hz=d["f_hz"],
+            h=np.asarray(d["re"], dtype=float) + 1j * np.asarray(d["im"], dtype=float),
+            std=d["std"],
+            input=d["input"],
+            output=d["output"],
+            unit=d["unit"],
+            coherence=d.get("coherence"),
+            periods=int(d.get("periods", 0)),
+        )
+
+
+@dataclass(frozen=True)
+class InnerLoopModel:
+    """Model of the inner loop ``x_p / x_cmd`` (see the module docstring for the forms).
+
+    Attributes
+    ----------
+    kind : {"delay", "delay-rational"}
+    tau_s, tau_std_s : float
+        Delay and its standard deviation, s.
+    gain, gain_std : float
+        Gain ``K`` and its standard deviation (m/m).
+    band_hz : (float, float)
+        Band the model was fitted on, Hz.
+    residual : float
+        RMS over the band of ``|H_measured / H_model - 1|`` (relative complex residual).
+    num, den : tuple of float
+        Rational factor in ``s`` for ``delay-rational`` (``(1.0,)`` for ``delay``).
+    params, params_std : dict of str to float
+        Named parameters of the extra dynamics and their standard deviations, for people
+        (e.g. ``{"f_c_hz": ..., "zeta": ...}``).
+    max_magnitude_error : float
+        Largest ``| |H_meas| / |H_model| - 1 |`` over the band (fraction).
+    max_phase_error_deg : float
+        Largest ``|angle(H_meas / H_model)|`` over the band, degrees.
+    """
+
+    kind: str
+    tau_s: float
+    tau_std_s: float
+    gain: float
+    gain_std: float
+    band_hz: tuple[float, float]
+    residual: float
+    num: tuple[float, ...] = (1.0,)
+    den: tuple[float, ...] = (1.0,)
+    params: dict[str, float] = field(default_factory=dict)
+    params_std: dict[str, float] = field(default_factory=dict)
+    max_magnitude_error: float = float("nan")
+    max_phase_error_deg: float = float("nan")
+
+    def response(self, f_hz: np.ndarray) -> np.ndarray:
+        """Complex frequency response at ``f_hz`` (Hz)."""
+        s = 2j * np.pi * np.asarray(f_hz, dtype=float)
+        h = self.gain * np.exp(-s * self.tau_s)
+        if self.kind == "delay-rational":
+            h = h * np.polyval(self.num, s) / np.polyval(self.den, s)
+        return h
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready form."""
+        d = {
+            "kind": self.kind,
+            "tau_s": self.tau_s,
+            "tau_std_s": self.tau_std_s,
+            "gain": self.gain,
+            "gain_std": self.gain_std,
+            "band_hz": list(self.band_hz),
+            "residual": self.residual,
+            "max_magnitude_error": _finite(self.max_magnitude_error),
+            "max_phase_error_deg": _finite(self.max_phase_error_deg),
+        }
+        if self.kind == "delay-rational":
+            d.update(num=list(self.num), den=list(self.den))
+        d.update(params=dict(self.params), params_std=dict(self.params_std))
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> InnerLoopModel:
+        """Inverse of :meth:`to_dict`."""
+        nan = float("nan")
+        return cls(
+            kind=d["kind"],
+            tau_s=float(d["tau_s"]),
+            tau_std_s=float(d["tau_std_s"]),
+            gain=float(d.get("gain", 1.0)),
+            gain_std=float(d.get("gain_std", 0.0)),
+            band_hz=tuple(d["band_hz"]),
+            residual=float(d.get("residual", nan)),
+            num=tuple(float(v) for v in d.get("num", (1.0,))),
+            den=tuple(float(v) for v in d.get("den", (1.0,))),
+            params={k: float(v) for k, v in (d.get("params") or {}).items()},
+            params_std={k: float(v) for k, v in (d.get("params_std") or {}).items()},
+            max_magnitude_error=float(d.get("max_magnitude_error") or nan),
+            max_phase_error_deg=float(d.get("max_phase_error_deg") or nan),
+        )
+
+
+@dataclass(frozen=True, eq=False)
+class StructureModel:
+    """Single-degree-of-freedom structure ``x_st / f = 1 / (m s^2 + c s + k)``.
+
+    Attributes
+    ----------
+    m_st : float
+        Mass, kg.
+    c_st : float
+        Viscous damping, N s/m.
+    k_st : float
+        Stiffness, N/m.
+    covariance : ndarray, shape (3, 3)
+        Covariance of ``(m_st, c_st, k_st)``.
+    band_hz : (float, float)
+        Band fitted, Hz.
+    residual : float
+        RMS of the relative complex residual over the band.
+    """
+
+    m_st: float
+    c_st: float
+    k_st: float
+    covariance: np.ndarray
+    band_hz: tuple[float, float]
+    residual: float = float("nan")
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "covariance", np.asarray(self.covariance, dtype=float))
+
+    @property
+    def f_n_hz(self) -> float:
+        """Undamped natural frequency ``sqrt(k/m) / 2 pi``, Hz."""
+        return math.sqrt(self.k_st / self.m_st) / (2 * math.pi)
+
+    @property
+    def zeta(self) -> float:
+        """Damping ratio ``c / (2 sqrt(k m))``."""
+        return self.c_st / (2 * math.sqrt(self.k_st * self.m_st))
+
+    def _std(self, grad: np.ndarray) -> float:
+        return float(math.sqrt(max(grad @ self.covariance @ grad, 0.0)))
+
+    @property
+    def std(self) -> dict[str, float]:
+        """Standard deviations of m_st, c_st, k_st, f_n_hz and zeta (delta method)."""
+        m, c, k = self.m_st, self.c_st, self.k_st
+        fn, z = self.f_n_hz, self.zeta
+        return {
+            "m_st": self._std(np.array([1.0, 0, 0])),
+            "c_st": self._std(np.array([0, 1.0, 0])),
+            "k_st": self._std(np.array([0, 0, 1.0])),
+            "f_n_hz": self._std(np.array([-fn / (2 * m), 0.0, fn / (2 * k)])),
+            "zeta": self._std(np.array([-z / (2 * m), z / c if c else 0.0, -z / (2 * k)])),
+        }
+
+    def compliance(self, f_hz: np.ndarray) -> np.ndarray:
+        """``S(j 2 pi f) = x_st / f``, m/N."""
+        s = 2j * np.pi * np.asarray(f_hz, dtype=float)
+        return 1.0 / (self.m_st * s**2 + self.c_st * s + self.k_st)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready form (with ``f_n_hz``, ``zeta`` and every ``*_std``)."""
+        std = self.std
+        return {
+            "m_st": self.m_st,
+            "c_st": self.c_st,
+            "k_st": self.k_st,
+            "f_n_hz": self.f_n_hz,
+            "zeta": self.zeta,
+            **{f"{k}_std": v for k, v in std.items()},
+            "covariance": self.covariance.tolist(),
+            "covariance_order": ["m_st", "c_st", "k_st"],
+            "band_hz": list(self.band_hz),
+            "residual": _finite(self.residual),
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> StructureModel:
+        """Inverse of :meth:`to_dict`."""
+        return cls(
+            m_st=float(d["m_st"]),
+            c_st=float(d["c_st"]),
+            k_st=float(d["k_st"]),
+            covariance=np.asarray(d["covariance"], dtype=float).reshape(3, 3),
+            band_hz=tuple(d["band_hz"]),
+            residual=float(d.get("residual") or float("nan")),
+        )
+
+
+@dataclass(frozen=True)
+class ComplianceModel:
+    """The added compliance ``f / (x_p - x_st) = k_lc``.
+
+    Attributes
+    ----------
+    k_lc, k_lc_std : float
+        Stiffness and its standard deviation, N/m.
+    band_hz : (float, float)
+    residual : float
+        RMS of the relative complex residual over the band.
+    """
+
+    k_lc: float
+    k_lc_std: float
+    band_hz: tuple[float, float]
+    residual: float = float("nan")
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready form."""
+        return {
+            "k_lc": self.k_lc,
+            "k_lc_std": self.k_lc_std,
+            "band_hz": list(self.band_hz),
+            "residual": _finite(self.residual),
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> ComplianceModel:
+        """Inverse of :meth:`to_dict`."""
+        return cls(
+            k_lc=float(d["k_lc"]),
+            k_lc_std=float(d["k_lc_std"]),
+            band_hz=tuple(d["band_hz"]),
+            residual=float(d.get("residual") or float("nan")),
+        )
+
+
+@dataclass(eq=False)
+class IdentifiedModel:
+    """Everything identification found about a rig.
+
+    Attributes
+    ----------
+    inner_loop : InnerLoopModel
+        The pure delay with gain (kind ``delay``): the inner-loop delay ``tau_s``.
+    structure : StructureModel
+    compliance : ComplianceModel
+    inner_loop_dynamic : InnerLoopModel, optional
+        A delay with low-order dynamics (kind ``delay-rational``), where fitted.
+    pure_delay_valid_to_hz : float, optional
+        Highest frequency up to which the pure delay stays within 1 % and 1 degree of the
+        measured inner-loop FRF.
+    covariance : ndarray, shape (5, 5)
+        Joint covariance of :data:`COVARIANCE_PARAMETERS` (``tau_s, m_st, c_st, k_st, k_lc``).
+    frf : dict of str to FRF
+        Measured FRFs: ``inner_loop`` (x_p/x_cmd), ``structure`` (x_st/f), ``compliance``
+        (f/(x_p - x_st)).
+    quality : dict
+        Coherence, residuals, nonlinear distortion and ``warnings`` (list of str).
+    provenance : dict
+        ``logs`` (list of ``{"name", "sha256"}``), ``channels``, ``band_hz``, ``periods``,
+        ``sample_rate_hz``, ``rig``, ``toolkit_version``, ``created``.
+    """
+
+    inner_loop: InnerLoopModel
+    structure: StructureModel
+    compliance: ComplianceModel
+    inner_loop_dynamic: InnerLoopModel | None = None
+    pure_delay_valid_to_hz: float | None = None
+    covariance: np.ndarray = field(default_factory=lambda: np.full((5, 5), np.nan))
+    frf: dict[str, FRF] = field(default_factory=dict)
+    quality: dict[str, Any] = field(default_factory=lambda: {"warnings": []})
+    provenance: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def warnings(self) -> list[str]:
+        """``quality["warnings"]``."""
+        return self.quality.setdefault("warnings", [])
+
+    def parameters(self) -> dict[str, float]:
+        """Nominal values of :data:`COVARIANCE_PARAMETERS`."""
+        return {
+            "tau_s": self.inner_loop.tau_s,
+            "m_st": self.structure.m_st,
+            "c_st": self.structure.c_st,
+            "k_st": self.structure.k_st,
+            "k_lc": self.compliance.k_lc,
+        }
+
+    def summary(self) -> dict[str, Any]:
+        """The model without the FRF arrays (what ``identify --json`` prints)."""
+        d = self.to_dict()
+        d.pop("frf")
+        return d
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready form of the whole model file."""
+        il = self.inner_loop.to_dict()
+        il["dynamic"] = None if self.inner_loop_dynamic is None else self.inner_loop_dynamic.to_dict()
+        il["pure_delay_valid_to_hz"] = self.pure_delay_valid_to_hz
+        cov = np.asarray(self.covariance, dtype=float)
+        return {
+            "format": FORMAT,
+            "inner_loop": il,
+            "structure": self.structure.to_dict(),
+            "compliance": self.compliance.to_dict(),
+            "covariance": {
+                "parameters": list(COVARIANCE_PARAMETERS),
+                "matrix": [[_finite(v) for v in row] for row in cov.tolist()],
+            },
+            "frf": {k: v.to_dict() for k, v in self.frf.items()},
+            "quality": self.quality,
+            "provenance": self.provenance,
+        }
+
+    def to_json(self) -> str:
+        """The model file as indented JSON."""
+        return json.dumps(_jsonable(self.to_dict()), indent=2) + "\n"
+
+    def save(self, path: str | os.PathLike, force: bool = False) -> Path:
+        """Write the model file atomically (refusing to replace it unless ``force``)."""
+        return write_text(path, self.to_json(), force=force)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any], source: str = "model") -> IdentifiedModel:
+        """Rebuild and validate a model from :meth:`to_dict` output.
+
+        Raises
+        ------
+        InputError
+            Wrong format, a missing key, or a non-physical value (non-positive mass,
+            stiffness or k_lc, negative damping or delay, non-finite numbers).
+        """
+        if not isinstance(d, dict) or d.get("format") != FORMAT:
+            got = d.get("format") if isinstance(d, dict) else type(d).__name__
+            raise InputError(f"{source}: not a {FORMAT} file (format is {got!r})")
+        try:
+            il_d = d["inner_loop"]
+            model = cls(
+                inner_loop=InnerLoopModel.from_dict(il_d),
+                inner_loop_dynamic=(
+                    InnerLoopModel.from_dict(il_d["dynamic"]) if il_d.get("dynamic") else None
+                ),
+                pure_delay_valid_to_hz=il_d.get("pure_delay_valid_to_hz"),
+                structure=StructureModel.from_dict(d["structure"]),
+                compliance=ComplianceModel.from_dict(d["compliance"]),
+                covariance=np.array(
+                    [[np.nan if v is None else v for v in row] for row in d["covariance"]["matrix"]],
+                    dtype=float,
+                ).reshape(5, 5),
+                frf={k: FRF.from_dict(v) for k, v in (d.get("frf") or {}).items()},
+                quality=d.get("quality") or {"warnings": []},
+                provenance=d.get("provenance") or {},
+            )
+        except KeyError as exc:
+            raise InputError(f"{source}: missing key {exc.args[0]!r}") from None
+        except (TypeError, ValueError) as exc:
+            raise InputError(f"{source}: invalid value ({exc})") from None
+        model.validate(source)
+        return model
+
+    def validate(self, source: str = "model") -> None:
+        """Check that every parameter is finite and physical.
+
+        Raises
+        ------
+        InputError
+            Naming the first bad parameter and its value.
+        """
+        checks = {
+            "inner_loop.tau_s": (self.inner_loop.tau_s, lambda v: 0 <= v < 1.0, "in [0, 1) s"),
+            "inner_loop.gain": (self.inner_loop.gain, lambda v: v > 0, "positive"),
+            "structure.m_st": (self.structure.m_st, lambda v: v > 0, "positive"),
+            "structure.c_st": (self.structure.c_st, lambda v: v >= 0, "non-negative"),
+            "structure.k_st": (self.structure.k_st, lambda v: v > 0, "positive"),
+            "compliance.k_lc": (self.compliance.k_lc, lambda v: v > 0, "positive"),
+        }
+        for key, (value, ok, what) in checks.items():
+            if not (math.isfinite(value) and ok(value)):
+                raise InputError(f"{source}: {key} = {value!r} is not {what}")
+        if self.inner_loop.kind not in INNER_LOOP_KINDS:
+            raise InputError(f"{source}: unknown inner-loop kind {self.inner_loop.kind!r}")
+
+
+def _jsonable(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _jsonable(obj.tolist())
+    if isinstance(obj, np.generic):
+        return _jsonable(obj.item())
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
+
+
+def load_model(path: str | os.PathLike) -> IdentifiedModel:
+    """Read a ``forcetune.model/1`` file.
+
+    Raises
+    ------
+    InputError
+        If the file is missing, not JSON, or not a valid model.
+    """
+    path = Path(path)
+    try:
+        d = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise InputError(f"model file {path} does not exist") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise InputError(f"model file {path} is not readable JSON ({exc})") from None
+    return IdentifiedModel.from_dict(d, source=str(path))
