@@ -1,0 +1,603 @@
+"""Nonparametric frequency responses from periodic (multisine) data.
+
+The excitation definition says which DFT lines are excited and how the file is laid out
+(transient periods, measured periods, fades).  From aligned sample arrays this module
+
+1. finds where the excitation starts in the command channel (:func:`locate_excitation`);
+2. cuts the measured periods and takes one DFT per period at the excited lines
+   (:func:`periodic_spectra`), keeping the per-period spectra so that noise can be
+   estimated from their scatter (Pintelon & Schoukens, *System Identification: A
+   Frequency Domain Approach*, 2nd ed., sections 2.4 and 7.2);
+3. forms frequency responses as ratios of the period-averaged spectra
+   (:meth:`PeriodicSpectra.frf`).  Averaging the spectra before dividing removes the
+   noise bias of the classical H1 estimate when the input is itself a noisy measurement
+   (errors-in-variables): the remaining bias is of order ``1 / (P SNR^2)`` per line,
+   with ``P`` periods and ``SNR`` the input's per-period signal-to-noise power ratio;
+4. checks what the averaging assumes: that the measured periods are in steady state
+   (:func:`transient_check`) and that the system is linear (:func:`nonlinear_distortion`,
+   from the non-excited lines of odd and random-odd grids).
+
+Spectra are complex amplitudes: ``X[k] = (2 / N) sum_n x[n] exp(-j 2 pi k n / N)``, so a
+cosine of amplitude ``A`` at an excited line gives ``|X| = A``.  Noise estimates use the
+local polynomial method on the period-to-period deviations: a transient leaks smoothly
+across lines, the noise does not (Pintelon et al., "Improved (non-)parametric
+identification of dynamic systems excited by periodic signals", MSSP 25, 2011).
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.fft import irfft, next_fast_len, rfft
+
+from forcetune.errors import InputError
+from forcetune.excitation import Multisine, detection_lines
+from forcetune.sysid.model import FRF
+
+#: Correlation between the command channel and the definition below which the excitation
+#: is "not found": the command is a recorded copy of the file, so anything but a near-exact
+#: match means the wrong file or a corrupted command channel.
+MIN_CORRELATION = 0.95
+
+#: Lines of the local polynomial (degree 2) that separates transient leakage from noise.
+LPM_WINDOW = 7
+LPM_DEGREE = 2
+
+
+@dataclass(frozen=True)
+class ExcitationMatch:
+    """Where a multisine definition was found in a command channel.
+
+    Attributes
+    ----------
+    start : int
+        Index, in the searched array, of the excitation file's first sample (negative
+        if the array begins after it).
+    correlation : float
+        Normalised correlation of the array with the definition over their overlap.
+    scale : float
+        Least-squares gain from the definition to the recorded command (1 when the rig
+        played the file as written).
+    """
+
+    start: int
+    correlation: float
+    scale: float
+
+    def to_dict(self, sample_rate_hz: float) -> dict[str, float]:
+        """JSON-ready form with the start also in seconds."""
+        return {
+            "start_sample": self.start,
+            "start_s": self.start / sample_rate_hz,
+            "correlation": self.correlation,
+            "scale": self.scale,
+        }
+
+
+def locate_excitation(
+    command: np.ndarray,
+    excitation: Multisine,
+    *,
+    min_correlation: float = MIN_CORRELATION,
+    source: str = "log",
+) -> ExcitationMatch:
+    """Find the excitation file in a recorded command channel.
+
+    The array is correlated (by FFT) with the definition's signal at every lag that
+    keeps the measured periods inside the array; each lag's correlation is normalised by
+    the energies of the overlapping parts, so a log may start before or after the file
+    does.  A constant offset of the command (mid-stroke position) is removed with the
+    median.
+
+    Parameters
+    ----------
+    command : ndarray, shape (n,)
+        The recorded command (``x_cmd`` for position runs, ``f_des`` for force runs).
+    excitation : Multisine
+    min_correlation : float
+        Smallest normalised correlation accepted.
+    source : str
+        Name used in messages (the log file).
+
+    Returns
+    -------
+    ExcitationMatch
+
+    Raises
+    ------
+    InputError
+        If the array cannot hold the measured periods, or no lag reaches
+        ``min_correlation``.
+    """
+    x = np.asarray(command, dtype=float)
+    ref = excitation.signal()
+    fs = excitation.sample_rate_hz
+    name = excitation.signal_name
+    if not np.all(np.isfinite(x)):
+        bad = int(np.count_nonzero(~np.isfinite(x)))
+        raise InputError(f"{source}: {name} holds {bad} NaN or infinite samples")
+    need = excitation.measured_stop - excitation.measured_start
+    if x.size < need:
+        raise InputError(
+            f"{source}: {name} is {x.size / fs:.3f} s long, shorter than the"
+            f" {need / fs:g} s of measured periods of excitation {excitation.id}"
+        )
+    x = x - np.median(x)
+    n_x, n_r = x.size, ref.size
+    # Lags (start of the file in the array) that keep the measured periods inside.
+    lag_lo = -excitation.measured_start
+    lag_hi = n_x - excitation.measured_stop
+    n_fft = next_fast_len(n_x + n_r, real=True)
+    corr_full = irfft(rfft(x, n_fft) * np.conj(rfft(ref, n_fft)), n_fft)
+    lags = np.arange(lag_lo, lag_hi + 1)
+    corr = corr_full[lags % n_fft]
+    # Energies of the overlapping parts, from cumulative sums.
+    cx = np.concatenate([[0.0], np.cumsum(x**2)])
+    cr = np.concatenate([[0.0], np.cumsum(ref**2)])
+    r_lo = np.maximum(0, -lags)
+    r_hi = np.minimum(n_r, n_x - lags)
+    e_ref = cr[r_hi] - cr[r_lo]
+    e_x = cx[r_hi + lags] - cx[r_lo + lags]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rho = np.where(e_x > 0, corr / np.sqrt(e_x * e_ref), 0.0)
+    best = int(np.argmax(rho))
+    lag, r = int(lags[best]), float(rho[best])
+    if not r >= min_correlation:
+        raise InputError(
+            f"{source}: excitation {excitation.id} not found in {name}: best correlation"
+            f" {r:.3f} at t = {lag / fs:.3f} s (need >= {min_correlation:g}); wrong"
+            " excitation file? (--excitation)"
+        )
+    return ExcitationMatch(lag, r, float(corr[best] / e_ref[best]))
+
+
+def _combination(expr: str) -> list[tuple[float, str]]:
+    """Parse ``a``, ``a-b``, ``a+b-c`` into ``[(sign, name), ...]``."""
+    terms = re.findall(r"([+-]?)\s*([A-Za-z_][A-Za-z_0-9]*)", expr)
+    if not terms or re.sub(r"[\s+\-A-Za-z_0-9]", "", expr):
+        raise InputError(f"cannot read the signal expression {expr!r}")
+    return [(-1.0 if s == "-" else 1.0, n) for s, n in terms]
+
+
+@dataclass(frozen=True, eq=False)
+class PeriodicSpectra:
+    """Per-period DFTs of several channels at the excited lines.
+
+    Attributes
+    ----------
+    excitation : Multisine
+    f_hz : ndarray, shape (L,)
+        Line frequencies, Hz.
+    lines : ndarray of int, shape (L,)
+        Line indices (cycles per period).
+    spectra : dict of str to ndarray, shape (P, L)
+        Complex amplitude of each channel in each period, signal unit.
+    start : int
+        Index (in the arrays given to :func:`periodic_spectra`) of the first sample of the
+        first period used.
+    first_period : int
+        Index of that period among the definition's measured periods (0 unless periods
+        were dropped).
+    detection : dict of str to ndarray, shape (P, D)
+        Per-period spectra at the non-excited detection lines (see ``detection_bins``).
+    detection_bins : dict of str to ndarray of int
+        ``"even"`` and ``"odd"`` non-excited lines inside the excited range.
+    source : str
+        Name used in messages.
+    """
+
+    excitation: Multisine
+    f_hz: np.ndarray
+    lines: np.ndarray
+    spectra: dict[str, np.ndarray]
+    start: int
+    first_period: int = 0
+    detection: dict[str, np.ndarray] = field(default_factory=dict)
+    detection_bins: dict[str, np.ndarray] = field(default_factory=dict)
+    source: str = "log"
+
+    @property
+    def periods(self) -> int:
+        """Number of periods ``P``."""
+        return int(next(iter(self.spectra.values())).shape[0])
+
+    @property
+    def s(self) -> np.ndarray:
+        """Laplace variable at the lines, ``j 2 pi f``, rad/s."""
+        return 2j * np.pi * self.f_hz
+
+    def channel(self, expr: str) -> np.ndarray:
+        """Per-period spectra of a channel or a sum/difference of channels, shape (P, L)."""
+        out = None
+        for sign, name in _combination(expr):
+            if name not in self.spectra:
+                have = ", ".join(sorted(self.spectra))
+                raise InputError(f"{self.source}: no signal {name!r} (analysed: {have})")
+            term = sign * self.spectra[name]
+            out = term if out is None else out + term
+        return out
+
+    def mean(self, expr: str) -> np.ndarray:
+        """Period-averaged spectrum, shape (L,)."""
+        return self.channel(expr).mean(axis=0)
+
+    def band(self, f_lo: float, f_hi: float) -> PeriodicSpectra:
+        """The lines within ``[f_lo, f_hi]`` Hz.
+
+        Raises
+        ------
+        InputError
+            If no excited line lies in the band.
+        """
+        keep = (self.f_hz >= f_lo * (1 - 1e-12)) & (self.f_hz <= f_hi * (1 + 1e-12))
+        if not keep.any():
+            raise InputError(
+                f"{self.source}: no excited line in the band [{f_lo:g}, {f_hi:g}] Hz"
+                f" (excitation {self.excitation.id} excites {self.f_hz[0]:g} -"
+                f" {self.f_hz[-1]:g} Hz)"
+            )
+        return PeriodicSpectra(
+            self.excitation,
+            self.f_hz[keep],
+            self.lines[keep],
+            {k: v[:, keep] for k, v in self.spectra.items()},
+            self.start,
+            self.first_period,
+            self.detection,
+            self.detection_bins,
+            self.source,
+        )
+
+    def frf(self, output: str, input: str, unit: str) -> FRF:
+        """``output / input`` as the ratio of the averaged spectra.
+
+        The standard deviation comes from the period-to-period scatter of
+        ``G input_p - output_p`` (transient leakage removed by the local polynomial
+        method), propagated to first order: ``var G = var(G U - Y) / (P |U|^2)``.
+        Coherence is that of one period implied by this noise,
+        ``1 / (1 + P var(G) / |G|^2)``: unlike the classical segment coherence it is
+        not lowered by a decaying transient.
+
+        Parameters
+        ----------
+        output, input : str
+            Channel names or differences such as ``x_p-x_st``.
+        unit : str
+            Unit of the ratio.
+
+        Returns
+        -------
+        FRF
+        """
+        u, y = self.channel(input), self.channel(output)
+        um = u.mean(axis=0)
+        g = _safe_ratio(y.mean(axis=0), um)
+        var_e = noise_variance(g * u - y)
+        var_g = var_e / np.maximum(np.abs(um) ** 2, _tiny(um))
+        coh = 1.0 / (1.0 + self.periods * var_g / np.maximum(np.abs(g) ** 2, _tiny(g)))
+        return FRF(self.f_hz, g, np.sqrt(var_g), input, output, unit, coh, self.periods)
+
+
+def _tiny(x: np.ndarray) -> float:
+    scale = float(np.max(np.abs(x))) if x.size else 0.0
+    return max(scale * 1e-30, 1e-300) ** 2
+
+
+def _safe_ratio(num: np.ndarray, den: np.ndarray) -> np.ndarray:
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(den != 0, num / np.where(den != 0, den, 1.0), np.nan + 0j)
+
+
+def periodic_spectra(
+    signals: Mapping[str, np.ndarray],
+    excitation: Multisine,
+    start: int,
+    *,
+    drop_periods: int = 0,
+    source: str = "log",
+) -> PeriodicSpectra:
+    """Per-period DFTs at the excited lines of the measured periods.
+
+    Parameters
+    ----------
+    signals : mapping of str to ndarray, shape (n,)
+        Aligned sample arrays (one time base), by canonical name.
+    excitation : Multisine
+        The definition played; gives the period, the excited lines and where the
+        measured periods are.
+    start : int
+        Index of the excitation file's first sample in the arrays (from
+        :func:`locate_excitation`).
+    drop_periods : int
+        Leading measured periods to leave out (a transient that has not died out).
+    source : str
+        Name used in messages.
+
+    Returns
+    -------
+    PeriodicSpectra
+
+    Raises
+    ------
+    InputError
+        If fewer than 2 measured periods remain, or the arrays end before the last
+        measured period does.
+    """
+    ms = excitation
+    n_per = ms.period_samples
+    periods = ms.periods - drop_periods
+    if drop_periods < 0 or periods < 2:
+        raise InputError(
+            f"{source}: {periods} measured period(s) of excitation {ms.id} to analyse;"
+            " at least 2 are needed to estimate the noise"
+        )
+    first = start + ms.measured_start + drop_periods * n_per
+    stop = first + periods * n_per
+    lengths = {name: np.asarray(v).size for name, v in signals.items()}
+    n = min(lengths.values())
+    fs = ms.sample_rate_hz
+    if first < 0 or stop > n:
+        have = (n - start) / fs
+        raise InputError(
+            f"{source}: the log holds {have:.3f} s from the start of excitation {ms.id}"
+            f" but its measured periods end at {ms.measured_stop / fs:g} s; the log is"
+            " shorter than the excitation"
+        )
+    bins = detection_lines(ms.lines, (int(ms.lines[0]), int(ms.lines[-1])))
+    spectra, detect = {}, {}
+    det_bins = np.concatenate([bins["even"], bins["odd"]]).astype(int)
+    for name, v in signals.items():
+        seg = np.asarray(v, dtype=float)[first:stop].reshape(periods, n_per)
+        if not np.all(np.isfinite(seg)):
+            bad = int(np.count_nonzero(~np.isfinite(seg)))
+            raise InputError(f"{source}: {name} holds {bad} NaN samples in the measured periods")
+        spec = rfft(seg, axis=1) * (2.0 / n_per)
+        spectra[name] = spec[:, ms.lines]
+        detect[name] = spec[:, det_bins]
+    return PeriodicSpectra(
+        ms,
+        ms.frequencies_hz.astype(float),
+        ms.lines.copy(),
+        spectra,
+        first,
+        drop_periods,
+        detect,
+        {"even": bins["even"], "odd": bins["odd"]},
+        source,
+    )
+
+
+# -- noise from the period-to-period scatter ------------------------------------------------
+def _lpm_matrix(n_lines: int, window: int = LPM_WINDOW, degree: int = LPM_DEGREE):
+    """Rows of the local-polynomial smoother across lines (a band matrix, as a dense array).
+
+    Row ``k`` fits a polynomial of ``degree`` to the ``window`` lines nearest to ``k``
+    (shifted inwards at the edges) and evaluates it at ``k``.
+    """
+    w = min(window, n_lines)
+    d = min(degree, w - 2)
+    if d < 0:
+        return None
+    s = np.zeros((n_lines, n_lines))
+    half = w // 2
+    for k in range(n_lines):
+        lo = min(max(0, k - half), n_lines - w)
+        idx = np.arange(lo, lo + w)
+        x = (idx - k).astype(float)
+        v = np.vander(x, d + 1, increasing=True)
+        # Evaluating the LS fit at x = 0 picks the constant term: first row of pinv(v).
+        s[k, idx] = np.linalg.pinv(v)[0]
+    return s
+
+
+_LPM_CACHE: dict[int, tuple[np.ndarray | None, np.ndarray]] = {}
+
+
+def _lpm(n_lines: int) -> tuple[np.ndarray | None, np.ndarray]:
+    """LPM smoother and the variance factor of its residual, ``diag((I-S)(I-S)^T)``."""
+    if n_lines not in _LPM_CACHE:
+        s = _lpm_matrix(n_lines)
+        if s is None:
+            factor = np.ones(n_lines)
+        else:
+            r = np.eye(n_lines) - s
+            factor = np.einsum("ij,ij->i", r, r)
+        _LPM_CACHE[n_lines] = (s, factor)
+        if len(_LPM_CACHE) > 32:
+            _LPM_CACHE.pop(next(iter(_LPM_CACHE)))
+    return _LPM_CACHE[n_lines]
+
+
+def period_deviations(x: np.ndarray, transient: str = "lpm", degree: int = 3, s=None):
+    """Noise samples: per-period deviations from the mean with transient leakage removed.
+
+    Parameters
+    ----------
+    x : ndarray, shape (P, L)
+        Per-period spectra (or per-period residuals of a relation).
+    transient : {"lpm", "polynomial", "none"}
+        ``lpm``: subtract, period by period, a local quadratic across 7 lines (leakage
+        of a transient is smooth across lines, noise is not); ``polynomial``: subtract
+        one polynomial in ``s`` of ``degree`` with real coefficients over all lines (the
+        exact leakage term of a relation such as ``f = (k + c s + m s^2) x_st``);
+        ``none``: deviations only.
+    degree : int
+        Degree for ``polynomial``.
+    s : ndarray, shape (L,)
+        ``j omega`` at the lines, for ``polynomial``.
+
+    Returns
+    -------
+    dev : ndarray, shape (P, L)
+        Deviations scaled so that ``sum_p |dev_p|^2 / (P - 1)`` estimates the noise
+        variance of one period.
+    """
+    x = np.asarray(x)
+    n_lines = x.shape[1]
+    dev = x - x.mean(axis=0)
+    if transient == "lpm":
+        sm, factor = _lpm(n_lines)
+        if sm is not None:
+            dev = (dev - dev @ sm.T) / np.sqrt(factor)
+    elif transient == "polynomial":
+        basis = transient_basis(s, degree)
+        if basis.shape[1] < 2 * n_lines:
+            real = np.vstack([basis.real, basis.imag])  # (2L, n_t)
+            stacked = np.hstack([dev.real, dev.imag]).T  # (2L, P)
+            coef, *_ = np.linalg.lstsq(real, stacked, rcond=None)
+            fitted = (basis @ coef).T
+            dev = (dev - fitted) * math.sqrt(2 * n_lines / (2 * n_lines - basis.shape[1]))
+    elif transient != "none":
+        raise ValueError(f"unknown transient model {transient!r}")
+    return dev
+
+
+def transient_basis(s: np.ndarray, degree: int) -> np.ndarray:
+    """Columns ``(s / s_ref)^d``, ``d = 0 ... degree``, ``s_ref`` the largest ``|s|``.
+
+    Returns
+    -------
+    ndarray of complex, shape (L, degree + 1)
+    """
+    s = np.asarray(s)
+    if degree < 0:
+        return np.zeros((s.size, 0), dtype=complex)
+    ref = float(np.max(np.abs(s))) or 1.0
+    return np.column_stack([(s / ref) ** d for d in range(degree + 1)])
+
+
+def noise_variance(x: np.ndarray, transient: str = "lpm", **kw) -> np.ndarray:
+    """Variance of the period average of ``x`` (shape (P, L)) at each line.
+
+    ``sum_p |dev_p|^2 / (P (P - 1))`` with :func:`period_deviations`.
+    """
+    p = x.shape[0]
+    dev = period_deviations(x, transient, **kw)
+    return np.sum(np.abs(dev) ** 2, axis=0) / (p * (p - 1))
+
+
+# -- checks ------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class TransientCheck:
+    """Does the first analysed period differ from the others by more than noise?
+
+    Attributes
+    ----------
+    channel : str
+    ratio : float
+        Mean over lines of ``|X_1 - mean(X_2..P)|^2`` divided by what noise alone gives
+        (about 1 in steady state).
+    level : float
+        RMS over lines of the excess difference, relative to the RMS of the averaged
+        spectrum (fraction).
+    threshold : float
+        Ratio above which the transient is significant (99.9 % point under noise only).
+    checked : bool
+        False with 2 periods (no independent noise estimate).
+    """
+
+    channel: str
+    ratio: float
+    level: float
+    threshold: float
+    checked: bool = True
+
+    @property
+    def significant(self) -> bool:
+        """Transient above the noise."""
+        return self.checked and self.ratio > self.threshold
+
+    def to_dict(self) -> dict[str, float | bool | str]:
+        """JSON-ready form."""
+        return {
+            "channel": self.channel,
+            "ratio": self.ratio,
+            "level": self.level,
+            "threshold": self.threshold,
+            "checked": self.checked,
+            "significant": self.significant,
+        }
+
+
+def transient_check(ps: PeriodicSpectra, channel: str) -> TransientCheck:
+    """Compare the first period with the others (Pintelon & Schoukens, section 2.4).
+
+    With noise only, ``d = X_1 - mean(X_2..P)`` has variance ``sigma^2 P / (P - 1)``;
+    ``sigma^2`` comes from the local-polynomial scatter of periods 2..P pooled over lines.
+    A decaying transient makes the first period differ most.
+    """
+    x = ps.channel(channel)
+    p, n_lines = x.shape
+    if p < 3:
+        return TransientCheck(channel, float("nan"), float("nan"), float("nan"), False)
+    rest = x[1:]
+    d = x[0] - rest.mean(axis=0)
+    var1 = np.sum(np.abs(period_deviations(rest)) ** 2, axis=0) / (p - 2)
+    sigma2 = float(np.mean(var1))
+    expected = sigma2 * p / (p - 1)
+    power = float(np.mean(np.abs(d) ** 2))
+    ratio = power / expected if expected > 0 else (np.inf if power > 0 else 1.0)
+    # Mean of L exponential variables (chi^2_2 / 2) has std 1/sqrt(L); pooled sigma2 has
+    # 2 L (P - 2) degrees of freedom.  Threshold at about 3.1 sigma of both together.
+    spread = math.sqrt(1.0 / n_lines + 1.0 / (n_lines * (p - 2)))
+    threshold = 1.0 + 3.1 * spread
+    signal = float(np.sqrt(np.mean(np.abs(x.mean(axis=0)) ** 2)))
+    excess = max(power - expected, 0.0)
+    level = math.sqrt(excess) / signal if signal > 0 else 0.0
+    return TransientCheck(channel, float(ratio), float(level), float(threshold))
+
+
+def nonlinear_distortion(ps: PeriodicSpectra, channel: str) -> dict[str, float | int | None]:
+    """Level of nonlinear distortion on the non-excited lines of an odd or random-odd grid.
+
+    At a detection line the averaged spectrum holds nonlinear distortion plus the noise
+    of the average; the noise variance there comes from the period scatter.  The
+    distortion power is what exceeds the noise.
+
+    Returns
+    -------
+    dict
+        For ``even`` and ``odd`` detection lines: their number, the RMS of the averaged
+        spectrum, the noise RMS, the distortion relative to the RMS of the excited lines
+        (``*_relative``, in dB as ``*_db``; ``None`` where not detected above noise), and
+        the ratio of the detection-line power to noise.
+    """
+    out: dict[str, float | int | None] = {"channel": channel}  # type: ignore[dict-item]
+    excited = float(np.sqrt(np.mean(np.abs(ps.mean(channel)) ** 2)))
+    n_even = ps.detection_bins.get("even", np.zeros(0)).size
+    spans = {"even": slice(0, n_even), "odd": slice(n_even, None)}
+    x = _detection(ps, channel)
+    p = x.shape[0]
+    for kind, sl in spans.items():
+        xs = x[:, sl]
+        out[f"{kind}_lines"] = int(xs.shape[1])
+        if xs.shape[1] == 0:
+            out[f"{kind}_relative"] = None
+            out[f"{kind}_db"] = None
+            out[f"{kind}_ratio"] = None
+            continue
+        mean = xs.mean(axis=0)
+        noise = np.sum(np.abs(xs - mean) ** 2, axis=0) / (p * (p - 1))
+        power = float(np.mean(np.abs(mean) ** 2))
+        npow = float(np.mean(noise))
+        ratio = power / npow if npow > 0 else (np.inf if power > 0 else 1.0)
+        # Mean of D exponentials: significant beyond ~3.1/sqrt(D) above 1.
+        detected = ratio > 1 + 3.1 * math.sqrt(1.0 / xs.shape[1] + 1.0 / (xs.shape[1] * (p - 1)))
+        rel = math.sqrt(max(power - npow, 0.0)) / excited if excited > 0 else 0.0
+        out[f"{kind}_ratio"] = float(ratio)
+        out[f"{kind}_relative"] = float(rel) if detected else None
+        out[f"{kind}_db"] = float(20 * math.log10(rel)) if detected and rel > 0 else None
+        out[f"{kind}_noise_relative"] = math.sqrt(npow) / excited if excited > 0 else 0.0
+    return out
+
+
+def _detection(ps: PeriodicSpectra, expr: str) -> np.ndarray:
+    out = None
+    for sign, name in _combination(expr):
+        term = sign * ps.detection[name]
+        out = term if out is None else out + term
+    return out
