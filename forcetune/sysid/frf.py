@@ -384,13 +384,16 @@ def _lpm_matrix(n_lines: int, window: int = LPM_WINDOW, degree: int = LPM_DEGREE
         return None
     s = np.zeros((n_lines, n_lines))
     half = w // 2
+
+    def row(offset: int) -> np.ndarray:
+        # Fit over lines lo..lo+w-1 evaluated at lo + offset: first row of pinv(V).
+        x = (np.arange(w) - offset).astype(float)
+        return np.linalg.pinv(np.vander(x, d + 1, increasing=True))[0]
+
+    centre = row(half)
     for k in range(n_lines):
         lo = min(max(0, k - half), n_lines - w)
-        idx = np.arange(lo, lo + w)
-        x = (idx - k).astype(float)
-        v = np.vander(x, d + 1, increasing=True)
-        # Evaluating the LS fit at x = 0 picks the constant term: first row of pinv(v).
-        s[k, idx] = np.linalg.pinv(v)[0]
+        s[k, lo : lo + w] = centre if k - lo == half else row(k - lo)
     return s
 
 

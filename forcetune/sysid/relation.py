@@ -263,6 +263,7 @@ def fit_relation(
     bounds: tuple[np.ndarray, np.ndarray] | None = None,
     passes: int = 2,
     max_nfev: int = 200,
+    tol: float = 1e-12,
 ) -> RelationFit:
     """Errors-in-variables ML fit of ``output = G(theta) input + T`` over several logs.
 
@@ -282,6 +283,8 @@ def fit_relation(
         repeated.
     max_nfev : int
         Evaluation budget of the optimiser per pass.
+    tol : float
+        ``ftol``, ``xtol`` and ``gtol`` of :func:`scipy.optimize.least_squares`.
 
     Returns
     -------
@@ -343,13 +346,22 @@ def fit_relation(
         theta = x[:n]
         noise = [noise_model(d, model.response(theta, d.s), transient_degree) for d in data]
 
-        def fun(x, noise=noise):
-            r = np.concatenate(parts(x, noise)[0])
-            return np.concatenate([r.real, r.imag])
+        cache: dict[bytes, tuple] = {}
 
-        def jac(x, noise=noise):
-            j = np.vstack(parts(x, noise)[1])
-            return np.vstack([j.real, j.imag])
+        def evaluate(x, noise=noise, cache=cache):
+            key = x.tobytes()
+            if key not in cache:
+                cache.clear()
+                res, jacs, _ = parts(x, noise)
+                r, j = np.concatenate(res), np.vstack(jacs)
+                cache[key] = (np.concatenate([r.real, r.imag]), np.vstack([j.real, j.imag]))
+            return cache[key]
+
+        def fun(x, evaluate=evaluate):
+            return evaluate(x)[0]
+
+        def jac(x, evaluate=evaluate):
+            return evaluate(x)[1]
 
         sol = least_squares(
             fun,
@@ -358,9 +370,9 @@ def fit_relation(
             bounds=(lb, ub),
             method="trf",
             x_scale="jac",
-            ftol=1e-13,
-            xtol=1e-13,
-            gtol=1e-13,
+            ftol=tol,
+            xtol=tol,
+            gtol=tol,
             max_nfev=max_nfev,
         )
         x = sol.x
