@@ -1,0 +1,110 @@
+"""``forcetune identify``: inner-loop delay, structure m/c/k and k_LC from logged tests."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from forcetune.cli.common import handle_errors, print_json, print_table
+from forcetune.excitation import load_excitation
+from forcetune.pipeline.identify import identify as run_identify
+from forcetune.pipeline.identify import read_logs
+
+
+def _pm(value: float, std: float, scale: float = 1.0, digits: int = 6) -> str:
+    return f"{value * scale:.{digits}g} +- {std * scale:.2g}"
+
+
+@handle_errors
+def identify(
+    logs: list[Path] = typer.Argument(
+        ..., help="Logged multisine runs (MCAP); several are fitted together."
+    ),
+    excitation: Path = typer.Option(
+        None, "--excitation", help="Excitation definition (JSON) instead of the log's attachment."
+    ),
+    band: tuple[float, float] = typer.Option(
+        (None, None), "--band", help="Band of the fits F_LO F_HI, Hz (default: all excited lines)."
+    ),
+    out: Path = typer.Option(
+        Path("model.json"), "--out", "-o", help="Model file to write (forcetune.model/1 JSON)."
+    ),
+    plot: Path = typer.Option(
+        None, "--plot", help="Directory for FRF plots (inner_loop/structure/compliance.png)."
+    ),
+    no_dynamic: bool = typer.Option(
+        False, "--no-dynamic", help="Skip the delay-with-dynamics (delay-rational) fit."
+    ),
+    force: bool = typer.Option(False, "--force", help="Replace existing output files."),
+    json_out: bool = typer.Option(False, "--json", help="Print a machine-readable summary."),
+) -> None:
+    """Identify the inner-loop delay, the structure and k_LC from multisine test logs."""
+    ms = load_excitation(excitation) if excitation else None
+    band_hz = None if band is None or band[0] is None else (band[0], band[1])
+    result = run_identify(
+        read_logs(logs),
+        excitation=ms,
+        band_hz=band_hz,
+        dynamic=not no_dynamic,
+        out=out,
+        plot_dir=plot,
+        force=force,
+    )
+    if json_out:
+        print_json(result.summary())
+        return
+    m = result.model
+    il, st, co = m.inner_loop, m.structure, m.compliance
+    sd = st.std
+    rows = [
+        [
+            "inner loop: tau",
+            _pm(il.tau_s, il.tau_std_s, 1e3, 5) + " ms",
+            f"gain {_pm(il.gain, il.gain_std, 1, 5)}; max error {100 * il.max_magnitude_error:.2g} %,"
+            f" {il.max_phase_error_deg:.2g} deg",
+        ],
+    ]
+    dyn = m.inner_loop_dynamic
+    if dyn is not None:
+        lf = dyn.params.get("low_frequency_delay_s", float("nan"))
+        rows.append(
+            [
+                "inner loop: delay-rational",
+                _pm(dyn.tau_s, dyn.tau_std_s, 1e3, 5) + " ms",
+                f"low-frequency delay {1e3 * lf:.5g} ms; max error"
+                f" {100 * dyn.max_magnitude_error:.2g} %, {dyn.max_phase_error_deg:.2g} deg",
+            ]
+        )
+    valid = m.pure_delay_valid_to_hz
+    rows += [
+        ["pure delay valid to", "-" if valid is None else f"{valid:g} Hz", "1 % / 1 deg"],
+        ["structure: m_st", _pm(st.m_st, sd["m_st"]) + " kg", ""],
+        ["structure: c_st", _pm(st.c_st, sd["c_st"]) + " N s/m", ""],
+        ["structure: k_st", _pm(st.k_st, sd["k_st"]) + " N/m", ""],
+        ["structure: f_n", _pm(st.f_n_hz, sd["f_n_hz"]) + " Hz", ""],
+        ["structure: zeta", _pm(st.zeta, sd["zeta"], 1, 5), f"residual {100 * st.residual:.2g} %"],
+        [
+            "compliance: k_lc",
+            _pm(co.k_lc, co.k_lc_std) + " N/m",
+            f"residual {100 * co.residual:.2g} %",
+        ],
+    ]
+    coh = m.quality["coherence"]
+    rows.append(
+        [
+            "coherence (min)",
+            " / ".join(f"{coh[k]['min']:.3f}" for k in coh),
+            "inner loop / structure / compliance",
+        ]
+    )
+    band_hz_ = m.provenance["band_hz"]
+    typer.echo(
+        f"identified from {len(result.analyses)} log(s), {band_hz_[0]:g}-{band_hz_[1]:g} Hz,"
+        f" periods {', '.join(str(p) for p in m.provenance['periods'])}"
+    )
+    print_table(rows, header=["parameter", "value +- std", "notes"])
+    for w in m.warnings:
+        typer.echo(f"warning: {w}")
+    for f in result.files:
+        typer.echo(f"wrote {f}")

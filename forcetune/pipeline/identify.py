@@ -1,0 +1,516 @@
+"""The identify stage: inner-loop delay, structure m/c/k and k_LC from logged multisine tests.
+
+:func:`identify` takes :class:`~forcetune.logs.Log` objects (so it runs without files),
+finds the excitation in each, forms the FRFs ``x_p/x_cmd``, ``x_st/f`` and
+``f/(x_p - x_st)`` from the measured periods (:mod:`forcetune.sysid.frf`), fits the
+models of :mod:`forcetune.sysid` to all logs together and returns the
+:class:`~forcetune.sysid.model.IdentifiedModel` with the joint covariance of
+``(tau_s, m_st, c_st, k_st, k_lc)``, quality figures and warnings, and provenance.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import math
+import os
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from forcetune import __version__
+from forcetune.errors import InputError
+from forcetune.excitation import Multisine
+from forcetune.logs import Log
+from forcetune.sysid.checks import events_in, find_clipping
+from forcetune.sysid.compliance import fit_compliance
+from forcetune.sysid.frf import (
+    ExcitationMatch,
+    PeriodicSpectra,
+    TransientCheck,
+    locate_excitation,
+    noise_variance,
+    nonlinear_distortion,
+    periodic_spectra,
+    transient_check,
+)
+from forcetune.sysid.inner_loop import (
+    MAGNITUDE_TOLERANCE,
+    PHASE_TOLERANCE_DEG,
+    InnerLoopFit,
+    fit_delay_rational,
+    fit_pure_delay,
+    pure_delay_valid_to_hz,
+)
+from forcetune.sysid.model import FRF, IdentifiedModel
+from forcetune.sysid.relation import RelationFit, joint_covariance, relation_data
+from forcetune.sysid.structure import fit_structure
+
+#: Channels every identification needs (``f_des`` too in force-controlled runs).
+CHANNELS = ("x_cmd", "x_p", "x_st", "f")
+
+#: Coherence below which a line counts as poorly measured, and the fraction of such
+#: lines in an FRF above which a warning is given.
+COHERENCE_THRESHOLD = 0.9
+LOW_COHERENCE_FRACTION = 0.1
+
+#: Normalised cost above which a model is said not to explain its FRF within the noise.
+CHI2_WARNING = 2.0
+
+
+@dataclass(eq=False)
+class LogAnalysis:
+    """One log's periodic spectra and the checks made on it."""
+
+    log: Log
+    excitation: Multisine
+    match: ExcitationMatch
+    spectra: PeriodicSpectra
+    sample_rate_hz: float
+    t0_ns: int
+    transients: list[TransientCheck]
+    distortion: list[dict[str, Any]]
+    noise_rms: dict[str, float]
+    warnings: list[str] = field(default_factory=list)
+
+    @property
+    def name(self) -> str:
+        return self.log.name
+
+
+def analyse_log(
+    log: Log,
+    excitation: Multisine | None = None,
+    band_hz: tuple[float, float] | None = None,
+) -> LogAnalysis:
+    """Locate the excitation in one log, cut its measured periods and check them.
+
+    Parameters
+    ----------
+    log : Log
+    excitation : Multisine, optional
+        Overrides the definition attached to the log.
+    band_hz : (float, float), optional
+        Lines kept, Hz (default: all excited lines).
+
+    Raises
+    ------
+    InputError
+        Missing excitation or channel, another sample rate than the excitation's, an
+        excitation not found in the command, a log shorter than the excitation, fewer
+        than 2 measured periods, no excited line in the band, clipped signals or limit
+        events in the measured periods.
+    """
+    ms = excitation if excitation is not None else log.excitation()
+    if ms is None:
+        raise InputError(
+            f"{log.name}: no excitation definition attached to the log; give it with"
+            " --excitation FILE"
+        )
+    names = list(CHANNELS)
+    if ms.signal_name not in names:
+        names.append(ms.signal_name)
+    fs, t0_ns, values = log.aligned(names)
+    if abs(fs - ms.sample_rate_hz) > 1e-6 * fs:
+        raise InputError(
+            f"{log.name}: signals are sampled at {fs:g} Hz but excitation {ms.id} at"
+            f" {ms.sample_rate_hz:g} Hz"
+        )
+    if ms.periods < 2:
+        raise InputError(
+            f"{log.name}: excitation {ms.id} has {ms.periods} measured period(s); at least 2"
+            " are needed to estimate the noise"
+        )
+    signals = dict(zip(names, values, strict=True))
+    match = locate_excitation(signals[ms.signal_name], ms, source=log.name)
+    ps = periodic_spectra(signals, ms, match.start, source=log.name)
+    lo, hi = ps.start, ps.start + ps.periods * ms.period_samples
+    window = {k: v[lo:hi] for k, v in signals.items()}
+    measured = [c for c in names if c != ms.signal_name]
+    clipped = find_clipping(window, measured)
+    if clipped:
+        c = clipped[0]
+        t = (lo + c.index) / fs + t0_ns * 1e-9
+        raise InputError(
+            f"{log.name}: {c.channel} is clipped at {c.value:.6g}: {c.run} consecutive samples"
+            f" at that value from t = {t:.3f} s ({c.count} in the measured periods); lower"
+            " the excitation level or the channel's gain"
+        )
+    dt_ns = 1e9 / fs
+    t_lo, t_hi = t0_ns + round(lo * dt_ns), t0_ns + round(hi * dt_ns)
+    hits = events_in(log.events, t_lo, t_hi)
+    if hits:
+        e = hits[0]
+        raise InputError(
+            f"{log.name}: {e.kind} event during the measured periods at"
+            f" t = {e.time_ns * 1e-9:.3f} s ({e.message}); {len(hits)} such event(s)"
+        )
+    warnings = [f"{log.name}: reader: {w}" for w in log.warnings]
+    outside = events_in(log.events, -(2**62), 2**62)
+    if outside:
+        warnings.append(
+            f"{log.name}: {len(outside)} limit event(s) outside the measured periods"
+            f" (first: {outside[0].kind} at t = {outside[0].time_ns * 1e-9:.3f} s)"
+        )
+    if match.correlation < 0.999:
+        warnings.append(
+            f"{log.name}: {ms.signal_name} matches excitation {ms.id} with correlation"
+            f" {match.correlation:.4f} only (a recorded command normally matches to 0.999+)"
+        )
+    if abs(match.scale - 1) > 0.01:
+        warnings.append(
+            f"{log.name}: {ms.signal_name} is {match.scale:.4g} x the amplitude of excitation"
+            f" {ms.id} (FRFs are ratios and do not depend on it)"
+        )
+    if ps.periods == 2:
+        warnings.append(
+            f"{log.name}: only 2 measured periods: the noise has 1 degree of freedom per"
+            " line and the start-up transient cannot be checked; use 4 or more"
+        )
+    if band_hz is not None:
+        ps = ps.band(*band_hz)
+    transients = [transient_check(ps, c) for c in ("x_p", "x_st", "f")]
+    distortion = []
+    if any(b.size for b in ps.detection_bins.values()):
+        distortion = [nonlinear_distortion(ps, c) for c in ("x_p", "x_st", "f")]
+    n_per = ms.period_samples
+    noise_rms = {}
+    for c in measured:
+        var = noise_variance(ps.channel(c)) * ps.periods  # per period, per line
+        # White noise of RMS sigma gives a per-period line variance of 4 sigma^2 / N.
+        noise_rms[c] = float(math.sqrt(float(np.median(var)) * n_per / 4))
+    return LogAnalysis(log, ms, match, ps, fs, t0_ns, transients, distortion, noise_rms, warnings)
+
+
+@dataclass(eq=False)
+class IdentifyResult:
+    """What :func:`identify` produced.
+
+    Attributes
+    ----------
+    model : IdentifiedModel
+    analyses : list of LogAnalysis
+    files : list of Path
+        Files written (model file, plots).
+    wall_s : float
+        Wall time, s.
+    """
+
+    model: IdentifiedModel
+    analyses: list[LogAnalysis]
+    fits: dict[str, Any]
+    files: list[Path] = field(default_factory=list)
+    wall_s: float = float("nan")
+
+    def summary(self) -> dict[str, Any]:
+        """JSON-ready summary (the keys of ``forcetune identify --json``)."""
+        d = self.model.summary()
+        d["files"] = [str(f) for f in self.files]
+        d["wall_s"] = self.wall_s
+        return d
+
+
+def _frf_from_fit(fit: RelationFit, input: str, output: str, unit: str, invert: bool) -> FRF:
+    """The measured FRF of a relation (transient-corrected), all logs combined.
+
+    ``invert`` gives ``input / output`` (the structure relation is fitted as
+    ``f = D x_st`` but reported as ``x_st / f``).
+    """
+    f_all, h_all, var_all, per = [], [], [], []
+    for b in fit.blocks:
+        h = b.measured
+        var = b.residual_variance / np.abs(b.data.u.mean(axis=0)) ** 2
+        if invert:
+            var = var / np.abs(h) ** 4
+            h = 1 / h
+        f_all.append(b.data.f_hz)
+        h_all.append(h)
+        var_all.append(var)
+        per.append(np.full(h.size, b.data.periods))
+    f, h, var, p = (np.concatenate(v) for v in (f_all, h_all, var_all, per))
+    # Lines measured in several logs: inverse-variance weighted mean.
+    uniq, inv = np.unique(np.round(f, 9), return_inverse=True)
+    w = 1 / np.maximum(var, 1e-300)
+    wsum = np.bincount(inv, weights=w)
+    hm = (np.bincount(inv, weights=w * h.real) + 1j * np.bincount(inv, weights=w * h.imag)) / wsum
+    vm = 1 / wsum
+    pm = np.bincount(inv, weights=p).astype(int)
+    coh = 1 / (1 + pm * vm / np.maximum(np.abs(hm) ** 2, 1e-300))
+    return FRF(uniq, hm, np.sqrt(vm), input, output, unit, coh, int(p.max()))
+
+
+def _coherence_quality(frf: FRF, name: str, warnings: list[str]) -> dict[str, Any]:
+    coh = frf.coherence
+    low = coh < COHERENCE_THRESHOLD
+    out = {
+        "min": float(coh.min()),
+        "mean": float(coh.mean()),
+        "threshold": COHERENCE_THRESHOLD,
+        "lines_below": int(low.sum()),
+        "lines": int(coh.size),
+    }
+    if low.sum() > LOW_COHERENCE_FRACTION * coh.size:
+        worst = int(np.argmin(coh))
+        warnings.append(
+            f"{name} FRF {frf.output}/{frf.input}: coherence below {COHERENCE_THRESHOLD:g} at"
+            f" {int(low.sum())} of {coh.size} lines (lowest {coh[worst]:.3f} at"
+            f" {frf.f_hz[worst]:g} Hz): the excitation is too weak there for this noise;"
+            " the standard deviations account for it"
+        )
+    return out
+
+
+def _fit_warning(name: str, what: str, fit: RelationFit, warnings: list[str]) -> None:
+    if fit.chi2 > CHI2_WARNING:
+        warnings.append(
+            f"{name}: the {what} does not explain the measured FRF to within the noise"
+            f" (chi2 = {fit.chi2:.3g}, RMS residual {100 * fit.residual:.3g} %); its standard"
+            f" deviations are scaled by sqrt(chi2) = {math.sqrt(fit.chi2):.3g}"
+        )
+
+
+def identify(
+    logs: Sequence[Log],
+    *,
+    excitation: Multisine | None = None,
+    band_hz: tuple[float, float] | None = None,
+    dynamic: bool = True,
+    out: str | os.PathLike | None = None,
+    plot_dir: str | os.PathLike | None = None,
+    force: bool = False,
+) -> IdentifyResult:
+    """Identify the rig from one or more logged multisine tests.
+
+    Parameters
+    ----------
+    logs : sequence of Log
+        Position- or force-controlled runs of multisine excitations (e.g. a low-level
+        and a high-level run); all are fitted together.
+    excitation : Multisine, optional
+        Definition to use instead of each log's attachment.
+    band_hz : (float, float), optional
+        Band of the fits, Hz (default: every excited line).
+    dynamic : bool
+        Also fit the delay with low-order dynamics (``delay-rational``).
+    out : path-like, optional
+        Model file to write (``forcetune.model/1`` JSON).
+    plot_dir : path-like, optional
+        Directory for PNG plots of the FRFs with uncertainty bands and fitted models.
+    force : bool
+        Replace existing files.
+
+    Returns
+    -------
+    IdentifyResult
+
+    Raises
+    ------
+    InputError
+        For any input that cannot give a trustworthy model (see :func:`analyse_log`),
+        or an existing output without ``force``.
+    """
+    t_start = time.perf_counter()
+    if not logs:
+        raise InputError("no log given")
+    if band_hz is not None:
+        f_lo, f_hi = (float(b) for b in band_hz)
+        if not (math.isfinite(f_lo) and math.isfinite(f_hi) and 0 <= f_lo < f_hi):
+            raise InputError(f"band [{f_lo:g}, {f_hi:g}] Hz is not an increasing band")
+        band_hz = (f_lo, f_hi)
+    # Refuse existing outputs before the work, not after it.
+    if out is not None:
+        from forcetune.fileio import check_new
+
+        check_new([out], force)
+    analyses = [analyse_log(log, excitation, band_hz) for log in logs]
+    warnings: list[str] = [w for a in analyses for w in a.warnings]
+    names = [a.name for a in analyses]
+    if len(set(names)) != len(names):
+        raise InputError(f"the same log is given twice ({', '.join(names)})")
+
+    inner = [relation_data(a.spectra, "x_cmd", "x_p", "lpm") for a in analyses]
+    struct = [relation_data(a.spectra, "x_st", "f") for a in analyses]
+    comp = [relation_data(a.spectra, "x_p-x_st", "f") for a in analyses]
+    pure = fit_pure_delay(inner)
+    dyn: InnerLoopFit | None = fit_delay_rational(inner, pure) if dynamic else None
+    valid_to = pure_delay_valid_to_hz(inner)
+    structure, st_fit = fit_structure(struct)
+    compliance, co_fit = fit_compliance(comp)
+    cov6 = joint_covariance([pure.fit, st_fit, co_fit])
+    cov = cov6[1:, 1:]  # drop the pure delay's gain: (tau, m, c, k, k_lc)
+
+    frf = {
+        "inner_loop": _frf_from_fit(pure.fit, "x_cmd", "x_p", "m/m", invert=False),
+        "structure": _frf_from_fit(st_fit, "f", "x_st", "m/N", invert=True),
+        "compliance": _frf_from_fit(co_fit, "x_p-x_st", "f", "N/m", invert=False),
+    }
+    band = (float(frf["inner_loop"].f_hz.min()), float(frf["inner_loop"].f_hz.max()))
+
+    # -- quality and warnings ------------------------------------------------------------
+    quality: dict[str, Any] = {"warnings": warnings}
+    quality["coherence"] = {
+        k: _coherence_quality(v, k.replace("_", " "), warnings) for k, v in frf.items()
+    }
+    fits = {"inner_loop": pure.fit, "structure": st_fit, "compliance": co_fit}
+    if dyn is not None:
+        fits["inner_loop_dynamic"] = dyn.fit
+    quality["chi2"] = {k: f.chi2 for k, f in fits.items()}
+    quality["residuals"] = {k: f.residual for k, f in fits.items()}
+    _fit_warning("structure", "single-degree-of-freedom model", st_fit, warnings)
+    _fit_warning("compliance", "pure stiffness k_lc", co_fit, warnings)
+    if dyn is not None:
+        _fit_warning(
+            "inner loop", f"delay-rational model {'+'.join(dyn.structure)}", dyn.fit, warnings
+        )
+    if valid_to is None or valid_to < band[1]:
+        where = "at no line" if valid_to is None else f"only up to {valid_to:g} Hz"
+        better = ""
+        if dyn is not None:
+            better = (
+                f"; the delay-rational model ({'+'.join(dyn.structure)}) fits to"
+                f" {100 * dyn.model.max_magnitude_error:.3g} % and"
+                f" {dyn.model.max_phase_error_deg:.3g} deg"
+            )
+        warnings.append(
+            f"inner loop: a pure delay (tau = {1e3 * pure.model.tau_s:.4g} ms) describes"
+            f" x_p/x_cmd to {100 * MAGNITUDE_TOLERANCE:g} %/{PHASE_TOLERANCE_DEG:g} deg {where}"
+            f" (max error {100 * pure.model.max_magnitude_error:.3g} %,"
+            f" {pure.model.max_phase_error_deg:.3g} deg over {band[0]:g}-{band[1]:g} Hz){better}"
+        )
+    quality["transient"] = []
+    for a in analyses:
+        for tc in a.transients:
+            quality["transient"].append({"log": a.name, **tc.to_dict()})
+        sig = [tc for tc in a.transients if tc.significant]
+        if sig:
+            worst = max(sig, key=lambda t: t.level)
+            warnings.append(
+                f"{a.name}: start-up transient still present in the measured periods: the"
+                f" first one differs from the others by {100 * worst.level:.3g} % in"
+                f" {worst.channel} ({worst.ratio:.3g}x noise); it is modelled in the structure"
+                " and compliance fits (transient term); " + _inner_transient(a)
+            )
+    quality["nonlinear_distortion"] = []
+    for a in analyses:
+        for d in a.distortion:
+            quality["nonlinear_distortion"].append({"log": a.name, **d})
+            levels = [(k, d[f"{k}_db"]) for k in ("odd", "even") if d.get(f"{k}_db") is not None]
+            if levels:
+                txt = ", ".join(f"{k} lines {v:.1f} dB" for k, v in levels)
+                warnings.append(
+                    f"{a.name}: nonlinear distortion in {d['channel']} above the noise ({txt}"
+                    " relative to the excited lines): the rig is not linear at this level;"
+                    " the FRFs are its best linear approximation"
+                )
+    if len(analyses) > 1:
+        _consistency(st_fit, warnings)
+    quality["noise_rms"] = {a.name: a.noise_rms for a in analyses}
+    quality["pure_delay_tolerance"] = {
+        "magnitude": MAGNITUDE_TOLERANCE,
+        "phase_deg": PHASE_TOLERANCE_DEG,
+    }
+
+    provenance = {
+        "logs": [
+            {
+                "name": a.name,
+                "sha256": a.log.sha256,
+                "mode": a.log.mode,
+                "rig": a.log.metadata.get("rig"),
+                "excitation_id": a.excitation.id,
+                "excitation": a.match.to_dict(a.sample_rate_hz),
+                "periods_used": a.spectra.periods,
+                "first_period": a.spectra.first_period,
+                "lines": int(a.spectra.f_hz.size),
+            }
+            for a in analyses
+        ],
+        "channels": {
+            "inner_loop": ["x_cmd", "x_p"],
+            "structure": ["f", "x_st"],
+            "compliance": ["x_p", "x_st", "f"],
+        },
+        "band_hz": list(band),
+        "periods": [a.spectra.periods for a in analyses],
+        "sample_rate_hz": analyses[0].sample_rate_hz,
+        "rig": analyses[0].log.metadata.get("rig"),
+        "toolkit_version": __version__,
+        "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+    }
+    model = IdentifiedModel(
+        inner_loop=pure.model,
+        structure=structure,
+        compliance=compliance,
+        inner_loop_dynamic=None if dyn is None else dyn.model,
+        pure_delay_valid_to_hz=valid_to,
+        covariance=cov,
+        frf=frf,
+        quality=quality,
+        provenance=provenance,
+    )
+    model.validate("identified model")
+    result = IdentifyResult(model, analyses, {**fits})
+    files: list[Path] = []
+    if plot_dir is not None:
+        from forcetune.sysid.plot import write_plots
+
+        files += write_plots(model, plot_dir, force=force)
+    if out is not None:
+        files.append(model.save(out, force=force))
+    result.files = files
+    result.wall_s = time.perf_counter() - t_start
+    return result
+
+
+def _inner_transient(a: LogAnalysis) -> str:
+    """How much the transient biases the inner-loop FRF (all periods vs the later half)."""
+    ps = a.spectra
+    p = ps.periods
+    if p < 3:
+        return "the inner-loop FRF is not corrected for it"
+    u, y = ps.channel("x_cmd"), ps.channel("x_p")
+    g_all = y.mean(0) / u.mean(0)
+    late = slice(p // 2, None)
+    g_late = y[late].mean(0) / u[late].mean(0)
+    dev = np.abs(g_late / g_all - 1)
+    return (
+        f"the inner-loop FRF from all periods differs from the later {p - p // 2} by up to"
+        f" {100 * float(dev.max()):.2g} % (at {ps.f_hz[int(np.argmax(dev))]:g} Hz); more"
+        " transient periods would remove it"
+    )
+
+
+def _consistency(st_fit: RelationFit, warnings: list[str]) -> None:
+    """Warn when the logs' structure FRFs disagree beyond their noise (level dependence)."""
+    for b in st_fit.blocks:
+        rel = b.e / np.sqrt(b.v)
+        chi2 = float(np.mean(np.abs(rel) ** 2))
+        if chi2 > CHI2_WARNING:
+            warnings.append(
+                f"{b.data.name}: the combined structure model misses this log's x_st/f by"
+                f" {chi2:.3g}x its noise: the logs disagree (level-dependent, nonlinear"
+                " structure?)"
+            )
+
+
+def read_logs(paths: Sequence[str | os.PathLike]) -> list[Log]:
+    """Read logs with :func:`forcetune.logs.read_log`.
+
+    Raises
+    ------
+    InputError
+        If a file is missing, or this installation has no log reader.
+    """
+    try:
+        from forcetune.logs import read_log
+    except ImportError:  # pragma: no cover - the reader lands with the MCAP work
+        raise InputError("this forcetune has no log reader (forcetune.logs.read_log)") from None
+    out = []
+    for p in paths:
+        if not Path(p).exists():
+            raise InputError(f"log {p} does not exist")
+        out.append(read_log(p))
+    return out
