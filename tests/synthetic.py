@@ -209,6 +209,44 @@ def synthetic_log(
     )
 
 
+def force_mode_log(rig: PaperRig, ms: Multisine, seed: int = 0, pre_s: float = 1.0) -> Log:
+    """A force-mode run with ``C2 = 1``: ``x_cmd = f_des / k_LC + x_st`` (measured x_st).
+
+    The outer loop feeds the *measured* structure displacement back, so its sensor noise
+    enters the command and the whole loop: ``x_cmd = (f_des / k_LC + n_st) / (1 - T IL)``
+    with ``T = x_st / x_p``.  Every channel is then noisy and correlated with the others,
+    the errors-in-variables case.  No quantisation.
+    """
+    fs = ms.sample_rate_hz
+    pre, tail = round(pre_s * fs), round(120.0 * fs)
+    f_des = np.concatenate([np.zeros(pre), ms.signal(), np.zeros(tail)])
+    rng = np.random.default_rng(seed)
+    n_st = rig.noise_x * rng.standard_normal(f_des.size)
+    n_p = rig.noise_x * rng.standard_normal(f_des.size)
+    n_f = rig.noise_f * rng.standard_normal(f_des.size)
+    loop = lambda f: 1 / (1 - rig.transmission(f) * rig.inner_loop(f))  # noqa: E731
+    x_cmd = _filter(f_des / rig.k_lc + n_st, fs, loop)
+    x_p = _filter(x_cmd, fs, rig.inner_loop)
+    x_st = _filter(x_cmd, fs, lambda f: rig.inner_loop(f) * rig.transmission(f))
+    keep = pre + ms.n_samples + round(fs)
+    out = {
+        "f_des": f_des,
+        "x_cmd": x_cmd,
+        "x_p": x_p + n_p,
+        "x_st": x_st + n_st,
+        "f": rig.k_lc * (x_p - x_st) + n_f,
+    }
+    units = {"f_des": "N", "x_cmd": "m", "x_p": "m", "x_st": "m", "f": "N"}
+    signals = {k: Signal(k, v[:keep], fs, 0, units[k]) for k, v in out.items()}
+    return Log(
+        signals,
+        metadata={"mode": "force", "rig": "paper-synthetic", "excitation_id": ms.id},
+        attachments={EXCITATION_ATTACHMENT: ms.to_json().encode()},
+        source="force.mcap",
+        sha256="1" * 64,
+    )
+
+
 def with_signal(log: Log, name: str, values: np.ndarray) -> Log:
     """A copy of ``log`` with one signal's values replaced."""
     sigs = dict(log.signals)

@@ -408,7 +408,8 @@ def fit_relation(
     chi2_ = num / (den * max(1.0 - n_full / two_l, 1e-3)) if den > 0 else float("inf")
     fit.chi2 = chi2_
     fit.scale = max(1.0, chi2_) if math.isfinite(chi2_) else 1.0
-    fit.covariance = _cross(fit, fit)[:n, :n] * fit.scale
+    own = _cross(fit, fit)[:n, :n] * fit.scale
+    fit.covariance = 0.5 * (own + own.T)
     rel = fit.relative_errors()
     fit.residual = float(np.sqrt(np.mean(np.abs(rel) ** 2)))
     return fit
