@@ -16,6 +16,12 @@ def _pm(value: float, std: float, scale: float = 1.0, digits: int = 6) -> str:
     return f"{value * scale:.{digits}g} +- {std * scale:.2g}"
 
 
+def _chi2(model, key: str) -> str:
+    chi2 = model.quality["chi2"][key]
+    verdict = "fits to within the noise" if chi2 < 2 else "misfit: std scaled by sqrt(chi2)"
+    return f"chi2 {chi2:.3g} ({verdict})"
+
+
 @handle_errors
 def identify(
     logs: list[Path] = typer.Argument(
@@ -24,8 +30,8 @@ def identify(
     excitation: Path = typer.Option(
         None, "--excitation", help="Excitation definition (JSON) instead of the log's attachment."
     ),
-    band: tuple[float, float] = typer.Option(
-        (None, None), "--band", help="Band of the fits F_LO F_HI, Hz (default: all excited lines)."
+    band: tuple[float, float] | None = typer.Option(
+        None, "--band", help="Band of the fits F_LO F_HI, Hz (default: all excited lines)."
     ),
     out: Path = typer.Option(
         Path("model.json"), "--out", "-o", help="Model file to write (forcetune.model/1 JSON)."

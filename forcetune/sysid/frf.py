@@ -33,6 +33,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.fft import irfft, next_fast_len, rfft
+from scipy.ndimage import median_filter
+from scipy.stats import chi2
 
 from forcetune.errors import InputError
 from forcetune.excitation import Multisine, detection_lines
@@ -481,6 +483,49 @@ def noise_variance(x: np.ndarray, transient: str = "lpm", **kw) -> np.ndarray:
     p = x.shape[0]
     dev = period_deviations(x, transient, **kw)
     return np.sum(np.abs(dev) ** 2, axis=0) / (p * (p - 1))
+
+
+def noise_covariance(arrays: list[np.ndarray], window: int = 15) -> np.ndarray:
+    """Noise covariance of period-averaged spectra at each line, smoothed across lines.
+
+    Local-polynomial deviations (transient leakage removed) give one covariance matrix
+    per line with ``P - 1`` degrees of freedom.  Lines where a variance exceeds five times
+    its running median (next to a lightly damped pole, where leakage is not smooth
+    across lines) are left out, and the rest is averaged over ``window`` lines: sensor
+    noise is broadband, so its spectrum is smooth across lines.
+
+    Parameters
+    ----------
+    arrays : list of ndarray, shape (P, L)
+        Per-period spectra of ``C`` signals (channels or combinations of them).
+    window : int
+        Lines averaged.
+
+    Returns
+    -------
+    ndarray of complex, shape (L, C, C)
+        ``E[dX dX^H]`` of the period-averaged spectra.
+    """
+    p, n_lines = arrays[0].shape
+    devs = np.stack([period_deviations(a) for a in arrays], axis=-1)  # P, L, C
+    cov = np.einsum("plc,pld->lcd", devs, devs.conj()) / (p * (p - 1))
+    diag = np.einsum("lcc->lc", cov).real
+    size = min(window, n_lines)
+    nu = 2 * (p - 1)
+    median = median_filter(diag, size=(size, 1), mode="nearest") / (chi2.median(nu) / nu)
+    good = np.all(diag <= 5 * np.maximum(median, 1e-300), axis=1).astype(float)
+    kernel = np.ones(size)
+    weight = np.convolve(good, kernel, mode="same")
+    flat = (cov * good[:, None, None]).reshape(n_lines, -1)
+    smooth = np.stack([np.convolve(col, kernel, mode="same") for col in flat.T], axis=1)
+    out = smooth.reshape(cov.shape) / np.maximum(weight, 1.0)[:, None, None]
+    # Where a whole window was left out, keep the running median.
+    empty = weight == 0
+    if empty.any():
+        out[empty] = 0
+        for c in range(len(arrays)):
+            out[empty, c, c] = median[empty, c]
+    return out
 
 
 # -- checks ------------------------------------------------------------------------------------

@@ -18,9 +18,8 @@ The cost is the errors-in-variables maximum-likelihood cost of Pintelon & Schouk
     V(theta, t) = sum_k |e_k|^2 / v_k(theta),   e_k = G U_k - Y_k + T_k,
     v_k = |G|^2 var U_k + var Y_k - 2 Re(G cov(U_k, Y_k)),
 
-with ``U``, ``Y`` the period-averaged spectra.  The noise variances come from the
-relation's own period-to-period scatter (:class:`NoiseModel`), which a transient in the
-channels does not reach, since the transient obeys the relation too.  It is minimised
+with ``U``, ``Y`` the period-averaged spectra and their noise (co)variances from the
+period-to-period scatter (:class:`NoiseModel`).  It is minimised
 by :func:`scipy.optimize.least_squares` with the analytic Jacobian, from a start the caller
 provides (a linear least-squares solution where the model is linear).
 
@@ -43,10 +42,15 @@ from typing import Protocol
 
 import numpy as np
 from scipy.ndimage import median_filter
-from scipy.optimize import least_squares, nnls
+from scipy.optimize import least_squares
 from scipy.stats import chi2
 
-from forcetune.sysid.frf import PeriodicSpectra, period_deviations, transient_basis
+from forcetune.sysid.frf import (
+    PeriodicSpectra,
+    noise_covariance,
+    period_deviations,
+    transient_basis,
+)
 
 
 class FrequencyModel(Protocol):
@@ -116,55 +120,45 @@ def relation_data(
 class NoiseModel:
     """Noise variance of the averaged residual ``G U - Y`` as a function of ``G``.
 
-    ``v_k(G) = r_k (|G|^2 a + b)``: ``a`` and ``b`` are the input and output noise
-    variances (white sensor noise gives constants), found by non-negative least squares
-    from the relation's own residual scatter at a reference ``G``; ``r_k`` is a running
-    median of what that leaves unexplained (coloured noise, e.g. in force-controlled runs),
-    robust to the few lines where a lightly damped transient leaks beyond the transient
-    polynomial.  Because it is built from the relation's residuals, a transient in the
-    channels themselves does not enter it.
+    ``v_k(G) = r_k (|G|^2 a_k + b_k - 2 Re(G c_k))`` with ``a = var U``, ``b = var Y``,
+    ``c = cov(U, Y)`` of the averaged spectra, from the channels' period-to-period scatter
+    (:func:`~forcetune.sysid.frf.noise_covariance`): how the noise splits between input
+    and output decides the errors-in-variables weighting (all of it on the input would
+    turn the fit into the reverse regression).  ``r_k`` is a running median of the
+    relation's own residual scatter over that prediction, about 1; it corrects the level
+    where the channels' estimate is off (coloured noise, leakage next to a lightly
+    damped pole), since the relation's residuals are free of the transient.
     """
 
-    a: float
-    b: float
+    a: np.ndarray
+    b: np.ndarray
+    c: np.ndarray
     r: np.ndarray
 
     def variance(self, g: np.ndarray) -> np.ndarray:
-        return np.maximum(self.r * (np.abs(g) ** 2 * self.a + self.b), 1e-300)
+        raw = np.abs(g) ** 2 * self.a + self.b - 2 * np.real(g * self.c)
+        return np.maximum(self.r * raw, 1e-300)
 
     def derivative(self, g: np.ndarray, dg: np.ndarray) -> np.ndarray:
         """``dv/dtheta`` given ``dG/dtheta`` (shape (n, L))."""
-        return self.r * 2 * np.real(np.conj(g) * dg) * self.a
+        return self.r * (2 * np.real(np.conj(g) * dg) * self.a - 2 * np.real(dg * self.c))
 
 
 def noise_model(data: RelationData, g: np.ndarray, degree: int = 3) -> NoiseModel:
-    """Fit a :class:`NoiseModel` to the residual scatter of ``data`` at ``G = g``."""
+    """The :class:`NoiseModel` of ``data``, levelled by its residual scatter at ``G = g``."""
     p = data.periods
+    cov = noise_covariance([data.u, data.y])
+    a, b, c = cov[:, 0, 0].real, cov[:, 1, 1].real, cov[:, 0, 1]
+    # A channel without noise (the command) gets a floor of 1e-10 of its level.
+    for arr, x in ((a, data.u), (b, data.y)):
+        level = float(np.mean(np.abs(x.mean(axis=0)) ** 2))
+        np.maximum(arr, 1e-20 * level + 1e-300, out=arr)
+    pred = np.maximum(np.abs(g) ** 2 * a + b - 2 * np.real(g * c), 1e-300)
     raw = np.sum(np.abs(data.residual_noise(g, degree)) ** 2, axis=0) / (p * (p - 1))
-    x = np.column_stack([np.abs(g) ** 2, np.ones(g.size)])
-    scale = np.maximum(np.abs(x).max(axis=0), 1e-300)
-    w = np.ones(g.size)
-    coef = np.zeros(2)
-    for _ in range(3):
-        # Var of a chi^2 variance estimate is proportional to its mean squared: weight
-        # each line by the inverse of the current prediction.
-        coef, _ = nnls((x / scale) * w[:, None], raw * w)
-        coef = coef / scale
-        pred = x @ coef
-        if not np.all(pred > 0):
-            break
-        w = 1.0 / pred
-    a, b = float(coef[0]), float(coef[1])
-    pred = x @ coef
-    level = float(np.mean(raw)) or 1e-300
-    if not np.all(pred > 0):
-        a, b, pred = 0.0, level, np.full(g.size, level)
-    ratio = raw / pred
-    size = min(15, ratio.size)
+    size = min(15, raw.size)
     nu = 2 * (p - 1)
-    med = median_filter(ratio, size=size, mode="nearest") / (chi2.median(nu) / nu)
-    floor = 1e-3 if ratio.size > 1 else 1.0
-    return NoiseModel(a, b, np.maximum(med, floor))
+    ratio = median_filter(raw / pred, size=size, mode="nearest") / (chi2.median(nu) / nu)
+    return NoiseModel(a, b, c, np.maximum(ratio, 1e-6))
 
 
 @dataclass(eq=False)
