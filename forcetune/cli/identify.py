@@ -89,11 +89,11 @@ def identify(
         ["structure: c_st", _pm(st.c_st, sd["c_st"]) + " N s/m", ""],
         ["structure: k_st", _pm(st.k_st, sd["k_st"]) + " N/m", ""],
         ["structure: f_n", _pm(st.f_n_hz, sd["f_n_hz"]) + " Hz", ""],
-        ["structure: zeta", _pm(st.zeta, sd["zeta"], 1, 5), f"residual {100 * st.residual:.2g} %"],
+        ["structure: zeta", _pm(st.zeta, sd["zeta"], 1, 5), _chi2(m, "structure")],
         [
             "compliance: k_lc",
             _pm(co.k_lc, co.k_lc_std) + " N/m",
-            f"residual {100 * co.residual:.2g} %",
+            _chi2(m, "compliance"),
         ],
     ]
     coh = m.quality["coherence"]
