@@ -7,9 +7,12 @@ from forcetune.logs.log import (
     RUN_METADATA,
     SIGNALS,
     Event,
+    Gap,
     Log,
     Signal,
 )
+from forcetune.logs.mcap_reader import read_log
+from forcetune.logs.mcap_writer import write_log
 
 __all__ = [
     "COEFFICIENTS_ATTACHMENT",
@@ -18,6 +21,9 @@ __all__ = [
     "RUN_METADATA",
     "SIGNALS",
     "Event",
+    "Gap",
     "Log",
     "Signal",
+    "read_log",
+    "write_log",
 ]

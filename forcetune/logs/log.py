@@ -38,6 +38,60 @@ COEFFICIENTS_ATTACHMENT = "coefficients.json"
 RUN_METADATA = "forcetune.run"
 
 
+@dataclass(frozen=True)
+class Gap:
+    """A place where a signal is not one uninterrupted, uniformly sampled run.
+
+    Readers never interpolate.  What they do at each kind of discontinuity:
+
+    ``gap``
+        Samples are missing (a lost block or chunk, a logger pause of a whole number of
+        sample periods).  The signal stays on its uniform grid and the missing samples
+        are NaN: ``values[index : index + samples]``.
+    ``overlap``
+        A block repeats time already covered (a duplicated or re-sent block).  The first
+        values are kept and the repeated ``samples`` are dropped; ``message`` says
+        whether they were identical or conflicting.
+    ``clock_jump``, ``rate_change``, ``unit_change``
+        The data after this point cannot be put on the signal's time base (a jump that
+        is not a whole number of samples, another sample rate, another unit).  The
+        signal is cut at ``index``; the ``samples`` after it are dropped.
+
+    Attributes
+    ----------
+    kind : str
+        ``gap``, ``overlap``, ``clock_jump``, ``rate_change`` or ``unit_change``.
+    index : int
+        Sample index in :attr:`Signal.values` where it occurs.
+    start_ns, stop_ns : int
+        Time span concerned on the log's clock, ns: the missing, repeated or dropped
+        samples.
+    samples : int
+        Number of samples missing (NaN), repeated (dropped) or cut off.
+    message : str
+        One line for a human.
+    """
+
+    kind: str
+    index: int
+    start_ns: int
+    stop_ns: int
+    samples: int
+    message: str
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready form."""
+        return {
+            "kind": self.kind,
+            "index": self.index,
+            "start_ns": self.start_ns,
+            "stop_ns": self.stop_ns,
+            "duration_s": (self.stop_ns - self.start_ns) * 1e-9,
+            "samples": self.samples,
+            "message": self.message,
+        }
+
+
 @dataclass(frozen=True, eq=False)
 class Signal:
     """One uniformly sampled signal.
@@ -57,6 +111,11 @@ class Signal:
     timestamps_ns : ndarray of int64, shape (n,), optional
         Per-sample time stamps when the source had them (per-sample loggers); ``None``
         when the signal is uniform by construction (block layout, simulator).
+    topic : str, optional
+        Where the reader found it (an MCAP topic, a CSV column), for messages and
+        ``forcetune info``.
+    gaps : tuple of Gap
+        Discontinuities found while reading (see :class:`Gap`); empty for a clean signal.
     """
 
     name: str
@@ -65,6 +124,8 @@ class Signal:
     t0_ns: int
     unit: str
     timestamps_ns: np.ndarray | None = None
+    topic: str | None = None
+    gaps: tuple[Gap, ...] = ()
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "values", np.asarray(self.values, dtype=np.float64))
@@ -75,6 +136,7 @@ class Signal:
             if ts.shape != self.values.shape:
                 raise ValueError(f"signal {self.name}: one time stamp per sample is needed")
             object.__setattr__(self, "timestamps_ns", ts)
+        object.__setattr__(self, "gaps", tuple(self.gaps))
 
     @property
     def n(self) -> int:
@@ -85,6 +147,27 @@ class Signal:
     def duration_s(self) -> float:
         """Time from the first to one sample past the last, s."""
         return self.n / self.sample_rate_hz
+
+    @property
+    def end_ns(self) -> int:
+        """Time one sample period past the last sample, ns (uniform time base)."""
+        return self.t0_ns + round(self.n * 1e9 / self.sample_rate_hz)
+
+    def segments(self) -> list[tuple[int, int]]:
+        """Index ranges ``[start, stop)`` free of the NaN samples of :attr:`gaps`.
+
+        A consumer that needs uninterrupted data (e.g. whole excitation periods) picks
+        from these.
+        """
+        holes = sorted((g.index, g.index + g.samples) for g in self.gaps if g.kind == "gap")
+        out, start = [], 0
+        for a, b in holes:
+            if a > start:
+                out.append((start, a))
+            start = max(start, b)
+        if start < self.n:
+            out.append((start, self.n))
+        return out
 
     def time_s(self, origin_ns: int | None = None) -> np.ndarray:
         """Sample times, s, relative to ``origin_ns`` (default: this signal's first sample).
@@ -160,6 +243,9 @@ class Log:
     attachments : dict of str to bytes
         By name (:data:`RIG_ATTACHMENT`, :data:`EXCITATION_ATTACHMENT`,
         :data:`COEFFICIENTS_ATTACHMENT`, ...).
+    attachment_media_types : dict of str to str
+        Media type of an attachment by name, when known (read from a file, or to write);
+        writers guess it from the name otherwise.
     events : list of Event
     warnings : list of str
         What the reader found doubtful (lost chunks, gaps, jitter, ...), one line each.
@@ -176,6 +262,7 @@ class Log:
     warnings: list[str] = field(default_factory=list)
     source: str | None = None
     sha256: str | None = None
+    attachment_media_types: dict[str, str] = field(default_factory=dict)
 
     @property
     def name(self) -> str:

@@ -1,0 +1,363 @@
+"""MCAP records parsed in bulk from a buffer: record tables, chunks, message tables.
+
+The MCAP container is a sequence of records ``opcode (u8) | length (u64) | content``
+(see the MCAP specification).  This module walks a buffer -- a memory-mapped file or
+a decompressed chunk -- once, and hands back the positions of all records as numpy
+arrays, so that callers decode payloads in bulk (``numpy.frombuffer`` over the buffer)
+instead of going through one Python object per message.  Small records that occur a
+few times per file (schemas, channels, metadata, indexes) are parsed with the
+``mcap`` package's own record classes.
+
+Nothing here knows forcetune's signal layout; the readers build on it.
+"""
+
+from __future__ import annotations
+
+import io
+import struct
+import zlib
+from dataclasses import dataclass
+
+import numpy as np
+from mcap.data_stream import ReadDataStream
+from mcap.opcode import Opcode
+from mcap.records import McapRecord
+
+#: The 8-byte magic that starts and ends every MCAP file.
+MAGIC = b"\x89MCAP0\r\n"
+#: Bytes before a record's content: opcode (u8) and content length (u64).
+PREFIX = 9
+#: Length of a Footer record: prefix + summary_start, summary_offset_start (u64), crc (u32).
+FOOTER_RECORD = PREFIX + 20
+
+_U64 = struct.Struct("<Q")
+_CHUNK_HEAD = struct.Struct("<QQQI")  # start time, end time, uncompressed size, crc
+_U32 = struct.Struct("<I")
+#: Fixed head of a Message record's content.
+_MESSAGE_HEAD = np.dtype(
+    [
+        ("channel_id", "<u2"),
+        ("sequence", "<u4"),
+        ("log_time", "<u8"),
+        ("publish_time", "<u8"),
+    ]
+)
+_VALID_OPCODES = frozenset(int(op) for op in Opcode)
+
+
+class RecordError(ValueError):
+    """A record that cannot be parsed (corrupt, truncated or of the wrong kind)."""
+
+
+@dataclass(frozen=True)
+class RecordTable:
+    """Positions of the records found in a buffer.
+
+    Attributes
+    ----------
+    opcodes : ndarray of uint8, shape (n,)
+    starts : ndarray of int64, shape (n,)
+        Offset of each record's content (after its 9-byte prefix) in the buffer.
+    lengths : ndarray of int64, shape (n,)
+        Content length of each record, bytes.
+    end : int
+        Offset just past the last complete record.
+    stop_reason : str or None
+        Why the walk ended before the requested end: ``"truncated"`` (the buffer ends
+        inside a record) or ``"bad opcode"`` (a byte that starts no known record); None
+        when every byte was accounted for.
+    """
+
+    opcodes: np.ndarray
+    starts: np.ndarray
+    lengths: np.ndarray
+    end: int
+    stop_reason: str | None = None
+
+    def __len__(self) -> int:
+        return int(self.opcodes.size)
+
+    def select(self, opcode: int) -> RecordTable:
+        """The records of one kind."""
+        keep = self.opcodes == opcode
+        return RecordTable(
+            self.opcodes[keep], self.starts[keep], self.lengths[keep], self.end, self.stop_reason
+        )
+
+
+def scan_records(
+    buf, start: int = 0, stop: int | None = None, *, until: int | None = None
+) -> RecordTable:
+    """Walk the records in ``buf[start:stop]``.
+
+    Parameters
+    ----------
+    buf : bytes-like
+        A decompressed chunk, a summary section, or a whole file (past the magic).
+    start, stop : int
+        Byte range to walk.
+    until : int, optional
+        Stop after a record with this opcode (e.g. ``Opcode.DATA_END``).
+
+    Returns
+    -------
+    RecordTable
+        Every complete record; the walk stops at a record that would run past ``stop``
+        or whose opcode is not an MCAP opcode (``stop_reason`` says which).
+    """
+    end = len(buf) if stop is None else stop
+    ops: list[int] = []
+    starts: list[int] = []
+    lengths: list[int] = []
+    pos = start
+    reason = None
+    unpack = _U64.unpack_from
+    while pos < end:
+        if pos + PREFIX > end:
+            reason = "truncated"
+            break
+        op = buf[pos]
+        if op not in _VALID_OPCODES:
+            reason = "bad opcode"
+            break
+        (n,) = unpack(buf, pos + 1)
+        if pos + PREFIX + n > end:
+            reason = "truncated"
+            break
+        ops.append(op)
+        starts.append(pos + PREFIX)
+        lengths.append(n)
+        pos += PREFIX + n
+        if op == until:
+            break
+    return RecordTable(
+        np.array(ops, dtype=np.uint8),
+        np.array(starts, dtype=np.int64),
+        np.array(lengths, dtype=np.int64),
+        pos,
+        reason,
+    )
+
+
+@dataclass(frozen=True)
+class MessageTable:
+    """The Message records of a buffer, field by field.
+
+    Attributes
+    ----------
+    channel_id : ndarray of uint16
+    sequence : ndarray of uint32
+    log_time, publish_time : ndarray of uint64
+        ns.
+    data_start, data_stop : ndarray of int64
+        Byte range of each message's payload in the buffer.
+    """
+
+    channel_id: np.ndarray
+    sequence: np.ndarray
+    log_time: np.ndarray
+    publish_time: np.ndarray
+    data_start: np.ndarray
+    data_stop: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.channel_id.size)
+
+
+def message_table(buf, records: RecordTable) -> MessageTable:
+    """Gather the fixed fields of every Message record of ``records`` in one pass.
+
+    Raises
+    ------
+    RecordError
+        If a Message record is shorter than its fixed fields.
+    """
+    msgs = records.select(Opcode.MESSAGE)
+    head = _MESSAGE_HEAD.itemsize
+    if np.any(msgs.lengths < head):
+        raise RecordError("a Message record is shorter than its header")
+    raw = np.frombuffer(buf, np.uint8)
+    rows = raw[msgs.starts[:, None] + np.arange(head)]
+    fields = np.ascontiguousarray(rows).view(_MESSAGE_HEAD).reshape(-1)
+    return MessageTable(
+        fields["channel_id"],
+        fields["sequence"],
+        fields["log_time"],
+        fields["publish_time"],
+        msgs.starts + head,
+        msgs.starts + msgs.lengths,
+    )
+
+
+def parse(cls: type[McapRecord], buf, start: int, length: int) -> McapRecord:
+    """Parse one record's content with the ``mcap`` package's record class ``cls``.
+
+    Raises
+    ------
+    RecordError
+        If the content does not parse.
+    """
+    stream = ReadDataStream(io.BytesIO(bytes(buf[start : start + length])))
+    try:
+        return cls.read(stream)
+    except Exception as exc:  # EndOfFile, struct.error, UnicodeDecodeError, ...
+        raise RecordError(
+            f"{cls.__name__} record at byte {start - PREFIX} does not parse ({exc})"
+        ) from None
+
+
+def record_crc_ok(buf, start: int, length: int) -> bool | None:
+    """Check the trailing CRC-32 of an Attachment record's content.
+
+    Returns
+    -------
+    bool or None
+        None when the writer stored no CRC (zero).
+    """
+    (crc,) = _U32.unpack_from(buf, start + length - 4)
+    if crc == 0:
+        return None
+    return zlib.crc32(buf[start : start + length - 4]) == crc
+
+
+@dataclass(frozen=True)
+class Footer:
+    """The Footer record at the end of a file.
+
+    Attributes
+    ----------
+    offset : int
+        File offset of the Footer record.
+    summary_start, summary_offset_start : int
+        File offsets (0 = absent).
+    summary_crc : int
+        CRC-32 of the summary section and the footer's first fields (0 = none).
+    """
+
+    offset: int
+    summary_start: int
+    summary_offset_start: int
+    summary_crc: int
+
+    def summary_crc_ok(self, buf) -> bool | None:
+        """Check the summary CRC (None when the writer stored none)."""
+        if self.summary_crc == 0:
+            return None
+        return zlib.crc32(buf[self.summary_start : self.offset + PREFIX + 16]) == self.summary_crc
+
+
+def read_footer(buf) -> Footer | None:
+    """The Footer of a complete file, or None (no closing magic, no Footer record)."""
+    size = len(buf)
+    off = size - len(MAGIC) - FOOTER_RECORD
+    if off < len(MAGIC) or buf[size - len(MAGIC) :] != MAGIC:
+        return None
+    if buf[off] != Opcode.FOOTER or _U64.unpack_from(buf, off + 1)[0] != 20:
+        return None
+    summary_start, summary_offset_start = struct.unpack_from("<QQ", buf, off + PREFIX)
+    (crc,) = _U32.unpack_from(buf, off + PREFIX + 16)
+    if summary_start and not len(MAGIC) <= summary_start <= off:
+        return None
+    return Footer(off, summary_start, summary_offset_start, crc)
+
+
+@dataclass(frozen=True)
+class Chunk:
+    """A Chunk record's header, located in the file buffer.
+
+    Attributes
+    ----------
+    offset : int
+        File offset of the record.
+    message_start_time, message_end_time : int
+        ns (as written by the writer; only trustworthy once the data passed its CRC).
+    uncompressed_size : int
+    uncompressed_crc : int
+        0 when the writer stored none.
+    compression : str
+        ``""``, ``"zstd"`` or ``"lz4"``.
+    data_start, data_stop : int
+        Byte range of the (compressed) records in the file buffer.
+    """
+
+    offset: int
+    message_start_time: int
+    message_end_time: int
+    uncompressed_size: int
+    uncompressed_crc: int
+    compression: str
+    data_start: int
+    data_stop: int
+
+
+def parse_chunk(buf, start: int, length: int) -> Chunk:
+    """Parse the header of the Chunk record whose content is ``buf[start:start+length]``.
+
+    Raises
+    ------
+    RecordError
+        If the fields do not fit in the record.
+    """
+    end = start + length
+    pos = start + _CHUNK_HEAD.size
+    if pos + 4 > end:
+        raise RecordError(f"Chunk record at byte {start - PREFIX} is too short")
+    t_start, t_end, size, crc = _CHUNK_HEAD.unpack_from(buf, start)
+    (n,) = _U32.unpack_from(buf, pos)
+    pos += 4
+    if pos + n + 8 > end:
+        raise RecordError(f"Chunk record at byte {start - PREFIX}: bad compression field")
+    compression = bytes(buf[pos : pos + n]).decode("utf-8", "replace")
+    pos += n
+    (data_len,) = _U64.unpack_from(buf, pos)
+    pos += 8
+    if pos + data_len != end:
+        raise RecordError(f"Chunk record at byte {start - PREFIX}: data length does not match")
+    return Chunk(start - PREFIX, t_start, t_end, size, crc, compression, pos, end)
+
+
+class ChunkError(ValueError):
+    """A chunk whose records cannot be trusted (decompression or CRC failure)."""
+
+
+def decompress_chunk(buf, chunk: Chunk, check_crc: bool = True) -> bytes:
+    """The decompressed records of ``chunk``, CRC-checked.
+
+    Parameters
+    ----------
+    buf : bytes-like
+        The file buffer.
+    chunk : Chunk
+    check_crc : bool
+        Compare the CRC-32 of the decompressed data with the stored one (when stored).
+
+    Raises
+    ------
+    ChunkError
+        Unknown compression, decompression failure, wrong size or CRC mismatch.
+    """
+    data = memoryview(buf)[chunk.data_start : chunk.data_stop]
+    try:
+        if chunk.compression == "zstd":
+            import zstandard
+
+            out = zstandard.ZstdDecompressor().decompress(
+                data, max_output_size=chunk.uncompressed_size
+            )
+        elif chunk.compression == "lz4":
+            import lz4.frame
+
+            out = lz4.frame.decompress(bytes(data))
+        elif chunk.compression == "":
+            out = bytes(data)
+        else:
+            raise ChunkError(f"compression {chunk.compression!r} is not supported")
+    except ChunkError:
+        raise
+    except Exception as exc:
+        raise ChunkError(f"does not decompress ({type(exc).__name__}: {exc})") from None
+    if len(out) != chunk.uncompressed_size:
+        raise ChunkError(f"decompresses to {len(out)} bytes instead of {chunk.uncompressed_size}")
+    if check_crc and chunk.uncompressed_crc and zlib.crc32(out) != chunk.uncompressed_crc:
+        raise ChunkError("fails its CRC check")
+    return out
