@@ -200,6 +200,11 @@ def _locate(buf, name: str) -> _Contents:
     scanned.warnings[:0] = warnings
     if summary is None:
         scanned.truncated_at = damaged_at
+        if footer is None and damaged_at is None:
+            scanned.warnings.append(
+                f"{name}: the file ends without its summary and footer (truncated after the"
+                " data section?); the data section is complete and was read"
+            )
         return scanned
 
     c = _Contents(warnings=scanned.warnings, loose=scanned.loose, statistics=summary.statistics)

@@ -1,0 +1,104 @@
+"""What a log holds, as a JSON-ready summary (``forcetune info``)."""
+
+from __future__ import annotations
+
+import datetime as dt
+import os
+from typing import Any
+
+import numpy as np
+
+from forcetune.logs import layout
+from forcetune.logs.log import SIGNALS, Log
+
+#: Times at or after this (ns) are taken as Unix time and also shown as UTC dates.
+_UNIX_CLOCK_FROM_NS = 10**17  # 1973
+
+
+def _utc(ns: int) -> str | None:
+    if ns < _UNIX_CLOCK_FROM_NS:
+        return None
+    t = dt.datetime.fromtimestamp(ns // 10**9, tz=dt.UTC).replace(microsecond=(ns % 10**9) // 1000)
+    return t.isoformat().replace("+00:00", "Z")
+
+
+def describe(log: Log) -> dict[str, Any]:
+    """Summarise a log: file, channels, metadata, attachments, events, gaps and warnings.
+
+    Times are given in ns on the log's clock and in s from the log's start (the first
+    sample of any signal); start and end as UTC dates too when the clock is Unix time.
+
+    Parameters
+    ----------
+    log : Log
+
+    Returns
+    -------
+    dict
+        Keys ``file``, ``size_bytes``, ``sha256``, ``start_ns``, ``end_ns``,
+        ``start_utc``, ``end_utc``, ``duration_s``, ``channels`` (one dict per signal:
+        ``topic``, ``signal``, ``unit``, ``sample_rate_hz``, ``samples``, ``duration_s``,
+        ``start_ns``, ``end_ns``, ``start_s``, ``end_s``, ``nan_samples``, ``gaps``),
+        ``metadata``, ``attachments`` (``name``, ``size_bytes``, ``media_type``),
+        ``events`` (with ``t_s``), ``gaps`` (all signals', each with ``signal``, ``t_s``),
+        ``warnings``.
+    """
+    size = None
+    if log.source and os.path.isfile(log.source):
+        size = os.path.getsize(log.source)
+    order = [n for n in SIGNALS if n in log.signals] + sorted(
+        n for n in log.signals if n not in SIGNALS
+    )
+    sigs = [log.signals[n] for n in order]
+    start = min((s.t0_ns for s in sigs), default=0)
+    end = max((s.end_ns for s in sigs), default=start)
+
+    def rel(ns: int) -> float:
+        return (ns - start) * 1e-9
+
+    channels, gaps = [], []
+    for s in sigs:
+        sig_gaps = []
+        for g in s.gaps:
+            d = g.to_dict() | {"signal": s.name, "t_s": rel(g.start_ns)}
+            sig_gaps.append(d)
+            gaps.append(d)
+        channels.append(
+            {
+                "topic": s.topic or layout.topic_for(s.name),
+                "signal": s.name,
+                "unit": s.unit,
+                "sample_rate_hz": s.sample_rate_hz,
+                "samples": s.n,
+                "duration_s": s.duration_s,
+                "start_ns": s.t0_ns,
+                "end_ns": s.end_ns,
+                "start_s": rel(s.t0_ns),
+                "end_s": rel(s.end_ns),
+                "nan_samples": int(np.count_nonzero(np.isnan(s.values))),
+                "gaps": sig_gaps,
+            }
+        )
+    return {
+        "file": log.source,
+        "size_bytes": size,
+        "sha256": log.sha256,
+        "start_ns": start,
+        "end_ns": end,
+        "start_utc": _utc(start),
+        "end_utc": _utc(end),
+        "duration_s": rel(end),
+        "channels": channels,
+        "metadata": dict(log.metadata),
+        "attachments": [
+            {
+                "name": name,
+                "size_bytes": len(data),
+                "media_type": log.attachment_media_types.get(name) or layout.media_type(name),
+            }
+            for name, data in log.attachments.items()
+        ],
+        "events": [e.to_dict() | {"t_s": rel(e.time_ns)} for e in log.events],
+        "gaps": gaps,
+        "warnings": list(log.warnings),
+    }
