@@ -30,6 +30,7 @@ import json
 import mmap
 import os
 from collections.abc import Iterable
+from concurrent.futures import Executor, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -51,7 +52,10 @@ from forcetune.logs import layout, records
 from forcetune.logs.assemble import assemble_blocks
 from forcetune.logs.log import RUN_METADATA, Event, Log, Signal
 from forcetune.logs.records import PREFIX, ChunkError, RecordError
-from forcetune.logs.signal_block import SCHEMA_NAME, BlockError, decode_block
+from forcetune.logs.signal_block import SCHEMA_NAME, Blocks, decode_blocks
+
+#: Threads for hashing and chunk decompression (the GIL is released in both).
+_WORKERS = max(1, min(2, os.cpu_count() or 1))
 
 
 @dataclass
@@ -257,28 +261,24 @@ def _locate(buf, name: str) -> _Contents:
 
 
 class _BlockChannel:
-    """Collects the ``SignalBlock`` messages of one channel."""
+    """Collects the ``SignalBlock`` messages of one channel, decoded in bulk per chunk."""
 
     def __init__(self, channel: Channel) -> None:
         self.topic = channel.topic
         self.name = layout.signal_for(channel.topic)
-        self.starts: list[int] = []
-        self.rates: list[float] = []
+        self.starts: list[np.ndarray] = []
+        self.rates: list[np.ndarray] = []
         self.units: list[str] = []
         self.values: list[np.ndarray] = []
         self.bad = 0
 
-    def add(self, buf, starts: np.ndarray, stops: np.ndarray) -> None:
-        for a, b in zip(starts.tolist(), stops.tolist(), strict=True):
-            try:
-                blk = decode_block(buf, a, b)
-            except BlockError:
-                self.bad += 1
-                continue
-            self.starts.append(blk.start_time_ns)
-            self.rates.append(blk.sample_rate_hz)
-            self.units.append(blk.unit)
-            self.values.append(blk.values)
+    def take(self, decoded: Blocks, rows: np.ndarray) -> None:
+        """Keep the messages ``rows`` of a bulk decode."""
+        self.starts.append(decoded.start_time_ns[rows])
+        self.rates.append(decoded.sample_rate_hz[rows])
+        idx = rows.tolist()
+        self.units.extend([decoded.units[i] for i in idx])
+        self.values.extend([decoded.values[i] for i in idx])
 
 
 class _EventChannel:
@@ -309,24 +309,42 @@ def _is_event_channel(ch: Channel, schemas: dict[int, Schema]) -> bool:
 
 
 def _dispatch(
-    table: records.MessageTable, buf, sinks: dict[int, object], unknown: set[int]
+    table: records.MessageTable,
+    buf,
+    blocks: dict[int, _BlockChannel],
+    sinks: dict[int, object],
+    unknown: set[int],
 ) -> None:
-    """Hand each channel's messages of ``table`` to its collector, in bulk."""
+    """Hand the messages of ``table`` to their collectors, in bulk.
+
+    The ``SignalBlock`` messages of all wanted channels are decoded together (one
+    :func:`~forcetune.logs.signal_block.decode_blocks` call per chunk), then split by
+    channel.
+    """
     if not len(table):
         return
     ids = table.channel_id
-    for cid in np.unique(ids).tolist():
+    present = np.unique(ids).tolist()
+    unknown.update(cid for cid in present if cid not in sinks)
+    wanted = [cid for cid in present if cid in blocks and sinks[cid] is not False]
+    if wanted:
+        sel = np.flatnonzero(np.isin(ids, wanted))
+        decoded = decode_blocks(buf, table.data_start[sel], table.data_stop[sel])
+        owner = ids[sel]
+        if decoded.bad:  # keep the channel ids aligned with the messages that decoded
+            for cid in owner[decoded.failed].tolist():
+                blocks[cid].bad += 1
+            owner = np.delete(owner, decoded.failed)
+        for cid in wanted:
+            blocks[cid].take(decoded, np.flatnonzero(owner == cid))
+    for cid in present:
         sink = sinks.get(cid)
-        if sink is None:
-            unknown.add(cid)
-            continue
-        if sink is False:  # known channel, not wanted
-            continue
-        sel = ids == cid
-        sink.add(buf, table.data_start[sel], table.data_stop[sel])
+        if isinstance(sink, _EventChannel):
+            rows = ids == cid
+            sink.add(buf, table.data_start[rows], table.data_stop[rows])
 
 
-def _read(buf, name: str, wanted: set[str] | None, check_crc: bool) -> Log:
+def _read(buf, name: str, wanted: set[str] | None, check_crc: bool, pool: Executor) -> Log:
     c = _locate(buf, name)
     warnings = c.warnings
     chunk_times = {
@@ -346,12 +364,16 @@ def _read(buf, name: str, wanted: set[str] | None, check_crc: bool) -> Log:
     no_crc = False
     tables: list[tuple[records.MessageTable, object]] = []
     good: list[int] = []
-    for off in sorted(c.chunks):
+    # Decompression and CRCs run on the pool's threads (zstd and zlib release the GIL)
+    # while this thread scans and decodes the chunks already done, in file order.
+    offsets = sorted(c.chunks)
+    pending = [pool.submit(records.decompress_chunk, buf, c.chunks[o], check_crc) for o in offsets]
+    for off, job in zip(offsets, pending, strict=True):
         ch = c.chunks[off]
         t0, t1 = chunk_times[off]
         no_crc |= ch.uncompressed_crc == 0
         try:
-            data = records.decompress_chunk(buf, ch, check_crc)
+            data = job.result()
         except ChunkError as exc:
             warnings.append(
                 f"{name}: chunk at byte {off} (messages {t(t0)} to {t(t1)}) {exc}; skipped,"
@@ -364,14 +386,18 @@ def _read(buf, name: str, wanted: set[str] | None, check_crc: bool) -> Log:
                 f"{name}: chunk at byte {off} ({t(t0)} to {t(t1)}) holds a record that does"
                 f" not parse ({inner.stop_reason}); the records after it are skipped"
             )
-        for op, a, n in zip(
-            inner.opcodes.tolist(), inner.starts.tolist(), inner.lengths.tolist(), strict=True
-        ):
-            if op in (Opcode.SCHEMA, Opcode.CHANNEL):
-                try:
-                    _add_record(c, data, name, op, a, n)
-                except RecordError as exc:
-                    warnings.append(f"{name}: {exc} (in chunk at byte {off}); skipped")
+        for k in np.flatnonzero(np.isin(inner.opcodes, (Opcode.SCHEMA, Opcode.CHANNEL))).tolist():
+            try:
+                _add_record(
+                    c,
+                    data,
+                    name,
+                    int(inner.opcodes[k]),
+                    int(inner.starts[k]),
+                    int(inner.lengths[k]),
+                )
+            except RecordError as exc:
+                warnings.append(f"{name}: {exc} (in chunk at byte {off}); skipped")
         try:
             tables.append((records.message_table(data, inner), data))
             good.append(off)
@@ -428,7 +454,7 @@ def _read(buf, name: str, wanted: set[str] | None, check_crc: bool) -> Log:
 
     unknown: set[int] = set()
     for table, data in tables:
-        _dispatch(table, data, sinks, unknown)
+        _dispatch(table, data, blocks, sinks, unknown)
     if unknown:
         warnings.append(
             f"{name}: messages on undefined channel id(s) {sorted(unknown)} are ignored"
@@ -442,7 +468,13 @@ def _read(buf, name: str, wanted: set[str] | None, check_crc: bool) -> Log:
             warnings.append(f"{name}: {bc.topic}: {bc.bad} messages are not SignalBlocks; skipped")
         try:
             sig, gap_warnings = assemble_blocks(
-                bc.name, bc.starts, bc.rates, bc.units, bc.values, topic=bc.topic, origin_ns=origin
+                bc.name,
+                np.concatenate(bc.starts) if bc.starts else np.empty(0, np.int64),
+                np.concatenate(bc.rates) if bc.rates else np.empty(0),
+                bc.units,
+                bc.values,
+                topic=bc.topic,
+                origin_ns=origin,
             )
         except ValueError:
             if wanted is not None:
@@ -528,8 +560,10 @@ def read_log(
     with open(path, "rb") as fh:
         buf = mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ)
     try:
-        sha256 = hashlib.sha256(buf).hexdigest()
-        log = _read(buf, name, wanted, check_crc)
+        with ThreadPoolExecutor(max_workers=_WORKERS) as pool:
+            digest = pool.submit(lambda: hashlib.sha256(buf).hexdigest())
+            log = _read(buf, name, wanted, check_crc, pool)
+            sha256 = digest.result()
     finally:
         # Views into the map die with this call; if an exception still holds one, the
         # map is released when that goes away.

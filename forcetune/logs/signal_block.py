@@ -251,3 +251,156 @@ def _file_descriptor_set() -> bytes:
 
 #: Serialized ``google.protobuf.FileDescriptorSet`` describing ``forcetune.SignalBlock``.
 FILE_DESCRIPTOR_SET: bytes = _file_descriptor_set()
+
+
+@dataclass(frozen=True)
+class Blocks:
+    """Many decoded ``SignalBlock`` messages of one channel.
+
+    Attributes
+    ----------
+    start_time_ns : ndarray of int64, shape (m,)
+    sample_rate_hz : ndarray of float64, shape (m,)
+    units : list of str, length m
+    values : list of ndarray of float64
+        One (zero-copy where possible) array per message.
+    failed : ndarray of int64
+        Positions (in the input) of the messages that are not well-formed
+        ``SignalBlock`` s; they are left out of the other fields.
+    """
+
+    start_time_ns: np.ndarray
+    sample_rate_hz: np.ndarray
+    units: list[str]
+    values: list[np.ndarray]
+    failed: np.ndarray
+
+    @property
+    def bad(self) -> int:
+        """Number of messages left out."""
+        return int(self.failed.size)
+
+
+def _varints(raw: np.ndarray, pos: np.ndarray, width: int) -> tuple[np.ndarray, np.ndarray]:
+    """Decode one varint at each of ``pos``; returns (values as uint64, byte lengths).
+
+    A length of 0 marks a varint that does not end within ``width`` bytes (or the buffer).
+    """
+    idx = np.minimum(pos[:, None] + np.arange(width), raw.size - 1)
+    win = raw[idx].astype(np.uint64)
+    more = win >= 0x80
+    length = np.argmin(more, axis=1) + 1
+    length[more.all(axis=1)] = 0
+    keep = np.arange(width) < length[:, None]
+    shifts = (7 * np.arange(width)).astype(np.uint64)
+    value = np.bitwise_or.reduce(np.where(keep, (win & 0x7F) << shifts, 0), axis=1)
+    return value.astype(np.uint64), length
+
+
+def decode_blocks(buf, starts: np.ndarray, stops: np.ndarray) -> Blocks:
+    """Decode many ``SignalBlock`` messages of one buffer at once.
+
+    Messages in the canonical layout (every field present except possibly an empty
+    unit, in field order, packed values -- what forcetune and protobuf serializers
+    write) are parsed with a handful of numpy operations for all of them together;
+    any other message goes through :func:`decode_block`.
+
+    Parameters
+    ----------
+    buf : bytes-like
+        Buffer holding the messages (a decompressed chunk).
+    starts, stops : ndarray of int64, shape (m,)
+        Byte range of each message.
+
+    Returns
+    -------
+    Blocks
+        In the order given.
+    """
+    starts = np.asarray(starts, dtype=np.int64)
+    stops = np.asarray(stops, dtype=np.int64)
+    m = starts.size
+    if m == 0:
+        return Blocks(np.empty(0, np.int64), np.empty(0), [], [], np.empty(0, np.int64))
+    raw = np.frombuffer(buf, np.uint8)
+    ok = (stops - starts >= 1 + 1 + 1 + 8 + 1 + 1) & (raw[np.minimum(starts, raw.size - 1)] == 0x08)
+    t0, n1 = _varints(raw, starts + 1, 10)
+    p2 = starts + 1 + n1
+    ok &= (n1 > 0) & (p2 + 10 <= stops)
+    p2 = np.where(ok, p2, 0)
+    ok &= raw[p2] == 0x11
+    rate_bytes = raw[np.minimum(p2[:, None] + 1 + np.arange(8), raw.size - 1)]
+    rates = np.ascontiguousarray(rate_bytes).view("<f8").reshape(-1)
+    p3 = np.where(ok, p2 + 9, 0)
+    ok &= raw[p3] == 0x1A
+    nbytes, n3 = _varints(raw, p3 + 1, 5)
+    vstart = p3 + 1 + n3
+    nbytes = nbytes.astype(np.int64)
+    vstop = vstart + nbytes
+    ok &= (n3 > 0) & (nbytes % 8 == 0) & (vstop <= stops)
+    has_unit = ok & (vstop < stops)
+    p4 = np.where(has_unit, vstop, 0)
+    ulen = raw[np.minimum(p4 + 1, raw.size - 1)].astype(np.int64)
+    ok &= ~has_unit | ((raw[p4] == 0x22) & (ulen < 0x80) & (p4 + 2 + ulen == stops))
+
+    t_out = t0.view(np.int64).copy()
+    r_out = rates.copy()
+    good = np.ones(m, dtype=bool)
+    fast = np.flatnonzero(ok)
+    values: list[np.ndarray] = [None] * m  # type: ignore[list-item]
+    for i, a, c in zip(
+        fast.tolist(), vstart[fast].tolist(), (nbytes[fast] // 8).tolist(), strict=True
+    ):
+        values[i] = np.frombuffer(buf, _F8, c, a)
+    # Units: a few distinct short strings.  Group the messages by their unit bytes in
+    # bulk (length + up to 8 bytes) and decode each distinct unit once.
+    units: list[str] = [""] * m
+    with_unit = np.flatnonzero(has_unit & ok)
+    if with_unit.size:
+        n_u = ulen[with_unit]
+        short = n_u <= 8
+        cols = np.arange(8)
+        win = raw[np.minimum(p4[with_unit, None] + 2 + cols, raw.size - 1)]
+        win = np.where(cols < n_u[:, None], win, 0).astype(np.uint8)
+        keys = np.column_stack([n_u.astype(np.uint8) * short, win])
+        uniq, inverse = np.unique(keys[short], axis=0, return_inverse=True)
+        decoded: list[str | None] = []
+        for row in uniq:
+            try:
+                decoded.append(row[1 : 1 + int(row[0])].tobytes().decode("utf-8"))
+            except UnicodeDecodeError:
+                decoded.append(None)
+        for i, j in zip(with_unit[short].tolist(), inverse.reshape(-1).tolist(), strict=True):
+            units[i] = decoded[j]  # type: ignore[assignment]
+        for i in with_unit[~short].tolist():
+            u0 = int(p4[i]) + 2
+            try:
+                units[i] = bytes(buf[u0 : u0 + int(ulen[i])]).decode("utf-8")
+            except UnicodeDecodeError:
+                units[i] = None  # type: ignore[call-overload]
+        if any(u is None for u in decoded) or not short.all():
+            for i in with_unit.tolist():
+                if units[i] is None:
+                    good[i] = False
+    for i in np.flatnonzero(~ok).tolist():
+        try:
+            blk = decode_block(buf, int(starts[i]), int(stops[i]))
+        except BlockError:
+            good[i] = False
+            continue
+        t_out[i], r_out[i], units[i], values[i] = (
+            blk.start_time_ns,
+            blk.sample_rate_hz,
+            blk.unit,
+            blk.values,
+        )
+    if good.all():
+        return Blocks(t_out, r_out, units, values, np.empty(0, np.int64))
+    keep = np.flatnonzero(good).tolist()
+    return Blocks(
+        t_out[keep],
+        r_out[keep],
+        [units[i] for i in keep],
+        [values[i] for i in keep],
+        np.flatnonzero(~good),
+    )
