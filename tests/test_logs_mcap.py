@@ -252,7 +252,8 @@ def test_truncated_file_gives_back_every_complete_chunk(written, tmp_path, fract
     try:
         back = read_log(cut)
     except InputError as exc:
-        assert fraction < 0.1, exc  # nothing but the header and attachments survived
+        # Only the header, metadata and attachments were complete.
+        assert fraction < 0.1 and "truncated" in str(exc), exc
         return
     _check_honest(log, back)
     (w,) = [w for w in back.warnings if "truncated" in w]

@@ -1,0 +1,450 @@
+"""An MCAP file opened for bulk reading: located, CRC-checked, chunk by chunk.
+
+:func:`open_mcap` memory-maps a file, hashes it (SHA-256) and maps its records:
+
+1. The top-level records of the data section are walked (cheap: a few hundred records;
+   chunk contents are not touched).  If the walk reaches ``DataEnd``, that is the map of
+   the file.
+2. With a summary section that passes its CRC, its indexes are authoritative (as for any
+   indexed reader): they locate the chunks, metadata and attachments, also past a
+   damaged record.  Without one (a truncated file, a logger killed mid-test), every
+   complete record before the damage is used and :attr:`Container.truncated_at` says
+   where the file stops being readable.
+3. :meth:`Container.tables` decompresses the chunks on worker threads (zstd, lz4 and
+   zlib release the GIL), checks each chunk's CRC -- a chunk that fails is skipped with
+   a warning naming its time range -- and yields, in file order, the
+   :class:`~forcetune.logs.records.MessageTable` of every good chunk, for the caller to
+   decode the payloads in bulk.
+
+Nothing here knows what the messages mean: :mod:`forcetune.logs.mcap_reader` decodes
+forcetune's block layout on top of it, and readers of other layouts can do the same.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import functools
+import hashlib
+import mmap
+import os
+from collections.abc import Iterator
+from concurrent.futures import Executor, Future, ThreadPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from mcap.opcode import Opcode
+from mcap.records import (
+    Attachment,
+    AttachmentIndex,
+    Channel,
+    ChunkIndex,
+    Metadata,
+    MetadataIndex,
+    Schema,
+    Statistics,
+)
+
+from forcetune.errors import InputError
+from forcetune.logs import records
+from forcetune.logs.records import PREFIX, ChunkError, RecordError
+
+#: Threads for hashing and chunk decompression (the GIL is released in both).
+_WORKERS = max(1, min(2, os.cpu_count() or 1))
+
+
+@dataclass
+class _Summary:
+    """What the summary section says (indexes are CRC-protected there)."""
+
+    schemas: dict[int, Schema] = field(default_factory=dict)
+    channels: dict[int, Channel] = field(default_factory=dict)
+    chunk_indexes: list[ChunkIndex] = field(default_factory=list)
+    attachment_indexes: list[AttachmentIndex] = field(default_factory=list)
+    metadata_indexes: list[MetadataIndex] = field(default_factory=list)
+    statistics: Statistics | None = None
+
+
+@dataclass
+class _Contents:
+    """Where everything is in the file."""
+
+    schemas: dict[int, Schema] = field(default_factory=dict)
+    channels: dict[int, Channel] = field(default_factory=dict)
+    chunks: dict[int, records.Chunk] = field(default_factory=dict)  # by file offset
+    chunk_times: dict[int, tuple[int, int]] = field(default_factory=dict)  # from the index
+    metadata: list[Metadata] = field(default_factory=list)
+    attachments: list[Attachment] = field(default_factory=list)
+    loose: records.MessageTable | None = None  # messages outside chunks
+    statistics: Statistics | None = None
+    truncated_at: int | None = None  # byte where a summary-less file stops being readable
+    warnings: list[str] = field(default_factory=list)
+
+
+def _read_summary(buf, name: str, warnings: list[str]) -> _Summary | None:
+    footer = records.read_footer(buf)
+    if footer is None or footer.summary_start == 0:
+        return None
+    if footer.summary_crc_ok(buf) is False:
+        warnings.append(f"{name}: the summary section fails its CRC check; it is not used")
+        return None
+    table = records.scan_records(buf, footer.summary_start, footer.offset)
+    if table.stop_reason:
+        warnings.append(f"{name}: the summary section does not parse; it is not used")
+        return None
+    s = _Summary()
+    try:
+        for op, a, n in zip(table.opcodes, table.starts, table.lengths, strict=True):
+            if op == Opcode.SCHEMA:
+                r = records.parse(Schema, buf, a, n)
+                s.schemas[r.id] = r
+            elif op == Opcode.CHANNEL:
+                r = records.parse(Channel, buf, a, n)
+                s.channels[r.id] = r
+            elif op == Opcode.CHUNK_INDEX:
+                s.chunk_indexes.append(records.parse(ChunkIndex, buf, a, n))
+            elif op == Opcode.ATTACHMENT_INDEX:
+                s.attachment_indexes.append(records.parse(AttachmentIndex, buf, a, n))
+            elif op == Opcode.METADATA_INDEX:
+                s.metadata_indexes.append(records.parse(MetadataIndex, buf, a, n))
+            elif op == Opcode.STATISTICS:
+                s.statistics = records.parse(Statistics, buf, a, n)
+    except RecordError as exc:
+        warnings.append(f"{name}: the summary section does not parse ({exc}); it is not used")
+        return None
+    return s
+
+
+def _record_at(buf, offset: int, opcode: int) -> tuple[int, int] | None:
+    """(content start, length) of the record of ``opcode`` at ``offset``, if it is one."""
+    if offset < len(records.MAGIC) or offset + PREFIX > len(buf) or buf[offset] != opcode:
+        return None
+    n = int.from_bytes(buf[offset + 1 : offset + PREFIX], "little")
+    if offset + PREFIX + n > len(buf):
+        return None
+    return offset + PREFIX, n
+
+
+def _add_record(c: _Contents, buf, name: str, op: int, a: int, n: int) -> None:
+    """File one top-level data-section record into ``c``."""
+    if op == Opcode.CHUNK:
+        c.chunks[a - PREFIX] = records.parse_chunk(buf, a, n)
+    elif op == Opcode.SCHEMA:
+        r = records.parse(Schema, buf, a, n)
+        c.schemas.setdefault(r.id, r)
+    elif op == Opcode.CHANNEL:
+        r = records.parse(Channel, buf, a, n)
+        c.channels.setdefault(r.id, r)
+    elif op == Opcode.METADATA:
+        c.metadata.append(records.parse(Metadata, buf, a, n))
+    elif op == Opcode.ATTACHMENT:
+        att = records.parse(Attachment, buf, a, n)
+        if records.record_crc_ok(buf, a, n) is False:
+            c.warnings.append(
+                f"{name}: attachment {att.name!r} fails its CRC check; it is not loaded"
+            )
+        else:
+            c.attachments.append(att)
+
+
+def _scan_data(buf, name: str, stop: int) -> tuple[_Contents, int | None]:
+    """Walk the data section; return what it holds and where it stops being readable."""
+    c = _Contents()
+    table = records.scan_records(buf, len(records.MAGIC), stop, until=Opcode.DATA_END)
+    damaged_at = None
+    if not (len(table) and table.opcodes[-1] == Opcode.DATA_END):
+        damaged_at = table.end
+    loose = []
+    for i, (op, a, n) in enumerate(
+        zip(table.opcodes.tolist(), table.starts.tolist(), table.lengths.tolist(), strict=True)
+    ):
+        try:
+            _add_record(c, buf, name, op, a, n)
+        except RecordError:
+            damaged_at = a - PREFIX
+            break
+        if op == Opcode.MESSAGE:
+            loose.append(i)
+    if loose:
+        sel = np.zeros(len(table), dtype=bool)
+        sel[loose] = True
+        c.loose = records.message_table(
+            buf, records.RecordTable(table.opcodes[sel], table.starts[sel], table.lengths[sel], 0)
+        )
+    return c, damaged_at
+
+
+def _locate(buf, name: str) -> _Contents:
+    """Map the file: chunks, schemas, channels, metadata, attachments.
+
+    With a summary that passes its CRC, its indexes are authoritative (as for any
+    indexed reader) and the data section is only walked for what they do not cover;
+    without one, the data section is walked up to the first record that does not parse.
+    """
+    size = len(buf)
+    if size < len(records.MAGIC) or buf[: len(records.MAGIC)] != records.MAGIC:
+        raise InputError(f"{name}: not an MCAP file (it does not start with the MCAP magic)")
+    if _record_at(buf, len(records.MAGIC), Opcode.HEADER) is None:
+        raise InputError(f"{name}: not a readable MCAP file (no Header record after the magic)")
+    warnings: list[str] = []
+    summary = _read_summary(buf, name, warnings)
+    footer = records.read_footer(buf)
+    if summary is not None:
+        stop = footer.summary_start
+    elif footer is not None:
+        stop = footer.offset
+    else:
+        stop = size
+    scanned, damaged_at = _scan_data(buf, name, stop)
+    scanned.warnings[:0] = warnings
+    if summary is None:
+        scanned.truncated_at = damaged_at
+        if footer is None and damaged_at is None:
+            scanned.warnings.append(
+                f"{name}: the file ends without its summary and footer (truncated after the"
+                " data section?); the data section is complete and was read"
+            )
+        return scanned
+
+    c = _Contents(warnings=scanned.warnings, loose=scanned.loose, statistics=summary.statistics)
+    c.schemas = dict(summary.schemas)
+    c.channels = dict(summary.channels)
+    for sid, sch in scanned.schemas.items():
+        c.schemas.setdefault(sid, sch)
+    for cid, ch in scanned.channels.items():
+        c.channels.setdefault(cid, ch)
+    if summary.chunk_indexes:
+        for ix in summary.chunk_indexes:
+            off = ix.chunk_start_offset
+            c.chunk_times[off] = (ix.message_start_time, ix.message_end_time)
+            at = _record_at(buf, off, Opcode.CHUNK)
+            try:
+                if at is None or PREFIX + at[1] != ix.chunk_length:
+                    raise RecordError("no chunk record where the index points")
+                c.chunks[off] = records.parse_chunk(buf, *at)
+            except RecordError:
+                c.warnings.append(
+                    f"{name}: the chunk at byte {off} is damaged (it is not what the index"
+                    " describes); its samples are missing"
+                )
+    else:
+        c.chunks = scanned.chunks
+    for indexes, op, target, found in (
+        (summary.metadata_indexes, Opcode.METADATA, c.metadata, scanned.metadata),
+        (summary.attachment_indexes, Opcode.ATTACHMENT, c.attachments, scanned.attachments),
+    ):
+        if not indexes:
+            target.extend(found)
+            continue
+        for ix in indexes:
+            at = _record_at(buf, ix.offset, op)
+            if at is None:
+                c.warnings.append(f"{name}: {ix.name!r} is not where the index says; not loaded")
+                continue
+            part = _Contents(warnings=c.warnings)
+            try:
+                _add_record(part, buf, name, op, *at)
+            except RecordError as exc:
+                c.warnings.append(f"{name}: {exc}; {ix.name!r} is not loaded")
+            target.extend(part.metadata if op == Opcode.METADATA else part.attachments)
+    if damaged_at is not None:
+        c.warnings.append(
+            f"{name}: the data section does not parse from byte {damaged_at} of {size};"
+            " its records were located through the summary index"
+        )
+    return c
+
+
+@dataclass
+class Container:
+    """An open MCAP file: what it holds and where, checked as far as MCAP allows.
+
+    Attributes
+    ----------
+    name : str
+        File name, for messages.
+    size : int
+        File size, bytes.
+    schemas, channels : dict of int to mcap.records.Schema / Channel
+        By id (from the summary, then from the data section and the chunks as they are
+        read).
+    metadata : list of mcap.records.Metadata
+    attachments : list of mcap.records.Attachment
+        Those that passed their CRC.
+    statistics : mcap.records.Statistics or None
+    origin_ns : int
+        Earliest message log time of the file's chunks (``t=0`` in messages).
+    truncated_at : int or None
+        Byte at which a file without a usable summary stops being readable.
+    warnings : list of str
+        One line each: damaged records, skipped chunks, missing summary, ...
+    chunks_read, chunks_lost : list of int
+        File offsets of the chunks read and of those skipped.
+    """
+
+    name: str
+    size: int
+    buf: object = field(repr=False)
+    contents: _Contents = field(repr=False)
+    pool: Executor = field(repr=False)
+    digest: Future = field(repr=False)
+    check_crc: bool = True
+    chunks_read: list[int] = field(default_factory=list)
+    chunks_lost: list[int] = field(default_factory=list)
+
+    @property
+    def schemas(self) -> dict[int, Schema]:
+        return self.contents.schemas
+
+    @property
+    def channels(self) -> dict[int, Channel]:
+        return self.contents.channels
+
+    @property
+    def metadata(self) -> list[Metadata]:
+        return self.contents.metadata
+
+    @property
+    def attachments(self) -> list[Attachment]:
+        return self.contents.attachments
+
+    @property
+    def statistics(self) -> Statistics | None:
+        return self.contents.statistics
+
+    @property
+    def truncated_at(self) -> int | None:
+        return self.contents.truncated_at
+
+    @property
+    def warnings(self) -> list[str]:
+        return self.contents.warnings
+
+    @property
+    def sha256(self) -> str:
+        """SHA-256 of the whole file, hex."""
+        return self.digest.result()
+
+    def chunk_times(self, offset: int) -> tuple[int, int]:
+        """First and last message log time of the chunk at ``offset``, ns (from the
+        CRC-protected index when there is one)."""
+        ch = self.contents.chunks[offset]
+        return self.contents.chunk_times.get(offset, (ch.message_start_time, ch.message_end_time))
+
+    @functools.cached_property
+    def origin_ns(self) -> int:
+        times = [self.chunk_times(o)[0] for o in self.contents.chunks]
+        loose = self.contents.loose
+        if loose is not None and len(loose):
+            times.append(int(loose.log_time.min()))
+        return min(times) if times else 0
+
+    def t(self, ns: int) -> str:
+        """``t=<s> s`` from :attr:`origin_ns`, for messages."""
+        return f"t={(ns - self.origin_ns) * 1e-9:.3f} s"
+
+    def tables(self) -> Iterator[tuple[records.MessageTable, object]]:
+        """The messages of every readable chunk, then those outside chunks.
+
+        Yields
+        ------
+        table : MessageTable
+            Field arrays of the chunk's messages (payload ranges index ``buffer``).
+        buffer : bytes-like
+            The decompressed chunk (or the file, for messages outside chunks).
+
+        Schemas and channels defined inside a chunk are added to :attr:`schemas` and
+        :attr:`channels` before its table is yielded.  A chunk that fails to
+        decompress or its CRC is skipped with a warning.
+        """
+        c, name = self.contents, self.name
+        offsets = sorted(c.chunks)
+        jobs = [
+            self.pool.submit(records.decompress_chunk, self.buf, c.chunks[o], self.check_crc)
+            for o in offsets
+        ]
+        no_crc = False
+        for off, job in zip(offsets, jobs, strict=True):
+            t0, t1 = self.chunk_times(off)
+            no_crc |= c.chunks[off].uncompressed_crc == 0
+            try:
+                data = job.result()
+            except ChunkError as exc:
+                self.chunks_lost.append(off)
+                c.warnings.append(
+                    f"{name}: chunk at byte {off} (messages logged from {self.t(t0)} to"
+                    f" {self.t(t1)}) {exc}; skipped, its samples are missing"
+                )
+                continue
+            inner = records.scan_records(data)
+            if inner.stop_reason:
+                c.warnings.append(
+                    f"{name}: chunk at byte {off} ({self.t(t0)} to {self.t(t1)}) holds a record"
+                    f" that does not parse ({inner.stop_reason}); the records after it are skipped"
+                )
+            defs = np.flatnonzero(np.isin(inner.opcodes, (Opcode.SCHEMA, Opcode.CHANNEL)))
+            for k in defs.tolist():
+                op, a, n = int(inner.opcodes[k]), int(inner.starts[k]), int(inner.lengths[k])
+                try:
+                    _add_record(c, data, name, op, a, n)
+                except RecordError as exc:
+                    c.warnings.append(f"{name}: {exc} (in chunk at byte {off}); skipped")
+            try:
+                table = records.message_table(data, inner)
+            except RecordError as exc:
+                self.chunks_lost.append(off)
+                c.warnings.append(f"{name}: chunk at byte {off}: {exc}; skipped")
+                continue
+            self.chunks_read.append(off)
+            yield table, data
+        if no_crc and self.check_crc:
+            c.warnings.append(
+                f"{name}: some chunks carry no CRC; damage inside them cannot be detected"
+            )
+        if c.loose is not None:
+            yield c.loose, self.buf
+
+
+@contextlib.contextmanager
+def open_mcap(path: str | os.PathLike, *, check_crc: bool = True) -> Iterator[Container]:
+    """Open an MCAP file for bulk reading.
+
+    Parameters
+    ----------
+    path : path-like
+    check_crc : bool
+        Check chunk CRCs while reading (:meth:`Container.tables`).
+
+    Yields
+    ------
+    Container
+        Valid inside the ``with`` block only (the file is memory-mapped): copy what
+        must outlive it.
+
+    Raises
+    ------
+    InputError
+        Missing, empty or not an MCAP file (one line naming the file).
+    """
+    path = Path(path)
+    name = str(path)
+    if not path.exists():
+        raise InputError(f"{name}: no such file")
+    if path.is_dir():
+        raise InputError(f"{name}: is a directory, not a log file")
+    size = path.stat().st_size
+    if size == 0:
+        raise InputError(f"{name}: empty file, not an MCAP log")
+    with open(path, "rb") as fh:
+        buf = mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ)
+    try:
+        with ThreadPoolExecutor(max_workers=_WORKERS) as pool:
+            digest = pool.submit(lambda: hashlib.sha256(buf).hexdigest())
+            contents = _locate(buf, name)
+            yield Container(name, size, buf, contents, pool, digest, check_crc)
+            digest.result()
+    finally:
+        # Views into the map normally die with the block; if an exception still holds
+        # one, the map is released when that goes away.
+        with contextlib.suppress(BufferError):
+            buf.close()
