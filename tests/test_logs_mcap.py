@@ -481,3 +481,52 @@ def test_damaged_summary_or_chunk_header(written, tmp_path):
     assert any(f"chunk at byte {ix.chunk_start_offset} is damaged" in w for w in back.warnings)
     lost = _check_honest(log, back)
     assert 0 < lost < sum(s.n for s in log.signals.values()) / 3
+
+
+def test_unchunked_and_crc_less_files(tmp_path):
+    """Files other writers may produce: no chunks at all, or chunks without CRCs."""
+    fs = 1000.0
+    blocks = [(k * 10_000_000, fs, np.arange(10.0) + 10 * k, "N") for k in range(5)]
+    want = np.arange(50.0)
+    for label, kwargs, warn in [
+        ("unchunked", {"use_chunking": False}, None),
+        ("nocrc", {"enable_crcs": False}, "no CRC"),
+    ]:
+        path = tmp_path / f"{label}.mcap"
+        with open(path, "wb") as fh:
+            w = Writer(fh, **kwargs)
+            w.start()
+            sid = w.register_schema(SCHEMA_NAME, "protobuf", FILE_DESCRIPTOR_SET)
+            cid = w.register_channel("/rig/f", "protobuf", sid)
+            for t, rate, v, unit in blocks:
+                w.add_message(cid, log_time=t, publish_time=t, data=encode_block(t, rate, v, unit))
+            w.finish()
+        back = read_log(path)
+        assert np.array_equal(back.signals["f"].values, want), label
+        assert back.signals["f"].unit == "N"
+        if warn:
+            assert any(warn in w for w in back.warnings)
+        else:
+            assert back.warnings == []
+
+
+def test_check_crc_off_reads_a_damaged_chunk_unchecked(written, tmp_path):
+    """With check_crc=False a chunk is used if it still decompresses: the caller asked
+    for it (e.g. to look at a damaged file); by default it is skipped."""
+    log, path = written
+    _, end, _, _ = _data_range(path, 1)
+    data = bytearray(path.read_bytes())
+    # Flip a bit well inside the chunk's data, where zstd stores the (incompressible)
+    # doubles as literals: the chunk still decompresses, to one wrong sample.
+    data[end - 5000] ^= 0x01
+    (tmp_path / "x.mcap").write_bytes(data)
+    checked = read_log(tmp_path / "x.mcap")
+    assert any("fails its CRC check" in w for w in checked.warnings)
+    unchecked = read_log(tmp_path / "x.mcap", check_crc=False)
+    assert not any("CRC" in w for w in unchecked.warnings)
+    differs = [
+        n
+        for n, s in unchecked.signals.items()
+        if not np.array_equal(s.values, log.signals[n].values)
+    ]
+    assert len(differs) == 1  # one flipped bit in one sample, returned as is
