@@ -293,7 +293,9 @@ class Log:
 
         The rule: signals must share the sample rate (within 1 ppm), and their first
         samples must coincide to within a tenth of a sample; they are then cut to their
-        common span.  Nothing is resampled or interpolated.
+        common span.  Nothing is resampled or interpolated: samples a reader could not
+        recover (see :attr:`Signal.gaps`) are NaN here too; :meth:`Signal.segments`
+        gives the uninterrupted ranges.
 
         Parameters
         ----------

@@ -148,7 +148,7 @@ def write_log(
                 log_time=start_ns,
                 name=name,
                 media_type=log.attachment_media_types.get(name) or layout.media_type(name),
-                data=bytes(data),
+                data=data.encode("utf-8") if isinstance(data, str) else bytes(data),
             )
 
         block_schema = writer.register_schema(SCHEMA_NAME, "protobuf", FILE_DESCRIPTOR_SET)
