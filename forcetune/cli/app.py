@@ -5,7 +5,7 @@ from __future__ import annotations
 import typer
 
 from forcetune import __version__
-from forcetune.cli import excite, identify
+from forcetune.cli import excite, identify, info
 
 app = typer.Typer(
     name="forcetune",
@@ -37,3 +37,4 @@ def _root(
 
 app.command("excite")(excite.excite)
 app.command("identify")(identify.identify)
+app.command("info")(info.info)
