@@ -230,3 +230,21 @@ def test_cli_bad_input_is_one_line_exit_2(cli, tmp_path, fake_reader):
     r = cli("identify", fake_reader, "--excitation", bad, "--out", tmp_path / "m.json")
     assert r.code == 2 and "not a forcetune.excitation/1" in r.err
     assert not (tmp_path / "m.json").exists()
+
+
+def test_cli_on_a_real_mcap_log(cli, tmp_path, log2):
+    """write_log -> forcetune identify: provenance carries the file's name and SHA-256."""
+    import hashlib
+
+    from forcetune.logs import write_log
+
+    path = write_log(log2, tmp_path / "run.mcap")
+    digest = hashlib.sha256(path.read_bytes()).hexdigest()
+    out = tmp_path / "model.json"
+    r = cli("identify", path, "--out", out, "--json", "--no-dynamic", "--plot", tmp_path / "p")
+    assert r.code == 0, r.err
+    d = r.json()
+    assert d["provenance"]["logs"][0]["sha256"] == digest
+    assert d["provenance"]["logs"][0]["name"].endswith("run.mcap")
+    assert abs(d["structure"]["k_st"] - CASE2.k_st) < 4 * d["structure"]["k_st_std"]
+    assert len(d["files"]) == 4

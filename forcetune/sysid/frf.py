@@ -119,9 +119,8 @@ def locate_excitation(
     ref = excitation.signal()
     fs = excitation.sample_rate_hz
     name = excitation.signal_name
-    if not np.all(np.isfinite(x)):
-        bad = int(np.count_nonzero(~np.isfinite(x)))
-        raise InputError(f"{source}: {name} holds {bad} NaN or infinite samples")
+    # Gaps (NaN, see Log.aligned) do not correlate; the measured periods are checked later.
+    x = np.where(np.isfinite(x), x, 0.0)
     need = excitation.measured_stop - excitation.measured_start
     if x.size < need:
         raise InputError(
@@ -129,6 +128,7 @@ def locate_excitation(
             f" {need / fs:g} s of measured periods of excitation {excitation.id}"
         )
     x = x - np.median(x)
+    x[~np.isfinite(np.asarray(command, dtype=float))] = 0.0
     n_x, n_r = x.size, ref.size
     # Lags (start of the file in the array) that keep the measured periods inside.
     lag_lo = -excitation.measured_start
