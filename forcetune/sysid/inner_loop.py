@@ -256,27 +256,28 @@ def _bounds(model: DelayRational, f_hi: float) -> tuple[np.ndarray, np.ndarray]:
     return lower, upper
 
 
-def _starts(structure: tuple[str, ...], fitted: dict, f_hi: float, f_peak: float):
+def _starts(structure: tuple[str, ...], fitted: dict, f_hi: float):
     """Starting vectors for one candidate structure.
 
-    ``fitted`` maps simpler structures already fitted to their estimates: a structure
-    with a ``pair`` starts from its base structure's estimate plus the pair at the
-    largest residual of the pure delay.
+    ``fitted`` maps the structures already fitted to ``(theta, f_peak)``: their estimate
+    and the frequency of their largest relative residual.  A structure with a ``pair``
+    starts from its base structure's estimate and the pair at that frequency.
     """
     model = DelayRational(structure)
-    gain, tau = fitted[()][:2]
-    if structure[-1] == "pair" and structure[:-1] in fitted:
-        base = list(fitted[structure[:-1]])
-        for a, b in ((0.97, 1.03), (1.03, 0.97)):
-            for z in (0.03, 0.1):
-                yield np.asarray([*base, f_peak * a, z, f_peak * b, z])
+    gain, tau = fitted[()][0][:2]
+    if structure[-1] == "pair":
+        if structure[:-1] not in fitted:
+            return
+        base, f_peak = fitted[structure[:-1]]
+        for a, b in ((0.98, 1.02), (1.02, 0.98)):
+            yield np.asarray([*base, f_peak * a, 0.05, f_peak * b, 0.05])
         return
     if structure == ("lag",):
-        options = [(fc,) for fc in (1.5 * f_hi, 4 * f_hi, 12 * f_hi)]
+        options = [(2 * f_hi,), (8 * f_hi,)]
     elif structure == ("lowpass2",):
-        options = [(fc, 0.7) for fc in (1.5 * f_hi, 4 * f_hi, 12 * f_hi)]
+        options = [(2.5 * f_hi, 0.7)]
         if ("lag",) in fitted:
-            options.append((float(fitted[("lag",)][2]), 1.0))
+            options.append((float(fitted[("lag",)][0][2]), 1.0))
     else:
         options = []
     for opt in options:
@@ -284,6 +285,12 @@ def _starts(structure: tuple[str, ...], fitted: dict, f_hi: float, f_peak: float
         # Keep the low-frequency delay of the pure-delay fit.
         theta[1] = tau - (model.low_frequency_delay(theta) - theta[1])
         yield theta
+
+
+def _peak(fit: RelationFit) -> float:
+    """Frequency of the largest relative residual of a fit, Hz."""
+    f = fit.f_hz()
+    return float(f[int(np.argmax(np.abs(fit.relative_errors())))])
 
 
 def fit_delay_rational(
@@ -297,19 +304,17 @@ def fit_delay_rational(
     Each candidate of :data:`CANDIDATES` is fitted from a few starts (the pure delay's
     gain and low-frequency delay with cut-off frequencies a few times the band's top; a
     structure with a pole-zero pair starts from its base structure's fit and the pair
-    at the largest residual of the pure delay); fits whose parameters are not determined
+    at that fit's largest residual); fits whose parameters are not determined
     (relative standard deviation above 1, a parameter on a bound, or a failed
     optimisation) are dropped; the remaining one with the smallest ``cost + n log(2 L)``
     is kept.
     """
     f = pure.fit.f_hz()
     f_hi = float(f.max())
-    rel = np.abs(pure.fit.relative_errors())
-    # Where the pure delay misses most, after removing a linear trend in frequency.
-    trend = np.polyval(np.polyfit(f, rel, 1), f) if f.size > 3 else 0.0
-    f_peak = float(f[int(np.argmax(rel - trend))])
     n_lines = f.size
-    fitted: dict[tuple[str, ...], np.ndarray] = {(): pure.fit.theta}
+    fitted: dict[tuple[str, ...], tuple[np.ndarray, float]] = {
+        (): (pure.fit.theta, _peak(pure.fit))
+    }
     best: InnerLoopFit | None = None
     for structure in candidates:
         model = DelayRational(structure)
@@ -318,7 +323,7 @@ def fit_delay_rational(
             continue
         lower, upper = _bounds(model, f_hi)
         chosen: RelationFit | None = None
-        for theta0 in _starts(structure, fitted, f_hi, f_peak):
+        for theta0 in _starts(structure, fitted, f_hi):
             try:
                 fit = fit_relation(
                     data,
@@ -340,7 +345,6 @@ def fit_delay_rational(
         chosen = fit_relation(
             data, model, chosen.theta, transient_degree=transient_degree, bounds=(lower, upper)
         )
-        fitted[structure] = chosen.theta
         theta, std = chosen.theta, chosen.std
         on_bound = np.any(np.isclose(theta[2:], lower[2:], rtol=1e-6)) or np.any(
             np.isclose(theta[2:], upper[2:], rtol=1e-6)
@@ -348,6 +352,7 @@ def fit_delay_rational(
         determined = np.all(std[2:] < np.abs(theta[2:]))
         if not (np.all(np.isfinite(theta)) and determined and not on_bound and theta[0] > 0):
             continue
+        fitted[structure] = (theta, _peak(chosen))
         criterion = chosen.cost + chosen.n_full * math.log(2 * n_lines)
         if best is None or criterion < best.criterion:
             mag, ph, _ = _errors(chosen, data)

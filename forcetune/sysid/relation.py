@@ -38,6 +38,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Protocol
 
 import numpy as np
@@ -100,6 +101,11 @@ class RelationData:
     def f_hz(self) -> np.ndarray:
         return self.s.imag / (2 * np.pi)
 
+    @cached_property
+    def channel_covariance(self) -> np.ndarray:
+        """Smoothed noise covariance of the averaged ``(U, Y)``, shape (L, 2, 2)."""
+        return noise_covariance([self.u, self.y])
+
     def residual_noise(self, g: np.ndarray, degree: int = 3) -> np.ndarray:
         """Per-period noise samples of ``G U_p - Y_p`` (transient removed), shape (P, L)."""
         return period_deviations(
@@ -147,8 +153,8 @@ class NoiseModel:
 def noise_model(data: RelationData, g: np.ndarray, degree: int = 3) -> NoiseModel:
     """The :class:`NoiseModel` of ``data``, levelled by its residual scatter at ``G = g``."""
     p = data.periods
-    cov = noise_covariance([data.u, data.y])
-    a, b, c = cov[:, 0, 0].real, cov[:, 1, 1].real, cov[:, 0, 1]
+    cov = data.channel_covariance
+    a, b, c = cov[:, 0, 0].real.copy(), cov[:, 1, 1].real.copy(), cov[:, 0, 1]
     # A channel without noise (the command) gets a floor of 1e-10 of its level.
     for arr, x in ((a, data.u), (b, data.y)):
         level = float(np.mean(np.abs(x.mean(axis=0)) ** 2))
