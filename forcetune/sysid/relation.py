@@ -42,9 +42,7 @@ from functools import cached_property
 from typing import Protocol
 
 import numpy as np
-from scipy.ndimage import median_filter
 from scipy.optimize import least_squares
-from scipy.stats import chi2
 
 from forcetune.sysid.frf import (
     PeriodicSpectra,
@@ -126,45 +124,37 @@ def relation_data(
 class NoiseModel:
     """Noise variance of the averaged residual ``G U - Y`` as a function of ``G``.
 
-    ``v_k(G) = r_k (|G|^2 a_k + b_k - 2 Re(G c_k))`` with ``a = var U``, ``b = var Y``,
+    ``v_k(G) = |G|^2 a_k + b_k - 2 Re(G c_k)`` with ``a = var U``, ``b = var Y``,
     ``c = cov(U, Y)`` of the averaged spectra, from the channels' period-to-period scatter
-    (:func:`~forcetune.sysid.frf.noise_covariance`): how the noise splits between input
-    and output decides the errors-in-variables weighting (all of it on the input would
-    turn the fit into the reverse regression).  ``r_k`` is a running median of the
-    relation's own residual scatter over that prediction, about 1; it corrects the level
-    where the channels' estimate is off (coloured noise, leakage next to a lightly
-    damped pole), since the relation's residuals are free of the transient.
+    (:func:`~forcetune.sysid.frf.noise_covariance`).  How the noise splits between input
+    and output decides the errors-in-variables weighting: all of it on the input would
+    turn the fit into the reverse regression.
     """
 
     a: np.ndarray
     b: np.ndarray
     c: np.ndarray
-    r: np.ndarray
 
     def variance(self, g: np.ndarray) -> np.ndarray:
-        raw = np.abs(g) ** 2 * self.a + self.b - 2 * np.real(g * self.c)
-        return np.maximum(self.r * raw, 1e-300)
+        return np.maximum(np.abs(g) ** 2 * self.a + self.b - 2 * np.real(g * self.c), 1e-300)
 
     def derivative(self, g: np.ndarray, dg: np.ndarray) -> np.ndarray:
         """``dv/dtheta`` given ``dG/dtheta`` (shape (n, L))."""
-        return self.r * (2 * np.real(np.conj(g) * dg) * self.a - 2 * np.real(dg * self.c))
+        return 2 * np.real(np.conj(g) * dg) * self.a - 2 * np.real(dg * self.c)
 
 
-def noise_model(data: RelationData, g: np.ndarray, degree: int = 3) -> NoiseModel:
-    """The :class:`NoiseModel` of ``data``, levelled by its residual scatter at ``G = g``."""
-    p = data.periods
+def noise_model(data: RelationData) -> NoiseModel:
+    """The :class:`NoiseModel` of ``data``.
+
+    A channel without noise (the command itself) gets a floor of 1e-10 of its level, so
+    that noise-free data still give finite weights.
+    """
     cov = data.channel_covariance
     a, b, c = cov[:, 0, 0].real.copy(), cov[:, 1, 1].real.copy(), cov[:, 0, 1]
-    # A channel without noise (the command) gets a floor of 1e-10 of its level.
     for arr, x in ((a, data.u), (b, data.y)):
         level = float(np.mean(np.abs(x.mean(axis=0)) ** 2))
         np.maximum(arr, 1e-20 * level + 1e-300, out=arr)
-    pred = np.maximum(np.abs(g) ** 2 * a + b - 2 * np.real(g * c), 1e-300)
-    raw = np.sum(np.abs(data.residual_noise(g, degree)) ** 2, axis=0) / (p * (p - 1))
-    size = min(15, raw.size)
-    nu = 2 * (p - 1)
-    ratio = median_filter(raw / pred, size=size, mode="nearest") / (chi2.median(nu) / nu)
-    return NoiseModel(a, b, c, np.maximum(ratio, 1e-6))
+    return NoiseModel(a, b, c)
 
 
 @dataclass(eq=False)
@@ -279,8 +269,8 @@ def fit_relation(
     bounds : (lower, upper), optional
         Bounds on ``theta``.
     passes : int
-        Times the noise model is re-estimated (at the current estimate) and the fit
-        repeated.
+        Times the optimiser is restarted from its last estimate (a restart resets the
+        trust region of a fit that stopped on its tolerances far from the start).
     max_nfev : int
         Evaluation budget of the optimiser per pass.
     tol : float
@@ -342,10 +332,8 @@ def fit_relation(
         lb[:n], ub[:n] = bounds
     x = np.clip(x, np.nextafter(lb, np.inf), np.nextafter(ub, -np.inf))
     sol = None
+    noise = [noise_model(d) for d in data]
     for _ in range(max(1, passes)):
-        theta = x[:n]
-        noise = [noise_model(d, model.response(theta, d.s), transient_degree) for d in data]
-
         cache: dict[bytes, tuple] = {}
 
         def evaluate(x, noise=noise, cache=cache):

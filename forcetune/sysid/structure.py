@@ -54,7 +54,7 @@ def linear_start(
         w = np.ones(d.s.size)
         if theta is not None:
             g = model.response(theta, d.s)
-            w = 1 / np.sqrt(noise_model(d, g, transient_degree).variance(g))
+            w = 1 / np.sqrt(noise_model(d).variance(g))
         rows.append(a * w[:, None])
         rhs.append(f * w)
     a, b = np.vstack(rows), np.concatenate(rhs)
