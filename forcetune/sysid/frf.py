@@ -485,47 +485,62 @@ def noise_variance(x: np.ndarray, transient: str = "lpm", **kw) -> np.ndarray:
     return np.sum(np.abs(dev) ** 2, axis=0) / (p * (p - 1))
 
 
-def noise_covariance(arrays: list[np.ndarray], window: int = 15) -> np.ndarray:
+def noise_covariance(arrays: list[np.ndarray], window: int | None = 15) -> np.ndarray:
     """Noise covariance of period-averaged spectra at each line, smoothed across lines.
 
     Local-polynomial deviations (transient leakage removed) give one covariance matrix
-    per line with ``P - 1`` degrees of freedom.  Lines where a variance exceeds five times
-    its running median (next to a lightly damped pole, where leakage is not smooth
-    across lines) are left out, and the rest is averaged over ``window`` lines: sensor
-    noise is broadband, so its spectrum is smooth across lines.
+    per line with ``P - 1`` degrees of freedom.  Sensor noise is broadband, so its spectrum
+    is smooth across lines, while the leakage of a lightly damped transient, which the
+    local polynomial cannot follow next to the pole, inflates a cluster of lines.  So:
+
+    * the variances are a running median over ``2 window + 1`` lines (corrected for the
+      median of a chi-square variable), which a cluster of up to ``window`` bad lines
+      does not move;
+    * the correlations between the signals are a running mean over ``window`` lines of
+      the lines whose variances are within 5 times that median.
 
     Parameters
     ----------
     arrays : list of ndarray, shape (P, L)
         Per-period spectra of ``C`` signals (channels or combinations of them).
-    window : int
-        Lines averaged.
+    window : int or None
+        Lines of the running mean; ``None``: one covariance for the whole band (median
+        of the variances and mean of the correlations over all lines), for fits whose
+        result should not depend on the random fluctuation of local noise estimates
+        (a model that does not fit to the noise, such as the pure delay).
 
     Returns
     -------
     ndarray of complex, shape (L, C, C)
-        ``E[dX dX^H]`` of the period-averaged spectra.
+        ``E[dX dX^H]`` of the period-averaged spectra (positive semi-definite).
     """
     p, n_lines = arrays[0].shape
+    if window is None:
+        window = n_lines
     devs = np.stack([period_deviations(a) for a in arrays], axis=-1)  # P, L, C
     cov = np.einsum("plc,pld->lcd", devs, devs.conj()) / (p * (p - 1))
     diag = np.einsum("lcc->lc", cov).real
-    size = min(window, n_lines)
     nu = 2 * (p - 1)
-    median = median_filter(diag, size=(size, 1), mode="nearest") / (chi2.median(nu) / nu)
-    good = np.all(diag <= 5 * np.maximum(median, 1e-300), axis=1).astype(float)
-    kernel = np.ones(size)
-    weight = np.convolve(good, kernel, mode="same")
+    wide = min(2 * window + 1, n_lines)
+    if wide >= n_lines:
+        var = np.broadcast_to(np.median(diag, axis=0), diag.shape) / (chi2.median(nu) / nu)
+    else:
+        var = median_filter(diag, size=(wide, 1), mode="nearest") / (chi2.median(nu) / nu)
+    good = np.all(diag <= 5 * np.maximum(var, 1e-300), axis=1).astype(float)
     flat = (cov * good[:, None, None]).reshape(n_lines, -1)
-    smooth = np.stack([np.convolve(col, kernel, mode="same") for col in flat.T], axis=1)
-    out = smooth.reshape(cov.shape) / np.maximum(weight, 1.0)[:, None, None]
-    # Where a whole window was left out, keep the running median.
-    empty = weight == 0
-    if empty.any():
-        out[empty] = 0
-        for c in range(len(arrays)):
-            out[empty, c, c] = median[empty, c]
-    return out
+    if window >= n_lines:
+        weight = np.full(n_lines, good.sum())
+        smooth = np.broadcast_to(flat.sum(axis=0), flat.shape)
+    else:
+        kernel = np.ones(window)
+        weight = np.convolve(good, kernel, mode="same")
+        smooth = np.stack([np.convolve(col, kernel, mode="same") for col in flat.T], axis=1)
+    smooth = smooth.reshape(cov.shape) / np.maximum(weight, 1.0)[:, None, None]
+    sd = np.sqrt(np.maximum(np.einsum("lcc->lc", smooth).real, 1e-300))
+    corr = smooth / (sd[:, :, None] * sd[:, None, :])
+    corr[weight == 0] = np.eye(len(arrays))
+    scale = np.sqrt(np.maximum(var, 0.0))
+    return corr * scale[:, :, None] * scale[:, None, :]
 
 
 # -- checks ------------------------------------------------------------------------------------

@@ -214,12 +214,16 @@ def fit_pure_delay(data: Sequence[RelationData], start: np.ndarray | None = None
         If the fit gives a non-positive gain or a delay outside [0, 1) s.
     """
     theta0 = _phase_slope_start(data) if start is None else start
+    # A pure delay does not fit the loop to within the noise: where it lands depends on
+    # the weights, so they are one noise level for the band, not local estimates whose
+    # random fluctuation would move the delay from run to run.
     fit = fit_relation(
         data,
         PureDelay(),
         theta0,
         transient_degree=-1,
         bounds=(np.array([0.0, -1.0]), np.array([np.inf, 1.0])),
+        smoothing="global",
     )
     gain, tau = fit.theta
     if not (gain > 0 and 0 <= tau < 1):

@@ -100,9 +100,19 @@ class RelationData:
         return self.s.imag / (2 * np.pi)
 
     @cached_property
-    def channel_covariance(self) -> np.ndarray:
-        """Smoothed noise covariance of the averaged ``(U, Y)``, shape (L, 2, 2)."""
-        return noise_covariance([self.u, self.y])
+    def _covariances(self) -> dict[str, np.ndarray]:
+        return {}
+
+    def channel_covariance(self, smoothing: str = "local") -> np.ndarray:
+        """Smoothed noise covariance of the averaged ``(U, Y)``, shape (L, 2, 2).
+
+        ``smoothing``: ``local`` (running estimates over neighbouring lines) or
+        ``global`` (one for the band); see :func:`~forcetune.sysid.frf.noise_covariance`.
+        """
+        if smoothing not in self._covariances:
+            window = None if smoothing == "global" else 15
+            self._covariances[smoothing] = noise_covariance([self.u, self.y], window)
+        return self._covariances[smoothing]
 
     def residual_noise(self, g: np.ndarray, degree: int = 3) -> np.ndarray:
         """Per-period noise samples of ``G U_p - Y_p`` (transient removed), shape (P, L)."""
@@ -143,13 +153,14 @@ class NoiseModel:
         return 2 * np.real(np.conj(g) * dg) * self.a - 2 * np.real(dg * self.c)
 
 
-def noise_model(data: RelationData) -> NoiseModel:
-    """The :class:`NoiseModel` of ``data``.
+def noise_model(data: RelationData, smoothing: str = "local") -> NoiseModel:
+    """The :class:`NoiseModel` of ``data`` (``smoothing``: see
+    :meth:`RelationData.channel_covariance`).
 
     A channel without noise (the command itself) gets a floor of 1e-10 of its level, so
     that noise-free data still give finite weights.
     """
-    cov = data.channel_covariance
+    cov = data.channel_covariance(smoothing)
     a, b, c = cov[:, 0, 0].real.copy(), cov[:, 1, 1].real.copy(), cov[:, 0, 1]
     for arr, x in ((a, data.u), (b, data.y)):
         level = float(np.mean(np.abs(x.mean(axis=0)) ** 2))
@@ -254,6 +265,7 @@ def fit_relation(
     passes: int = 2,
     max_nfev: int = 200,
     tol: float = 1e-12,
+    smoothing: str = "local",
 ) -> RelationFit:
     """Errors-in-variables ML fit of ``output = G(theta) input + T`` over several logs.
 
@@ -275,6 +287,8 @@ def fit_relation(
         Evaluation budget of the optimiser per pass.
     tol : float
         ``ftol``, ``xtol`` and ``gtol`` of :func:`scipy.optimize.least_squares`.
+    smoothing : {"local", "global"}
+        How the noise (co)variances behind the weights are smoothed across lines.
 
     Returns
     -------
@@ -332,7 +346,7 @@ def fit_relation(
         lb[:n], ub[:n] = bounds
     x = np.clip(x, np.nextafter(lb, np.inf), np.nextafter(ub, -np.inf))
     sol = None
-    noise = [noise_model(d) for d in data]
+    noise = [noise_model(d, smoothing) for d in data]
     for _ in range(max(1, passes)):
         cache: dict[bytes, tuple] = {}
 
