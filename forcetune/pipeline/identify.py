@@ -133,11 +133,11 @@ def analyse_log(
     clipped = find_clipping(window, measured)
     if clipped:
         c = clipped[0]
-        t = (lo + c.index) / fs + t0_ns * 1e-9
+        t = (lo + c.index) / fs
         raise InputError(
             f"{log.name}: {c.channel} is clipped at {c.value:.6g}: {c.run} consecutive samples"
-            f" at that value from t = {t:.3f} s ({c.count} in the measured periods); lower"
-            " the excitation level or the channel's gain"
+            f" at that value from {t:.3f} s into the log ({c.count} in the measured periods);"
+            " lower the excitation level or the channel's gain"
         )
     dt_ns = 1e9 / fs
     t_lo, t_hi = t0_ns + round(lo * dt_ns), t0_ns + round(hi * dt_ns)
@@ -145,15 +145,17 @@ def analyse_log(
     if hits:
         e = hits[0]
         raise InputError(
-            f"{log.name}: {e.kind} event during the measured periods at"
-            f" t = {e.time_ns * 1e-9:.3f} s ({e.message}); {len(hits)} such event(s)"
+            f"{log.name}: {e.kind} event during the measured periods,"
+            f" {(e.time_ns - t0_ns) * 1e-9:.3f} s into the log ({e.message});"
+            f" {len(hits)} such event(s)"
         )
     warnings = [f"{log.name}: reader: {w}" for w in log.warnings]
     outside = events_in(log.events, -(2**62), 2**62)
     if outside:
         warnings.append(
             f"{log.name}: {len(outside)} limit event(s) outside the measured periods"
-            f" (first: {outside[0].kind} at t = {outside[0].time_ns * 1e-9:.3f} s)"
+            f" (first: {outside[0].kind}, {(outside[0].time_ns - t0_ns) * 1e-9:.3f} s into"
+            " the log)"
         )
     if match.correlation < 0.999:
         warnings.append(

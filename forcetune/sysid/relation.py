@@ -138,15 +138,21 @@ class NoiseModel:
     ``c = cov(U, Y)`` of the averaged spectra, from the channels' period-to-period scatter
     (:func:`~forcetune.sysid.frf.noise_covariance`).  How the noise splits between input
     and output decides the errors-in-variables weighting: all of it on the input would
-    turn the fit into the reverse regression.
+    turn the fit into the reverse regression.  ``v`` never falls below
+    ``|G|^2 a_floor + b_floor``, a relative noise floor of 1e-10 of each signal's level, so
+    that noise-free data still give finite weights.
     """
 
     a: np.ndarray
     b: np.ndarray
     c: np.ndarray
+    a_floor: float = 0.0
+    b_floor: float = 1e-300
 
     def variance(self, g: np.ndarray) -> np.ndarray:
-        return np.maximum(np.abs(g) ** 2 * self.a + self.b - 2 * np.real(g * self.c), 1e-300)
+        g2 = np.abs(g) ** 2
+        v = g2 * self.a + self.b - 2 * np.real(g * self.c)
+        return np.maximum(v, g2 * self.a_floor + self.b_floor)
 
     def derivative(self, g: np.ndarray, dg: np.ndarray) -> np.ndarray:
         """``dv/dtheta`` given ``dG/dtheta`` (shape (n, L))."""
@@ -155,17 +161,12 @@ class NoiseModel:
 
 def noise_model(data: RelationData, smoothing: str = "local") -> NoiseModel:
     """The :class:`NoiseModel` of ``data`` (``smoothing``: see
-    :meth:`RelationData.channel_covariance`).
-
-    A channel without noise (the command itself) gets a floor of 1e-10 of its level, so
-    that noise-free data still give finite weights.
-    """
+    :meth:`RelationData.channel_covariance`)."""
     cov = data.channel_covariance(smoothing)
-    a, b, c = cov[:, 0, 0].real.copy(), cov[:, 1, 1].real.copy(), cov[:, 0, 1]
-    for arr, x in ((a, data.u), (b, data.y)):
-        level = float(np.mean(np.abs(x.mean(axis=0)) ** 2))
-        np.maximum(arr, 1e-20 * level + 1e-300, out=arr)
-    return NoiseModel(a, b, c)
+    floors = [
+        1e-20 * float(np.mean(np.abs(x.mean(axis=0)) ** 2)) + 1e-300 for x in (data.u, data.y)
+    ]
+    return NoiseModel(cov[:, 0, 0].real, cov[:, 1, 1].real, cov[:, 0, 1], *floors)
 
 
 @dataclass(eq=False)

@@ -1,0 +1,69 @@
+"""End to end: identify on logs of the bundled simulator (paper rig, default sensor noise)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+simulator = pytest.importorskip("forcetune.simulator", reason="needs forcetune.simulator")
+
+from forcetune.rig import load_rig  # noqa: E402
+from forcetune.simulator.response import inner_loop_frf  # noqa: E402
+
+from forcetune.excitation import design_multisine  # noqa: E402
+from forcetune.logs import read_log, write_log  # noqa: E402
+from forcetune.pipeline.identify import identify  # noqa: E402
+
+
+def _excitation(kind="position", peak=2e-3):
+    # Schroeder phases keep the test fast (no crest-factor search); 1 + 4 periods of 8 s.
+    return design_multisine(
+        sample_rate_hz=1024.0,
+        period_s=8.0,
+        band_hz=(0.5, 20.0),
+        periods=4,
+        transient_periods=1,
+        phase_method="schroeder",
+        kind=kind,
+        peak=peak,
+    )
+
+
+def test_identify_simulated_paper_case2_through_mcap(tmp_path):
+    rig = load_rig("paper-case2")
+    ms = _excitation()
+    path = write_log(simulator.simulate(rig, ms, seed=7).log, tmp_path / "case2.mcap")
+    model = identify([read_log(path)], out=tmp_path / "model.json").model
+    st, sd = model.structure, model.structure.std
+    truth = rig.structure
+    # Within 4 standard deviations (the reported std is honest: benchmarks/identify_accuracy.py)
+    for name in ("m_st", "c_st", "k_st"):
+        assert abs(getattr(st, name) - getattr(truth, name)) < 4 * sd[name], name
+    assert abs(model.compliance.k_lc - rig.compliance.k_lc) < 4 * model.compliance.k_lc_std
+    # and the issue's targets: m, k 0.3 %, k_lc 0.5 %, zeta 2 % (case 2).
+    assert abs(st.m_st / truth.m_st - 1) < 3e-3 and abs(st.k_st / truth.k_st - 1) < 3e-3
+    zeta = truth.c_st / (2 * np.sqrt(truth.k_st * truth.m_st))
+    assert abs(st.zeta / zeta - 1) < 0.02
+    assert abs(model.compliance.k_lc / rig.compliance.k_lc - 1) < 5e-3
+    # Inner loop: the delay-rational model within 1 % and 1 deg of the simulator's own
+    # inner-loop FRF over 0.5-20 Hz (it reaches ~0.01 %), the measured FRF to 0.1 %.
+    f = np.arange(0.5, 20.0 + 1e-9, 0.05)
+    true = inner_loop_frf(rig, f)
+    q = model.inner_loop_dynamic.response(f) / true
+    assert np.max(np.abs(np.abs(q) - 1)) < 0.01 and np.degrees(np.max(np.abs(np.angle(q)))) < 1.0
+    meas = model.frf["inner_loop"]
+    np.testing.assert_allclose(meas.h, inner_loop_frf(rig, meas.f_hz), rtol=1e-3)
+    assert model.pure_delay_valid_to_hz == pytest.approx(20.0)
+    assert model.quality["chi2"]["structure"] < 1.5
+    assert model.provenance["logs"][0]["sha256"] is not None
+
+
+def test_identify_simulated_force_mode_case1():
+    """Force control with C2 = 1 on the resonant case: noisy command, correlated noise."""
+    rig = load_rig("paper-case1")
+    log = simulator.simulate(rig, _excitation("force", 50.0), mode="force", seed=1).log
+    model = identify([log], dynamic=False).model
+    st, sd = model.structure, model.structure.std
+    for name in ("m_st", "c_st", "k_st"):
+        assert abs(getattr(st, name) - getattr(rig.structure, name)) < 4 * sd[name], name
+    assert abs(model.compliance.k_lc - rig.compliance.k_lc) < 4 * model.compliance.k_lc_std
