@@ -27,6 +27,16 @@ def _figure():
     return fig, fig.subplots(2, 1, sharex=True)
 
 
+def _finish(fig, title: str, magnitude_label: str, phase_label: str):
+    ax_m, ax_p = fig.axes
+    ax_m.set_ylabel(magnitude_label)
+    ax_p.set_ylabel(phase_label)
+    ax_p.set_xlabel("frequency (Hz)")
+    ax_m.set_title(title)
+    ax_m.legend(loc="best", fontsize=8)
+    return fig
+
+
 def _band(ax, f, centre, half, color, label):
     ax.fill_between(f, centre - half, centre + half, color=color, alpha=0.25, lw=0, label=label)
 
@@ -66,12 +76,12 @@ def plot_inner_loop(model: IdentifiedModel):
     if model.pure_delay_valid_to_hz is not None:
         for ax in (ax_m, ax_p):
             ax.axvline(model.pure_delay_valid_to_hz, color="0.5", ls="--", lw=0.8)
-    ax_m.set_ylabel("|x_p / x_cmd|")
-    ax_p.set_ylabel(f"phase + w tau (deg), tau = {1e3 * tau:.4g} ms")
-    ax_p.set_xlabel("frequency (Hz)")
-    ax_m.set_title("inner loop (dashed: pure delay valid to 1 %/1 deg)")
-    ax_m.legend(loc="best", fontsize=8)
-    return fig
+    return _finish(
+        fig,
+        "inner loop (dashed: pure delay valid to 1 %/1 deg)",
+        "|x_p / x_cmd|",
+        f"phase + w tau (deg), tau = {1e3 * tau:.4g} ms",
+    )
 
 
 def plot_structure(model: IdentifiedModel):
@@ -88,12 +98,7 @@ def plot_structure(model: IdentifiedModel):
     label = f"m {st.m_st:.4g} kg, k {st.k_st:.5g} N/m, f_n {st.f_n_hz:.4g} Hz, zeta {st.zeta:.3g}"
     ax_m.semilogy(fine, np.abs(h), color="C1", lw=1, label=label)
     ax_p.plot(fine, p, color="C1", lw=1)
-    ax_m.set_ylabel("|x_st / f| (m/N)")
-    ax_p.set_ylabel("phase (deg)")
-    ax_p.set_xlabel("frequency (Hz)")
-    ax_m.set_title("structure")
-    ax_m.legend(loc="best", fontsize=8)
-    return fig
+    return _finish(fig, "structure", "|x_st / f| (m/N)", "phase (deg)")
 
 
 def plot_compliance(model: IdentifiedModel):
@@ -106,12 +111,7 @@ def plot_compliance(model: IdentifiedModel):
         1.0, color="C1", lw=1, label=f"k_lc = {k:.5g} +- {model.compliance.k_lc_std:.3g} N/m"
     )
     ax_p.axhline(0.0, color="C1", lw=1)
-    ax_m.set_ylabel("|f / (x_p - x_st)| / k_lc")
-    ax_p.set_ylabel("phase (deg)")
-    ax_p.set_xlabel("frequency (Hz)")
-    ax_m.set_title("added compliance")
-    ax_m.legend(loc="best", fontsize=8)
-    return fig
+    return _finish(fig, "added compliance", "|f / (x_p - x_st)| / k_lc", "phase (deg)")
 
 
 _MAKERS = {
