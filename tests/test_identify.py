@@ -248,3 +248,17 @@ def test_cli_on_a_real_mcap_log(cli, tmp_path, log2):
     assert d["provenance"]["logs"][0]["name"].endswith("run.mcap")
     assert abs(d["structure"]["k_st"] - CASE2.k_st) < 4 * d["structure"]["k_st_std"]
     assert len(d["files"]) == 4
+
+
+def test_nonlinear_distortion_is_reported():
+    ms_ro = excitation(grid="random-odd")
+    log = synthetic_log(CASE2, ms_ro, 0)
+    clean = identify([log], dynamic=False).model
+    assert not any("nonlinear distortion" in w for w in clean.warnings)
+    rows = clean.quality["nonlinear_distortion"]
+    assert {r["channel"] for r in rows} == {"x_p", "x_st", "f"}
+    f = log.signals["f"].values
+    bent = with_signal(log, "f", f + 0.02 * f**2 / 5.0)  # a 2 % quadratic load-cell error
+    model = identify([bent], dynamic=False).model
+    text = " | ".join(model.warnings)
+    assert "nonlinear distortion in f" in text and "even lines" in text
