@@ -10,12 +10,13 @@ from forcetune.cli.common import handle_errors, print_json, print_table
 from forcetune.excitation import RigLimits
 from forcetune.excitation.spectrum import load_amplitudes
 from forcetune.pipeline.excite import excite as run_excite
+from forcetune.rig import load_rig
 
 
 @handle_errors
 def excite(
     sample_rate: float = typer.Option(
-        1024.0, "--fs", help="Sample rate, Hz (the rig's outer-loop rate)."
+        None, "--fs", help="Sample rate, Hz (default: the rig's outer-loop rate, or 1024)."
     ),
     period: float = typer.Option(8.0, "--period", help="Period, s (a whole number of samples)."),
     period_samples: int = typer.Option(
@@ -55,6 +56,11 @@ def excite(
     seed: int = typer.Option(0, "--seed", help="Seed of the phase search and random-odd grid."),
     phases: str = typer.Option("optimised", "--phases", help="optimised, schroeder or random."),
     starts: int = typer.Option(40, "--starts", help="Random starts of the crest-factor search."),
+    rig: str = typer.Option(
+        None,
+        "--rig",
+        help="Rig (bundled name or file) whose limits and outer rate apply; flags override.",
+    ),
     stroke: float = typer.Option(
         None, "--stroke", help="Rig limit: displacement from mid-stroke, m."
     ),
@@ -81,6 +87,7 @@ def excite(
     result = run_excite(
         out,
         limits=RigLimits(stroke, max_velocity, max_acceleration, max_force),
+        rig=load_rig(rig) if rig else None,
         formats=formats,
         plot=plot,
         force=force,

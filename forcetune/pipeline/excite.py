@@ -19,6 +19,10 @@ from forcetune.excitation import (
     enforce_limits,
     write_excitation,
 )
+from forcetune.rig import Rig
+
+#: Sample rate when neither a rate nor a rig is given, Hz.
+DEFAULT_SAMPLE_RATE_HZ = 1024.0
 
 
 @dataclass(frozen=True)
@@ -73,6 +77,7 @@ def excite(
     out: str | os.PathLike,
     *,
     limits: RigLimits | None = None,
+    rig: Rig | None = None,
     formats: Iterable[str] = SIGNAL_FORMATS,
     plot: bool = False,
     force: bool = False,
@@ -87,6 +92,10 @@ def excite(
     limits : RigLimits, optional
         Rig limits; a signal over any of them is refused with
         :class:`~forcetune.errors.InputError` before anything is written.
+    rig : Rig, optional
+        A rig whose limits (those that apply to the excitation's kind) are checked, and
+        whose outer-loop rate is the default sample rate; limits given in ``limits``
+        override the rig's one by one.
     formats, plot, force
         See :func:`~forcetune.excitation.write_excitation`.
     **design
@@ -97,6 +106,12 @@ def excite(
     ExciteResult
     """
     t0 = time.perf_counter()
+    if design.get("sample_rate_hz") is None:
+        design["sample_rate_hz"] = rig.controller.outer_rate_hz if rig else DEFAULT_SAMPLE_RATE_HZ
+    if rig is not None:
+        base = rig.limits.for_kind(design.get("kind", "position"))
+        given = limits.given() if limits else {}
+        limits = dataclasses.replace(base, **given)
     ms = design_multisine(**design)
     checks = enforce_limits(ms, limits or RigLimits())
     ms = dataclasses.replace(ms, limits={c.quantity: c.to_dict() for c in checks})

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, field
+from typing import Any
 
 from forcetune.excitation import RigLimits
 
@@ -347,6 +348,30 @@ class Rig:
     def velocity_gain(self) -> float:
         """No-load piston velocity per volt of valve command, ``gamma2 K_v / A_p``, m/(s V)."""
         return self.servovalve.gamma2 * self.servovalve.k_v / self.actuator.a_p
+
+    def summary(self) -> dict[str, Any]:
+        """The numbers that characterise the rig (JSON-ready, SI units)."""
+        st, c, act = self.structure, self.controller, self.actuator
+        return {
+            "name": self.name,
+            "description": self.description,
+            "source": self.source,
+            "m_st": st.m_st,
+            "c_st": st.c_st,
+            "k_st": st.k_st,
+            "f_n_hz": st.f_n_hz,
+            "zeta": st.zeta,
+            "k_lc": self.compliance.k_lc,
+            "oil_column_hz": act.oil_column_hz,
+            "inner_rate_hz": c.inner_rate_hz,
+            "outer_rate_hz": c.outer_rate_hz,
+            "kp": c.kp,
+            "ki": c.ki,
+            "kd": c.kd,
+            "transport_delay_s": c.transport_delay_s,
+            "stroke_m": self.limits.stroke,
+            "force_n": self.limits.force,
+        }
 
     def to_toml(self) -> str:
         """The rig file text: the file it was read from, or one generated from the values."""

@@ -1,0 +1,99 @@
+"""The simulate stage: load rig, excitation and coefficients, run the simulator, write the log."""
+
+from __future__ import annotations
+
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from forcetune.compensator import Coefficients, load_coefficients
+from forcetune.excitation import Multisine, load_excitation
+from forcetune.fileio import check_new
+from forcetune.rig import Rig, load_rig
+from forcetune.simulator import SimulationResult, simulate
+
+
+@dataclass(frozen=True)
+class SimulateRun:
+    """What :func:`simulate_to_log` did.
+
+    Attributes
+    ----------
+    result : SimulationResult
+    path : Path
+        The log written.
+    write_s : float
+        Wall time of writing the log, s.
+    """
+
+    result: SimulationResult
+    path: Path
+    write_s: float
+
+    def summary(self) -> dict[str, Any]:
+        """JSON-ready summary (the keys of ``forcetune simulate --json``)."""
+        s = self.result.summary()
+        head = {k: s.pop(k) for k in ("mode", "rig", "duration_s", "wall_s", "realtime_factor")}
+        events = s.pop("events")
+        return {"log": str(self.path), **head, "events": events, **s, "write_s": self.write_s}
+
+
+def simulate_to_log(
+    out: str | os.PathLike,
+    *,
+    rig: Rig | str | os.PathLike,
+    excitation: Multisine | str | os.PathLike,
+    mode: str = "position",
+    coefficients: Coefficients | str | os.PathLike | None = None,
+    seed: int | None = 0,
+    noise: bool = True,
+    nonlinear: bool = False,
+    substeps: int | None = None,
+    force: bool = False,
+) -> SimulateRun:
+    """Simulate a run and write its MCAP log.
+
+    Parameters
+    ----------
+    out : path-like
+        The log file (``.mcap``); refused before anything runs if it exists and ``force``
+        is false.  Written atomically, so a failed run leaves no file under this name.
+    rig : Rig, str or path-like
+        A rig, a bundled rig's name or a rig file.
+    excitation : Multisine or path-like
+        The excitation definition (``forcetune excite``'s JSON), at the rig's outer rate.
+    mode, seed, noise, nonlinear, substeps
+        See :func:`forcetune.simulator.simulate`.
+    coefficients : Coefficients or path-like, optional
+        Force mode's compensator (``forcetune.coefficients/1`` file); default ``C2 = 1``.
+    force : bool
+        Replace an existing log.
+
+    Returns
+    -------
+    SimulateRun
+    """
+    from forcetune.logs import write_log
+
+    out = Path(out)
+    rig = rig if isinstance(rig, Rig) else load_rig(rig)
+    if not isinstance(excitation, Multisine):
+        excitation = load_excitation(excitation)
+    if coefficients is not None and not isinstance(coefficients, Coefficients):
+        coefficients = load_coefficients(coefficients)
+    check_new([out], force)
+    result = simulate(
+        rig,
+        excitation,
+        mode=mode,
+        coefficients=coefficients,
+        seed=seed,
+        noise=noise,
+        nonlinear=nonlinear,
+        substeps=substeps,
+    )
+    t0 = time.perf_counter()
+    path = write_log(result.log, out, force=force)
+    return SimulateRun(result, Path(path), time.perf_counter() - t0)
