@@ -13,6 +13,7 @@ import numpy as np
 
 from forcetune.logs import SIGNALS, Event
 from forcetune.rig import Rig
+from forcetune.simulator.linear import Trajectory
 
 MAX_PER_KIND = 20
 
@@ -92,35 +93,67 @@ def excursion_events(
 
 def run_events(
     rig: Rig,
-    outputs: dict[str, np.ndarray],
+    traj: Trajectory,
     measured: dict[str, np.ndarray],
-    stopped_at: int | None,
     t0_ns: int,
     fs: float,
     nonlinear: bool,
 ) -> tuple[list[Event], Event | None]:
     """All limit events of a run, in time order, and the interlock event if it tripped.
 
+    ``valve``: the controller's output beyond the valve-command range; ``spool_saturation``:
+    the spool asked to move to or beyond its travel limit (``K_v |u| >= spool_limit``), i.e.
+    the valve delivers its full flow whatever the controller wants.  Nonlinear runs check
+    these at every inner sample (the command is clipped there); linear runs, whose model
+    has no such limits, flag the logged samples beyond them.
+
     Parameters
     ----------
     rig : Rig
-    outputs : dict
-        True values and pre-noise ADC inputs (:class:`~forcetune.simulator.linear.Trajectory`).
+    traj : Trajectory
+        True values, pre-noise ADC inputs and saturation records of the run.
     measured : dict
         Logged (noisy, quantised) channels by signal name.
-    stopped_at : int or None
-        Sample at which the stroke interlock tripped.
     t0_ns : int
         Time of the first sample, ns.
     fs : float
         Sample rate, Hz.
     nonlinear : bool
-        Whether the run simulated the nonlinearities (saturated values then sit *at* the
-        limit rather than beyond it).
+        Whether the run simulated the nonlinearities.
     """
     lim, nl = rig.limits, rig.nonlinear
-    sat = nonlinear and nl.spool_saturation
+    outputs, stopped_at = traj.outputs, traj.stopped_at
     events: list[Event] = []
+    events += excursion_events("force", "f", "f", "N", measured["f"], lim.force, t0_ns, fs)
+    if lim.velocity is not None:
+        events += excursion_events(
+            "velocity", "piston velocity", None, "m/s", outputs["v_p"], lim.velocity, t0_ns, fs
+        )
+    spool = rig.servovalve.spool_limit
+    if traj.saturation is not None:
+        valve_cmd, demand, inclusive = traj.saturation["valve"], traj.saturation["spool"], True
+    else:
+        valve_cmd, demand, inclusive = outputs["u"], rig.servovalve.k_v * outputs["u"], False
+    events += excursion_events("valve", "valve command", "u", "V", valve_cmd, lim.valve, t0_ns, fs)
+    events += excursion_events(
+        "spool_saturation", "spool demand", None, "(full flow = 1)", demand, spool, t0_ns, fs,
+        inclusive=inclusive,
+    )  # fmt: skip
+    if nonlinear and nl.end_stops:
+        events += excursion_events(
+            "end_stop", "piston", None, "m", outputs["x_p"], rig.actuator.half_stroke, t0_ns, fs
+        )
+    for ch, sensor in rig.sensors.channels().items():
+        events += excursion_events(
+            "adc_overrange",
+            f"{ch} ADC input",
+            ch,
+            SIGNALS[ch][0],
+            outputs[f"meas_{ch}"],
+            sensor.adc_range,
+            t0_ns,
+            fs,
+        )
     interlock = None
     if stopped_at is not None:
         x = float(measured["x_p"][stopped_at])
@@ -145,39 +178,5 @@ def run_events(
             lim.stroke,
         )
         events.append(interlock)
-    events += excursion_events("force", "f", "f", "N", measured["f"], lim.force, t0_ns, fs)
-    if lim.velocity is not None:
-        events += excursion_events(
-            "velocity", "piston velocity", None, "m/s", outputs["v_p"], lim.velocity, t0_ns, fs
-        )
-    events += excursion_events(
-        "valve", "valve command", "u", "V", outputs["u"], lim.valve, t0_ns, fs, inclusive=sat
-    )
-    events += excursion_events(
-        "spool_saturation",
-        "spool",
-        None,
-        "(normalised)",
-        outputs["x_v"],
-        rig.servovalve.spool_limit,
-        t0_ns,
-        fs,
-        inclusive=sat,
-    )
-    if nonlinear and nl.end_stops:
-        events += excursion_events(
-            "end_stop", "piston", None, "m", outputs["x_p"], rig.actuator.half_stroke, t0_ns, fs
-        )
-    for ch, sensor in rig.sensors.channels().items():
-        events += excursion_events(
-            "adc_overrange",
-            f"{ch} ADC input",
-            ch,
-            SIGNALS[ch][0],
-            outputs[f"meas_{ch}"],
-            sensor.adc_range,
-            t0_ns,
-            fs,
-        )
-    events.sort(key=lambda e: e.time_ns)
+    events.sort(key=lambda e: e.time_ns)  # stable: the interlock comes last at its instant
     return events, interlock

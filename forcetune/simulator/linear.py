@@ -35,11 +35,16 @@ class Trajectory:
         ``meas_<channel>``, what each sensor's ADC sees before noise.
     stopped_at : int or None
         Outer sample at which the stroke interlock tripped (the last one simulated).
+    saturation : dict of str to ndarray, optional
+        Nonlinear runs: per outer sample, the largest controller output clipped at the
+        valve-command limit (``valve``, V) and the largest spool demand ``K_v |u|`` while the
+        spool was at its travel limit (``spool``); 0 where nothing saturated.
     """
 
     x_cmd: np.ndarray
     outputs: dict[str, np.ndarray]
     stopped_at: int | None = None
+    saturation: dict[str, np.ndarray] | None = None
 
     @property
     def n(self) -> int:

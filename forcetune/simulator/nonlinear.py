@@ -6,14 +6,17 @@ The plant is split into its linear part ``A x + B u`` (the model of
 :mod:`forcetune.simulator.plant`, with the viscous seal friction and, while the piston
 is on an end stop, the stop's contact stiffness and damping) and a residual ``N(x)``:
 
-- flow ``q = gamma2 x_v* sqrt(max(0, 1 - sign(x_v) P / P_s)) - gamma2 x_v``, with ``x_v*``
-  the spool clipped to its travel (``q`` enters the pressure equation);
+- flow ``q = gamma2 x_v* phi(1 - sign(x_v) P / P_s) - gamma2 x_v`` into the pressure
+  equation, with ``x_v*`` the spool clipped to its travel and ``phi(r) = sqrt(r)`` (the
+  orifice law), blended C1 into laminar flow ``phi(r) = r (3 - r/r_t) / (2 sqrt(r_t))``
+  below ``r_t =`` :data:`LAMINAR_RATIO` so its slope stays finite at stall, and 0 for
+  ``r <= 0``;
 - force ``F = -F_c tanh(v_p / v_s)`` (the Coulomb part of the seal friction).
 
 Over a step ``h`` the valve command ``u`` is constant (the controller's zero-order hold)
 and ``N`` is extrapolated linearly from its last two values::
 
-    x[n+1] = Phi x[n] + G0 (B_u u + N[n]) + G1 (N[n] - N[n-1])
+    x[n+1] = Phi x[n] + G0 (B_u u + N[n]) + G1 (N[n] - N[n-1]) h / h_prev
 
 with ``Phi = exp(A h)``, ``G0`` and ``G1`` the exact responses to a constant and to a
 ramp input.  So the stiff linear dynamics (oil column ~490 Hz, end-stop contact at
@@ -24,11 +27,15 @@ order there).  The end stops switch between three exactly discretised linear mod
 at its travel limit (the state is clipped after each step) and the valve command at
 ``+-limits.valve``.
 
-The step is the inner sample divided by ``substeps``.  The residual is explicit, so it
-must be resolved by the step: the default takes enough substeps that the friction's
-largest slope ``F_c / v_s`` and the orifice's flow-pressure slope give ``|lambda h| <= 0.5``
-(AB2 is stable for ``|lambda h| < 1`` on the negative real axis).  The paper rigs need
-one.  ``tests/test_simulator_nonlinear.py`` checks the convergence with the step size.
+Step size.  The residual is explicit, so its slopes must be resolved: AB2 is stable for
+``|lambda h| < 1`` on the negative real axis, and the step keeps ``|lambda h| <=``
+:data:`STABLE_STEP`.  The base step (:func:`default_substeps` per inner sample; one for the
+paper rigs) covers the friction's largest slope ``F_c / (v_s m_p)`` and the orifice at
+zero load.  The orifice's pressure slope ``(2 kappa / (A_p L)) gamma2 |x_v*| phi'(r) / P_s``
+grows without bound as the load pressure nears the supply pressure (stall: against an end
+stop or a very stiff load), so each inner sample whose slope needs it is divided further
+(up to :data:`MAX_SUBSTEPS`).  ``tests/test_simulator_nonlinear.py`` checks the
+convergence with the step size and the static balance at stall.
 """
 
 from __future__ import annotations
@@ -51,6 +58,28 @@ assert (X_P, V_P, DP, X_V) == (0, 1, 2, 3)
 #: Largest |lambda h| allowed for the explicit residual terms when choosing substeps.
 STABLE_STEP = 0.5
 
+#: Pressure-drop ratio ``1 - sign(x_v) P / P_s`` below which the orifice flow is laminar.
+LAMINAR_RATIO = 1e-3
+
+#: Most integration steps per inner sample.
+MAX_SUBSTEPS = 256
+
+
+def orifice_factor(r: float) -> tuple[float, float]:
+    """``phi(r)`` and ``phi'(r)``: the orifice law's pressure factor and its slope.
+
+    ``sqrt(r)`` above :data:`LAMINAR_RATIO`, the C1 laminar blend below it, 0 at and below 0
+    (no flow back through the valve; the slope is then that at 0).
+    """
+    rt = LAMINAR_RATIO
+    if r >= rt:
+        root = math.sqrt(r)
+        return root, 0.5 / root
+    srt = math.sqrt(rt)
+    if r > 0.0:
+        return r * (3.0 - r / rt) / (2.0 * srt), (3.0 - 2.0 * r / rt) / (2.0 * srt)
+    return 0.0, 1.5 / srt
+
 
 def default_substeps(rig: Rig) -> int:
     """Substeps per inner sample that resolve the explicit residual terms of ``rig``."""
@@ -72,20 +101,32 @@ class Integrator:
     Attributes
     ----------
     substeps : int
-        Integration steps per inner sample.
+        Base integration steps per inner sample.
     step_s : float
-        Integration step, s.
+        Base integration step, s.
+    refined : int
+        Inner samples that were divided further (orifice near stall).
+    max_substeps : int
+        Most steps taken in one inner sample.
     """
 
     substeps: int
     step_s: float
+    refined: int = 0
+    max_substeps: int = 0
 
     def describe(self) -> str:
         """One line for the log's metadata."""
-        return (
+        text = (
             f"exponential AB2 (ETD2), exact linear part, step {self.step_s * 1e6:.4g} us"
             f" ({self.substeps} per inner sample)"
         )
+        if self.refined:
+            text += (
+                f"; {self.refined} inner samples near stall refined to up to"
+                f" {self.max_substeps} steps"
+            )
+        return text
 
 
 def _region_matrices(rig: Rig, h: float) -> tuple[list[np.ndarray], int]:
@@ -132,19 +173,27 @@ def run(
     Trajectory, Integrator
     """
     ctl, act, valve, nl = rig.controller, rig.actuator, rig.servovalve, rig.nonlinear
-    m = substeps or default_substeps(rig)
-    if m < 1:
+    base = substeps or default_substeps(rig)
+    if base < 1:
         raise ValueError("substeps must be at least 1")
-    h = ctl.inner_dt / m
-    mats, ns = _region_matrices(rig, h)
-    m_free, m_hi, m_lo = mats
+    cache: dict[int, list[np.ndarray]] = {}
+
+    def matrices(m: int) -> list[np.ndarray]:
+        if m not in cache:
+            cache[m] = _region_matrices(rig, ctl.inner_dt / m)[0]
+        return cache[m]
+
+    m_free, m_hi, m_lo = matrices(base)
     plant = plant_model(rig)
+    ns = plant.n
     rows = np.vstack([plant.outputs[name] if name != "u" else np.zeros(ns) for name in OUTPUTS])
     i_meas = int(np.argmax(plant.outputs["meas_x_p"]))
     row_xst = plant.outputs["meas_x_st"]
     n = drive.size
     y_all = np.zeros((n, len(OUTPUTS)))
     u_log = np.zeros(n)
+    valve_peak = np.zeros(n)
+    spool_peak = np.zeros(n)
     x_cmd = np.zeros(n)
 
     kp, ki = ctl.kp, ctl.ki
@@ -155,9 +204,15 @@ def run(
     pos = 0
     integ = der = e_prev = 0.0
     u_lim = rig.limits.valve if nl.spool_saturation else math.inf
+    k_v = valve.k_v
+    u_spool = valve.spool_limit / k_v  # command that asks for the full spool travel
     spool = valve.spool_limit if nl.spool_saturation else math.inf
     g2, p_s = valve.gamma2, valve.supply_pressure
     orifice = nl.orifice
+    # |lambda h| of the orifice's pressure slope per unit |x_v*| phi'(r), at the base step
+    c_oil = 2.0 * act.kappa / (act.a_p * act.half_stroke)
+    k_lam = c_oil * g2 / p_s * ctl.inner_dt / base
+    factor = orifice_factor
     f_c = act.friction_coulomb if nl.friction else 0.0
     v_s = nl.friction_velocity
     stops = nl.end_stops
@@ -170,10 +225,14 @@ def run(
     drive_l = drive.tolist()
     force = mode == "force"
     step = compensator.step if compensator is not None else None
-    sqrt, tanh = math.sqrt, math.tanh
+    tanh, ceil = math.tanh, math.ceil
 
     s = [0.0] * ns
     q_prev = f_prev = 0.0
+    m_now = base  # steps per inner sample in use
+    scale = 1.0  # h / h_prev for the extrapolation after a change of step
+    refined = 0
+    m_max = base
     stopped = None
     with np.errstate(over="ignore", invalid="ignore"):
         for k in range(n):
@@ -188,6 +247,7 @@ def run(
             x_cmd[k] = r
             if not abs(xp_meas) <= stroke:
                 stopped = k
+            v_pk = s_pk = 0.0
             for j in range(ratio):
                 e = r - (s[i_meas] + w_k[j])
                 v = kp * e
@@ -206,12 +266,33 @@ def run(
                         pos = 0
                 else:
                     u = v
-                if u > u_lim:
-                    u = u_lim
-                elif u < -u_lim:
-                    u = -u_lim
+                au = u if u >= 0.0 else -u
+                if au >= u_spool:
+                    if k_v * au > s_pk:
+                        s_pk = k_v * au
+                    if au > u_lim:
+                        if au > v_pk:
+                            v_pk = au
+                        u = u_lim if u > 0.0 else -u_lim
                 if j == 0:
                     u_log[k] = u
+                m = base
+                if orifice:
+                    xv = s[3]
+                    axs = xv if xv >= 0.0 else -xv
+                    if axs > spool:
+                        axs = spool
+                    rp = 1.0 - s[2] / p_s if xv >= 0.0 else 1.0 + s[2] / p_s
+                    lam = k_lam * axs * factor(rp)[1]
+                    if lam > STABLE_STEP:
+                        m = min(MAX_SUBSTEPS, base * ceil(lam / STABLE_STEP))
+                        refined += 1
+                        if m > m_max:
+                            m_max = m
+                if m != m_now:
+                    m_free, m_hi, m_lo = matrices(m)
+                    scale = m_now / m
+                    m_now = m
                 for _ in range(m):
                     xv = s[3]
                     if xv > spool:
@@ -221,9 +302,8 @@ def run(
                     else:
                         xs_ = xv
                     if orifice:
-                        p = s[2]
-                        ratio_p = 1.0 - p / p_s if xv >= 0.0 else 1.0 + p / p_s
-                        q = g2 * (xs_ * sqrt(ratio_p) if ratio_p > 0.0 else 0.0) - g2 * xv
+                        rp = 1.0 - s[2] / p_s if xv >= 0.0 else 1.0 + s[2] / p_s
+                        q = g2 * (xs_ * factor(rp)[0] - xv)
                     else:
                         q = g2 * (xs_ - xv)
                     fr = -f_c * tanh(s[1] / v_s) if f_c else 0.0
@@ -234,7 +314,10 @@ def run(
                             mat = m_hi
                         elif x < -half:
                             mat = m_lo
-                    s = mat.dot([*s, u, q, fr, q - q_prev, fr - f_prev, 1.0]).tolist()
+                    s = mat.dot(
+                        [*s, u, q, fr, (q - q_prev) * scale, (fr - f_prev) * scale, 1.0]
+                    ).tolist()
+                    scale = 1.0
                     q_prev, f_prev = q, fr
                     xv = s[3]
                     if xv > spool:
@@ -243,9 +326,13 @@ def run(
                         s[3] = -spool
                 if stopped is not None:
                     break
+            valve_peak[k] = v_pk
+            spool_peak[k] = s_pk
             if stopped is not None:
                 break
     done = n if stopped is None else stopped + 1
     outputs = {name: y_all[:done, i].copy() for i, name in enumerate(OUTPUTS)}
     outputs["u"] = u_log[:done].copy()
-    return Trajectory(x_cmd[:done].copy(), outputs, stopped), Integrator(m, h)
+    saturation = {"valve": valve_peak[:done].copy(), "spool": spool_peak[:done].copy()}
+    integ_info = Integrator(base, ctl.inner_dt / base, refined, m_max if refined else 0)
+    return Trajectory(x_cmd[:done].copy(), outputs, stopped, saturation), integ_info

@@ -213,9 +213,7 @@ def simulate(
             "f": adc(out["meas_f"] + w.f[:n], sensors.f),
             "dp": adc(out["meas_dp"] + w.dp[:n], sensors.dp) if sensors.dp else out["dp"],
         }
-    events, interlock = run_events(
-        rig, out, measured, traj.stopped_at, start_time_ns, fs, nonlinear
-    )
+    events, interlock = run_events(rig, traj, measured, start_time_ns, fs, nonlinear)
     wall = time.perf_counter() - t_wall
 
     values = {"x_cmd": traj.x_cmd, "u": out["u"], **measured}
