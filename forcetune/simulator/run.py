@@ -234,24 +234,26 @@ def simulate(
         "seed": "" if seed is None else str(seed),
         "noise": "true" if noise else "false",
         "model": "nonlinear" if nonlinear else "linear",
-        "nonlinear": ",".join(
-            name
-            for name in ("orifice", "spool_saturation", "friction", "end_stops")
-            if nonlinear and getattr(rig.nonlinear, name)
-        ),
         "integrator": integrator,
         "inner_rate_hz": repr(float(rig.controller.inner_rate_hz)),
         "transport_delay_samples": str(rig.controller.transport_delay_samples),
         "duration_s": repr(n / fs),
-        "stopped": interlock.message if interlock else "",
-        "compensator": (
-            ""
-            if coefficients is None
-            else f"G_r {coefficients.g_r.num.size}/{coefficients.g_r.den.size}"
-            f" G_y {coefficients.g_y.num.size}/{coefficients.g_y.den.size} taps (num/den)"
-        ),
         "simulator": f"forcetune.simulator {__version__}",
     }
+    if nonlinear:
+        metadata["nonlinear"] = ",".join(
+            name
+            for name in ("orifice", "spool_saturation", "friction", "end_stops")
+            if getattr(rig.nonlinear, name)
+        )
+    if coefficients is not None:
+        g_r, g_y = coefficients.g_r, coefficients.g_y
+        metadata["compensator"] = (
+            f"G_r {g_r.num.size}/{g_r.den.size}, G_y {g_y.num.size}/{g_y.den.size}"
+            " coefficients (num/den)"
+        )
+    if interlock is not None:
+        metadata["stopped"] = interlock.message
     attachments = {RIG_ATTACHMENT: rig.to_toml().encode("utf-8")}
     if isinstance(excitation, Multisine):
         attachments[EXCITATION_ATTACHMENT] = excitation.to_json().encode("utf-8")
