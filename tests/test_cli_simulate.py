@@ -20,7 +20,7 @@ KEYS = ("log", "mode", "rig", "duration_s", "wall_s", "realtime_factor", "events
 @pytest.fixture(scope="module")
 def files(tmp_path_factory):
     d = tmp_path_factory.mktemp("sim")
-    short = dict(period_s=1.0, band_hz=(1.0, 20.0), periods=2, starts=2, fade_s=0.5)
+    short = dict(period_s=1.0, band_hz=(1.0, 20.0), periods=2, phase_method="schroeder", fade_s=0.5)
     position = design_multisine(**short)
     force = design_multisine(kind="force", peak=100.0, **short)
     at_2k = design_multisine(sample_rate_hz=2048.0, **short)
@@ -47,7 +47,9 @@ def test_position_run_writes_the_log_a_rig_would(cli, files, tmp_path):
     assert sorted(log.signals) == sorted(["x_cmd", "x_p", "f", "x_st", "u", "dp"])
     assert s["duration_s"] == pytest.approx(log.signal("x_p").duration_s)
     # the file holds exactly what the simulator computed
-    ms = design_multisine(period_s=1.0, band_hz=(1.0, 20.0), periods=2, starts=2, fade_s=0.5)
+    ms = design_multisine(
+        period_s=1.0, band_hz=(1.0, 20.0), periods=2, phase_method="schroeder", fade_s=0.5
+    )
     again = simulate("paper-case1", ms, seed=4).log
     for name in log.signals:
         np.testing.assert_array_equal(log.signal(name).values, again.signal(name).values)
@@ -126,7 +128,7 @@ def test_nonlinear_run_and_its_events(cli, files, tmp_path):
 
 def test_stroke_interlock_exits_1_and_still_logs(cli, files, tmp_path):
     big = design_multisine(
-        period_s=1.0, band_hz=(1.0, 5.0), periods=2, starts=2, fade_s=0.5, peak=0.06
+        period_s=1.0, band_hz=(1.0, 5.0), periods=2, phase_method="schroeder", fade_s=0.5, peak=0.06
     )
     write_excitation(big, tmp_path / "big", formats=())
     out = tmp_path / "trip.mcap"

@@ -63,7 +63,7 @@ def test_limits_are_usable_as_excitation_rig_limits():
         "force": 9000.0,
     }
     assert rig.limits.valve == 10.0
-    ms = design_multisine(period_s=2.0, band_hz=(1, 10), starts=2, periods=1)
+    ms = design_multisine(period_s=2.0, band_hz=(1, 10), phase_method="schroeder", periods=1)
     checks = check_limits(ms, rig.limits.for_kind("position"))
     assert {c.quantity for c in checks} == {"stroke", "velocity", "acceleration"}
     assert rig.limits.for_kind("force") == RigLimits(force=9000.0)
@@ -194,7 +194,7 @@ def test_rigs_command_table_json_and_show(cli, tmp_path):
 
 
 def test_excite_takes_the_rigs_limits_and_outer_rate(cli, tmp_path):
-    fast = ["--period", "2", "--band", "1", "10", "--starts", "2", "--periods", "1"]
+    fast = ["--period", "2", "--band", "1", "10", "--phases", "schroeder", "--periods", "1"]
     lab = tmp_path / "lab.toml"
     lab.write_text(edit("outer_rate_hz = 1024.0", "outer_rate_hz = 512.0"))
     r = cli("excite", *fast, "--rig", lab, "--out", tmp_path / "a", "--json", "--format", "csv")

@@ -49,7 +49,12 @@ def position_multisine():
     # (3.9 Hz, zeta 0.0076) decays with a 5.3 s time constant: 12 transient periods
     # (48 s) leave e^-9 of it, far below the 0.2 % tolerance.
     return design_multisine(
-        period_s=4.0, band_hz=(0.5, 20.0), periods=1, transient_periods=12, starts=4, fade_s=2.0
+        period_s=4.0,
+        band_hz=(0.5, 20.0),
+        periods=1,
+        transient_periods=12,
+        phase_method="schroeder",
+        fade_s=2.0,
     )
 
 
@@ -111,7 +116,7 @@ def test_force_mode_with_c2_one_matches_the_closed_loop_prediction():
         # stroke (x_cmd = f_des / k_LC + x_st) stays within the interlock.
         ms = design_multisine(
             kind="force", peak=150.0, period_s=4.0, band_hz=(0.5, 20.0), periods=1,
-            transient_periods=12, starts=4, fade_s=2.0,
+            transient_periods=12, phase_method="schroeder", fade_s=2.0,
         )  # fmt: skip
         run = simulate(rig, ms, mode="force", noise=False)
         assert run.interlock is None
@@ -163,7 +168,9 @@ def test_constant_command_settles_to_the_series_spring_force(name):
 
 
 def test_seeds_repeat_and_differ(position_multisine):
-    ms = design_multisine(period_s=1.0, band_hz=(1, 20), periods=1, starts=2, fade_s=0.5)
+    ms = design_multisine(
+        period_s=1.0, band_hz=(1, 20), periods=1, phase_method="schroeder", fade_s=0.5
+    )
     a = simulate("paper-case1", ms, seed=7).log
     b = simulate("paper-case1", ms, seed=7).log
     c = simulate("paper-case1", ms, seed=8).log
@@ -176,7 +183,9 @@ def test_seeds_repeat_and_differ(position_multisine):
 
 def test_noise_rms_is_as_configured():
     rig = fine_adcs(load_rig("paper-case2"))
-    ms = design_multisine(period_s=4.0, band_hz=(1, 20), periods=3, starts=2, fade_s=1.0)
+    ms = design_multisine(
+        period_s=4.0, band_hz=(1, 20), periods=3, phase_method="schroeder", fade_s=1.0
+    )
     noisy = simulate(rig, ms, seed=1).log
     clean = simulate(rig, ms, noise=False).log
     n = noisy.signal("x_p").n
@@ -201,7 +210,9 @@ def test_noise_rms_is_as_configured():
 
 
 def test_adc_quantisation_step_is_as_configured():
-    ms = design_multisine(period_s=2.0, band_hz=(1, 20), periods=2, starts=2, fade_s=0.5)
+    ms = design_multisine(
+        period_s=2.0, band_hz=(1, 20), periods=2, phase_method="schroeder", fade_s=0.5
+    )
     rig16 = load_rig("paper-case1")
     rig32 = fine_adcs(rig16, 32)
     a = simulate(rig16, ms, noise=False).log
@@ -244,7 +255,9 @@ def test_stroke_interlock_stops_the_run_and_says_when_and_why():
 def test_force_and_spool_limit_events_are_recorded():
     rig = load_rig("paper-case2")
     low = dataclasses.replace(rig, limits=dataclasses.replace(rig.limits, force=20.0))
-    ms = design_multisine(period_s=2.0, band_hz=(1, 20), periods=1, starts=2, fade_s=0.5)
+    ms = design_multisine(
+        period_s=2.0, band_hz=(1, 20), periods=1, phase_method="schroeder", fade_s=0.5
+    )
     run = simulate(low, ms, noise=False)
     force = [e for e in run.events if e.kind == "force"]
     listed, rest = force[:-1], force[-1]
@@ -258,14 +271,16 @@ def test_force_and_spool_limit_events_are_recorded():
     assert run.interlock is None
     # a fast 20 mm, 5-20 Hz multisine asks for more flow than the valve has
     fast = design_multisine(
-        period_s=1.0, band_hz=(5, 20), periods=1, starts=2, fade_s=0.5, peak=0.02
+        period_s=1.0, band_hz=(5, 20), periods=1, phase_method="schroeder", fade_s=0.5, peak=0.02
     )
     kinds = {e.kind for e in simulate(rig, fast, noise=False).events}
     assert {"spool_saturation", "valve", "velocity"} <= kinds
 
 
 def test_log_layout_metadata_and_attachments(position_multisine):
-    ms = design_multisine(period_s=1.0, band_hz=(1, 20), periods=1, starts=2, fade_s=0.5)
+    ms = design_multisine(
+        period_s=1.0, band_hz=(1, 20), periods=1, phase_method="schroeder", fade_s=0.5
+    )
     rig = load_rig("paper-case1")
     run = simulate(rig, ms, seed=5, start_time_ns=1_700_000_000_000_000_000)
     log = run.log
@@ -287,12 +302,19 @@ def test_log_layout_metadata_and_attachments(position_multisine):
 
 
 def test_bad_inputs_are_refused():
-    ms = design_multisine(period_s=1.0, band_hz=(1, 20), periods=1, starts=2, fade_s=0.5)
+    ms = design_multisine(
+        period_s=1.0, band_hz=(1, 20), periods=1, phase_method="schroeder", fade_s=0.5
+    )
     at_2k = design_multisine(
-        sample_rate_hz=2048.0, period_s=1.0, band_hz=(1, 20), periods=1, starts=2, fade_s=0.5
+        sample_rate_hz=2048.0,
+        period_s=1.0,
+        band_hz=(1, 20),
+        periods=1,
+        phase_method="schroeder",
+        fade_s=0.5,
     )
     force = design_multisine(
-        kind="force", period_s=1.0, band_hz=(1, 20), periods=1, starts=2, fade_s=0.5
+        kind="force", period_s=1.0, band_hz=(1, 20), periods=1, phase_method="schroeder", fade_s=0.5
     )
     with pytest.raises(
         InputError, match=r"sampled at 2048 Hz but rig paper-case2 runs its outer loop at 1024 Hz"

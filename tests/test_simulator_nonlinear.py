@@ -23,7 +23,14 @@ NONE = {"orifice": False, "spool_saturation": False, "friction": False, "end_sto
 
 def short_multisine(peak=2e-3, band=(0.5, 20.0), period=2.0, kind="position", **kw):
     return design_multisine(
-        period_s=period, band_hz=band, periods=1, starts=2, fade_s=0.5, peak=peak, kind=kind, **kw
+        period_s=period,
+        band_hz=band,
+        periods=1,
+        phase_method="schroeder",
+        fade_s=0.5,
+        peak=peak,
+        kind=kind,
+        **kw,
     )
 
 
@@ -187,7 +194,7 @@ def test_force_mode_small_signal_matches_linear():
     rig = with_options(load_rig("paper-case2"), friction=False)
     ms = design_multisine(
         kind="force", peak=100.0, period_s=2.0, band_hz=(0.5, 20.0), periods=1,
-        transient_periods=3, starts=2, fade_s=1.0,
+        transient_periods=3, phase_method="schroeder", fade_s=1.0,
     )  # fmt: skip
     lin = simulate(rig, ms, mode="force", noise=False).log
     non = simulate(rig, ms, mode="force", noise=False, nonlinear=True).log
