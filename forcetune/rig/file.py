@@ -81,176 +81,72 @@ class Key:
     required: bool = True
 
 
+# fmt: off
 _SENSOR_KEYS = (
     Key("noise_rms", "noise_rms", "channel unit", "RMS of white sensor noise", "nonnegative"),
     Key("adc_bits", "adc_bits", "bit", "ADC resolution", "bits"),
     Key("adc_range", "adc_range", "channel unit", "ADC full scale, +-"),
-    Key(
-        "filter_hz", "filter_hz", "Hz", "2nd-order Butterworth conditioning filter", required=False
-    ),
+    Key("filter_hz", "filter_hz", "Hz", "2nd-order Butterworth conditioning filter", required=False),
 )
 
 #: Every table of a rig file: name -> (dataclass, keys).
 SCHEMA: dict[str, tuple[type, tuple[Key, ...]]] = {
-    "actuator": (
-        Actuator,
-        (
-            Key("area_m2", "a_p", "m^2", "piston area A_p"),
-            Key("half_stroke_m", "half_stroke", "m", "half stroke L (mid-stroke to end stop)"),
-            Key("piston_mass_kg", "m_p", "kg", "moving mass of piston and rod m_p"),
-            Key("bulk_modulus_pa", "kappa", "Pa", "oil bulk modulus kappa"),
-            Key(
-                "leakage_m3_per_s_pa",
-                "gamma1",
-                "m^3/(s Pa)",
-                "leakage coefficient gamma1",
-                "nonnegative",
-            ),
-            Key(
-                "friction_coulomb_n",
-                "friction_coulomb",
-                "N",
-                "Coulomb seal friction",
-                "nonnegative",
-                False,
-            ),
-            Key(
-                "friction_viscous_n_s_per_m",
-                "friction_viscous",
-                "N s/m",
-                "viscous seal friction",
-                "nonnegative",
-                False,
-            ),
-        ),
-    ),
-    "servovalve": (
-        Servovalve,
-        (
-            Key("flow_gain_m3_per_s", "gamma2", "m^3/s", "no-load flow at full spool gamma2"),
-            Key("spool_gain_per_v", "k_v", "1/V", "spool position per volt K_v"),
-            Key("bandwidth_hz", "bandwidth_hz", "Hz", "spool corner, tau_v = 1/(2 pi f)"),
-            Key("supply_pressure_pa", "supply_pressure", "Pa", "supply pressure P_s"),
-            Key(
-                "spool_limit",
-                "spool_limit",
-                "1",
-                "spool travel limit (1 = full flow)",
-                required=False,
-            ),
-        ),
-    ),
-    "controller": (
-        Controller,
-        (
-            Key("inner_rate_hz", "inner_rate_hz", "Hz", "inner-loop (PID) rate"),
-            Key("outer_rate_hz", "outer_rate_hz", "Hz", "outer-loop and logging rate"),
-            Key("kp_v_per_m", "kp", "V/m", "proportional gain on x_cmd - x_p", "nonnegative"),
-            Key("ki_v_per_m_s", "ki", "V/(m s)", "integral gain", "nonnegative", False),
-            Key("kd_v_s_per_m", "kd", "V s/m", "derivative gain", "nonnegative", False),
-            Key(
-                "derivative_filter_s",
-                "derivative_filter_s",
-                "s",
-                "derivative filter time constant",
-                "nonnegative",
-                False,
-            ),
-            Key(
-                "transport_delay_samples",
-                "transport_delay_samples",
-                "inner samples",
-                "sampling-to-valve delay",
-                "count",
-            ),
-        ),
-    ),
-    "structure": (
-        Structure,
-        (
-            Key("mass_kg", "m_st", "kg", "structure mass m_st"),
-            Key("stiffness_n_per_m", "k_st", "N/m", "structure stiffness k_st"),
-            Key(
-                "damping_ratio",
-                "zeta",
-                "1",
-                "damping ratio (or damping_n_s_per_m)",
-                "nonnegative",
-                False,
-            ),
-            Key(
-                "damping_n_s_per_m",
-                "c_st",
-                "N s/m",
-                "viscous damping c_st (or damping_ratio)",
-                "nonnegative",
-                False,
-            ),
-        ),
-    ),
-    "compliance": (
-        Compliance,
-        (Key("stiffness_n_per_m", "k_lc", "N/m", "added compliance k_LC"),),
-    ),
+    "actuator": (Actuator, (
+        Key("area_m2", "a_p", "m^2", "piston area A_p"),
+        Key("half_stroke_m", "half_stroke", "m", "half stroke L (mid-stroke to end stop)"),
+        Key("piston_mass_kg", "m_p", "kg", "moving mass of piston and rod m_p"),
+        Key("bulk_modulus_pa", "kappa", "Pa", "oil bulk modulus kappa"),
+        Key("leakage_m3_per_s_pa", "gamma1", "m^3/(s Pa)", "leakage coefficient gamma1", "nonnegative"),
+        Key("friction_coulomb_n", "friction_coulomb", "N", "Coulomb seal friction", "nonnegative", False),
+        Key("friction_viscous_n_s_per_m", "friction_viscous", "N s/m", "viscous seal friction", "nonnegative", False),
+    )),
+    "servovalve": (Servovalve, (
+        Key("flow_gain_m3_per_s", "gamma2", "m^3/s", "no-load flow at full spool gamma2"),
+        Key("spool_gain_per_v", "k_v", "1/V", "spool position per volt K_v"),
+        Key("bandwidth_hz", "bandwidth_hz", "Hz", "spool corner, tau_v = 1/(2 pi f)"),
+        Key("supply_pressure_pa", "supply_pressure", "Pa", "supply pressure P_s"),
+        Key("spool_limit", "spool_limit", "1", "spool travel limit (1 = full flow)", required=False),
+    )),
+    "controller": (Controller, (
+        Key("inner_rate_hz", "inner_rate_hz", "Hz", "inner-loop (PID) rate"),
+        Key("outer_rate_hz", "outer_rate_hz", "Hz", "outer-loop and logging rate"),
+        Key("kp_v_per_m", "kp", "V/m", "proportional gain on x_cmd - x_p", "nonnegative"),
+        Key("ki_v_per_m_s", "ki", "V/(m s)", "integral gain", "nonnegative", False),
+        Key("kd_v_s_per_m", "kd", "V s/m", "derivative gain", "nonnegative", False),
+        Key("derivative_filter_s", "derivative_filter_s", "s", "derivative filter time constant", "nonnegative", False),
+        Key("transport_delay_samples", "transport_delay_samples", "inner samples", "sampling-to-valve delay", "count"),
+    )),
+    "structure": (Structure, (
+        Key("mass_kg", "m_st", "kg", "structure mass m_st"),
+        Key("stiffness_n_per_m", "k_st", "N/m", "structure stiffness k_st"),
+        Key("damping_ratio", "zeta", "1", "damping ratio (or damping_n_s_per_m)", "nonnegative", False),
+        Key("damping_n_s_per_m", "c_st", "N s/m", "viscous damping c_st (or damping_ratio)", "nonnegative", False),
+    )),
+    "compliance": (Compliance, (
+        Key("stiffness_n_per_m", "k_lc", "N/m", "added compliance k_LC"),
+    )),
     "sensors.x_p": (Sensor, _SENSOR_KEYS),
     "sensors.x_st": (Sensor, _SENSOR_KEYS),
     "sensors.f": (Sensor, _SENSOR_KEYS),
     "sensors.dp": (Sensor, _SENSOR_KEYS),
-    "limits": (
-        Limits,
-        (
-            Key("stroke_m", "stroke", "m", "interlock: displacement from mid-stroke"),
-            Key("force_n", "force", "N", "force limit"),
-            Key("valve_v", "valve", "V", "valve command range, +-"),
-            Key("velocity_m_per_s", "velocity", "m/s", "piston velocity limit", required=False),
-            Key(
-                "acceleration_m_per_s2",
-                "acceleration",
-                "m/s^2",
-                "piston acceleration limit",
-                required=False,
-            ),
-        ),
-    ),
-    "nonlinear": (
-        Nonlinear,
-        (
-            Key("orifice", "orifice", "", "orifice flow law with supply pressure", "bool", False),
-            Key(
-                "spool_saturation",
-                "spool_saturation",
-                "",
-                "spool and valve-command limits",
-                "bool",
-                False,
-            ),
-            Key("friction", "friction", "", "Coulomb + viscous seal friction", "bool", False),
-            Key("end_stops", "end_stops", "", "end stops at +-half stroke", "bool", False),
-            Key(
-                "friction_velocity_m_per_s",
-                "friction_velocity",
-                "m/s",
-                "velocity scale of tanh Coulomb friction",
-                required=False,
-            ),
-            Key(
-                "end_stop_stiffness_n_per_m",
-                "end_stop_stiffness",
-                "N/m",
-                "end-stop contact stiffness",
-                required=False,
-            ),
-            Key(
-                "end_stop_damping_n_s_per_m",
-                "end_stop_damping",
-                "N s/m",
-                "end-stop contact damping",
-                "nonnegative",
-                False,
-            ),
-        ),
-    ),
+    "limits": (Limits, (
+        Key("stroke_m", "stroke", "m", "interlock: displacement from mid-stroke"),
+        Key("force_n", "force", "N", "force limit"),
+        Key("valve_v", "valve", "V", "valve command range, +-"),
+        Key("velocity_m_per_s", "velocity", "m/s", "piston velocity limit", required=False),
+        Key("acceleration_m_per_s2", "acceleration", "m/s^2", "piston acceleration limit", required=False),
+    )),
+    "nonlinear": (Nonlinear, (
+        Key("orifice", "orifice", "", "orifice flow law with supply pressure", "bool", False),
+        Key("spool_saturation", "spool_saturation", "", "spool and valve-command limits", "bool", False),
+        Key("friction", "friction", "", "Coulomb + viscous seal friction", "bool", False),
+        Key("end_stops", "end_stops", "", "end stops at +-half stroke", "bool", False),
+        Key("friction_velocity_m_per_s", "friction_velocity", "m/s", "velocity scale of tanh Coulomb friction", required=False),
+        Key("end_stop_stiffness_n_per_m", "end_stop_stiffness", "N/m", "end-stop contact stiffness", required=False),
+        Key("end_stop_damping_n_s_per_m", "end_stop_damping", "N s/m", "end-stop contact damping", "nonnegative", False),
+    )),
 }
+# fmt: on
 
 _TOP_KEYS = ("format", "name", "description")
 _SECTIONS = ("actuator", "servovalve", "controller", "structure", "compliance", "sensors", "limits")
