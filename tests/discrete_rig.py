@@ -17,7 +17,8 @@ import numpy as np
 
 
 def continuous_plant(rig) -> control.StateSpace:
-    """physics.md eq. (4): states x_p, v_p, P, x_v, x_st, v_st; input u (V); output x_p (m)."""
+    """physics.md eq. (4): states x_p, v_p, P, x_v, x_st, v_st; input u (V); output x_p (m),
+    through the LVDT's conditioning filter if the rig has one."""
     act, valve, st, k_lc = rig.actuator, rig.servovalve, rig.structure, rig.compliance.k_lc
     c = 2 * act.kappa / (act.a_p * act.half_stroke)
     tau_v = 1 / (2 * np.pi * valve.bandwidth_hz)
@@ -30,7 +31,13 @@ def continuous_plant(rig) -> control.StateSpace:
         [k_lc / st.m_st, 0, 0, 0, -(st.k_st + k_lc) / st.m_st, -st.c_st / st.m_st],
     ]
     b = [[0], [0], [0], [valve.k_v / tau_v], [0], [0]]
-    return control.ss(a, b, [[1, 0, 0, 0, 0, 0]], [[0]])
+    plant = control.ss(a, b, [[1, 0, 0, 0, 0, 0]], [[0]])
+    f_hz = rig.sensors.x_p.filter_hz
+    if f_hz is None:
+        return plant
+    # the LVDT's conditioning filter: 2nd-order Butterworth, analogue, in series
+    w = 2 * np.pi * f_hz
+    return control.series(plant, control.ss(control.tf([w * w], [1, np.sqrt(2) * w, w * w])))
 
 
 def discrete_pid(rig) -> control.TransferFunction:

@@ -73,6 +73,54 @@ def test_inner_loop_frf_matches_independent_python_control_model(name, position_
     np.testing.assert_allclose(inner_loop_frf(rig, ms.frequencies_hz), reference, rtol=1e-9)
 
 
+def variant(name, controller=None, **sensors):
+    rig = load_rig(name)
+    if controller:
+        rig = dataclasses.replace(rig, controller=dataclasses.replace(rig.controller, **controller))
+    for ch, f_hz in sensors.items():
+        s = dataclasses.replace(getattr(rig.sensors, ch), filter_hz=f_hz)
+        rig = dataclasses.replace(rig, sensors=dataclasses.replace(rig.sensors, **{ch: s}))
+    return rig
+
+
+VARIANTS = {
+    "PID(F)": dict(controller=dict(kp=1200.0, ki=3e4, kd=2.0, derivative_filter_s=2e-4)),
+    "PD, no transport delay": dict(controller=dict(kd=0.5, transport_delay_samples=0)),
+    "PI, 2 samples, LVDT filter": dict(
+        controller=dict(kp=1000.0, ki=5e4, transport_delay_samples=2), x_p=800.0
+    ),
+}
+
+
+@pytest.mark.parametrize("label", VARIANTS)
+def test_controller_variants_and_lvdt_filter_match_the_independent_model(label):
+    rig = variant("paper-case1", **VARIANTS[label])
+    f = np.linspace(0.5, 20.0, 40)
+    np.testing.assert_allclose(inner_loop_frf(rig, f), outer_rate_inner_loop(rig, f), rtol=1e-9)
+    # and the time-domain run reproduces it at the lines (integral and derivative states,
+    # the delay line and the filter states stepping sample by sample)
+    ms = design_multisine(
+        period_s=2.0, band_hz=(0.5, 20.0), periods=1, transient_periods=24,
+        phase_method="schroeder", fade_s=2.0,
+    )  # fmt: skip
+    run = simulate(fine_adcs(rig), ms, noise=False)
+    h = steady_frf(run.log, ms, "x_p", "x_cmd")
+    np.testing.assert_allclose(h, outer_rate_inner_loop(rig, ms.frequencies_hz), rtol=2e-3)
+
+
+def test_conditioning_filter_is_a_butterworth_on_the_channel():
+    rig = variant("paper-case2", x_st=50.0, f=200.0)
+    f = np.linspace(0.5, 40.0, 80)
+    for ch, f_c in (("x_st", 50.0), ("f", 200.0)):
+        s = 1j * f / f_c
+        butter = 1 / (s * s + np.sqrt(2) * s + 1)
+        ratio = position_frf(rig, f, f"meas_{ch}") / position_frf(rig, f, ch)
+        # The sampled output of the analogue filter, up to aliasing: x_p carries the images
+        # of the 1024 Hz command hold (relative size ~ (pi f / f_outer) |IL(f_outer - f)|,
+        # ~2e-5), which the filter passes differently from the line itself.
+        np.testing.assert_allclose(ratio, butter, rtol=1e-4)
+
+
 def test_physics_md_anchors_of_the_plant():
     """physics.md section 3, from the continuous model with a 1 ms delay."""
     f = np.linspace(0.5, 20.0, 3901)

@@ -59,6 +59,27 @@ def test_with_every_nonlinearity_off_it_is_the_exact_linear_model(mode):
     assert "ETD2" in non.metadata["integrator"]
 
 
+def test_nonlinear_pid_and_filters_are_the_linear_ones():
+    """The nonlinear loop's own PID(F), delay line and filter states against the linear model."""
+    rig = dataclasses.replace(
+        fine_adcs(load_rig("paper-case2"), 32),
+        controller=dataclasses.replace(
+            load_rig("paper-case2").controller, kp=1200.0, ki=3e4, kd=2.0, derivative_filter_s=2e-4
+        ),
+    )
+    s = rig.sensors
+    rig = dataclasses.replace(
+        rig, sensors=dataclasses.replace(s, x_p=dataclasses.replace(s.x_p, filter_hz=800.0))
+    )
+    rig = with_options(rig, **NONE)
+    ms = short_multisine()
+    lin = simulate(rig, ms, seed=2).log
+    non = simulate(rig, ms, seed=2, nonlinear=True).log
+    for name in ("x_p", "u", "dp"):
+        a, b = lin.signal(name).values, non.signal(name).values
+        np.testing.assert_allclose(b, a, rtol=0, atol=1e-9 * np.max(np.abs(a)))
+
+
 def test_small_signals_reduce_to_linear():
     rig = with_options(fine_adcs(load_rig("paper-case2"), 32), friction=False)
     dev = {}

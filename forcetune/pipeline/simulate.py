@@ -11,6 +11,7 @@ from typing import Any
 from forcetune.compensator import Coefficients, load_coefficients
 from forcetune.excitation import Multisine, load_excitation
 from forcetune.fileio import check_new
+from forcetune.logs import write_log
 from forcetune.rig import Rig, load_rig
 from forcetune.simulator import SimulationResult, simulate
 
@@ -75,8 +76,6 @@ def simulate_to_log(
     -------
     SimulateRun
     """
-    from forcetune.logs import write_log
-
     out = Path(out)
     rig = rig if isinstance(rig, Rig) else load_rig(rig)
     if not isinstance(excitation, Multisine):

@@ -13,7 +13,7 @@ import numpy as np
 
 from forcetune.logs import SIGNALS, Event
 from forcetune.rig import Rig
-from forcetune.simulator.linear import Trajectory
+from forcetune.simulator.trajectory import Trajectory
 
 MAX_PER_KIND = 20
 

@@ -31,7 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from forcetune.rig import Rig
-from forcetune.simulator.plant import PlantModel, U
+from forcetune.simulator.plant import PlantModel, U, plant_model
 
 
 @dataclass(frozen=True, eq=False)
@@ -243,8 +243,6 @@ def lift(loop: InnerLoop, ratio: int) -> LiftedLoop:
 
 def lifted_loop(rig: Rig, plant: PlantModel | None = None) -> LiftedLoop:
     """The linear rig's inner loop lifted to the outer rate."""
-    from forcetune.simulator.plant import plant_model
-
     plant = plant or plant_model(rig)
     phi, gamma0, _ = plant.discretise(rig.controller.inner_dt)
     return lift(inner_loop(rig, plant, phi, gamma0[:, U]), rig.controller.ratio)

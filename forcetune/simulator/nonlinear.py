@@ -48,9 +48,9 @@ import numpy as np
 from forcetune.compensator import CompensatorFilter
 from forcetune.rig import Rig
 from forcetune.simulator.inner_loop import pid_coefficients
-from forcetune.simulator.linear import OUTPUTS, Trajectory
 from forcetune.simulator.plant import DP, V_P, X_P, X_V, F, Q, U, plant_model
 from forcetune.simulator.sensors import ScalarAdc, SensorNoise
+from forcetune.simulator.trajectory import OUTPUTS, Trajectory
 
 # The integration loop indexes the state with literals (faster than globals); check them.
 assert (X_P, V_P, DP, X_V) == (0, 1, 2, 3)
