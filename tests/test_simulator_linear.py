@@ -155,6 +155,16 @@ def test_discrete_rig_delays_are_the_physics_plus_the_multirate_hold():
     low_outer = -np.angle(inner_loop_frf(rig, f)[0]) / w
     assert low_inner == pytest.approx(1 / (1500 * rig.velocity_gain), rel=0.005)
     assert low_outer - low_inner == pytest.approx(1.5 / 4096, rel=0.01)
+    # the README's table of the simulated rig
+    f = np.linspace(0.5, 20.0, 391)
+    w = 2 * np.pi * f
+    for name, lo, hi in (("paper-case1", -0.0352, 0.0295), ("paper-case2", -0.0031, 0.0078)):
+        il = inner_loop_frf(name, f)
+        mag, ph = np.abs(il), np.unwrap(np.angle(il))
+        assert mag.min() - 1 == pytest.approx(lo, abs=5e-4)
+        assert mag.max() - 1 == pytest.approx(hi, abs=5e-4)
+        assert -ph[0] / w[0] == pytest.approx(6.02e-3, abs=0.01e-3)
+        assert -np.sum(w * ph) / np.sum(w * w) == pytest.approx(6.22e-3, abs=0.01e-3)
 
 
 def test_force_mode_with_c2_one_matches_the_closed_loop_prediction():
