@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from test_simulator_linear import fine_adcs, steady_frf
 
+from forcetune.errors import InputError
 from forcetune.excitation import design_multisine
 from forcetune.rig import load_rig
 from forcetune.simulator import simulate
@@ -43,6 +44,13 @@ def test_paper_rigs_need_one_step_per_inner_sample():
     )
     # F_c / (v_s m_p) h = 40 / (1e-3 * 2) / 4096 = 4.9  ->  10 steps keep |lambda h| <= 0.5
     assert default_substeps(sticky) == 10
+    sharp = dataclasses.replace(
+        sticky, nonlinear=dataclasses.replace(sticky.nonlinear, friction_velocity=1e-6)
+    )
+    with pytest.raises(
+        InputError, match=r"friction_velocity_m_per_s = 1e-06 is too sharp.*>= 3.8e-05"
+    ):
+        simulate(sharp, short_multisine(), nonlinear=True)
 
 
 @pytest.mark.parametrize("mode", ["position", "force"])

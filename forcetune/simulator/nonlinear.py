@@ -46,6 +46,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from forcetune.compensator import CompensatorFilter
+from forcetune.errors import InputError
 from forcetune.rig import Rig
 from forcetune.simulator.inner_loop import pid_coefficients
 from forcetune.simulator.plant import DP, V_P, X_P, X_V, F, Q, U, plant_model
@@ -175,7 +176,17 @@ def run(
     ctl, act, valve, nl = rig.controller, rig.actuator, rig.servovalve, rig.nonlinear
     base = substeps or default_substeps(rig)
     if base < 1:
-        raise ValueError("substeps must be at least 1")
+        raise InputError(f"substeps must be at least 1, got {base}")
+    if base > MAX_SUBSTEPS:
+        v_min = (
+            rig.actuator.friction_coulomb * ctl.inner_dt / (STABLE_STEP * MAX_SUBSTEPS * act.m_p)
+        )
+        raise InputError(
+            f"rig {rig.name}: the nonlinear integrator would need {base} steps per inner sample"
+            f" (more than {MAX_SUBSTEPS}); [nonlinear] friction_velocity_m_per_s ="
+            f" {nl.friction_velocity!r} is too sharp for the friction_coulomb_n ="
+            f" {act.friction_coulomb!r} on a {act.m_p!r} kg piston (use >= {v_min:.2g})"
+        )
     cache: dict[int, list[np.ndarray]] = {}
 
     def matrices(m: int) -> list[np.ndarray]:
