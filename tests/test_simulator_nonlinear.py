@@ -170,6 +170,16 @@ def test_spool_and_valve_saturate_at_their_limits():
         for kind in ("spool_saturation", "valve")
     }
     assert first["spool_saturation"] < first["valve"]
+    # a valve range short of full spool (8 V = 80 % flow) limits the flow, not the spool
+    narrow = dataclasses.replace(rig, limits=dataclasses.replace(rig.limits, valve=8.0))
+    run = simulate(narrow, fast, noise=False, nonlinear=True)
+    kinds = {e.kind for e in run.events}
+    assert "valve" in kinds and "spool_saturation" not in kinds
+    assert np.max(np.abs(run.log.signal("u").values)) == 8.0
+    # with saturation switched off nothing is clipped, but the excursions are still reported
+    free = simulate(with_options(rig, spool_saturation=False), fast, noise=False, nonlinear=True)
+    assert {"valve", "spool_saturation"} <= {e.kind for e in free.events}
+    assert np.max(np.abs(free.log.signal("u").values)) > rig.limits.valve
     # the linear model has no such limits: it flags the logged samples beyond them
     lin_valve = [e for e in lin.events if e.kind == "valve" and e.value is not None]
     assert lin_valve and max(abs(e.value) for e in lin_valve) > 1.2 * rig.limits.valve

@@ -214,9 +214,11 @@ def run(
     line = [0.0] * d
     pos = 0
     integ = der = e_prev = 0.0
-    u_lim = rig.limits.valve if nl.spool_saturation else math.inf
+    v_lim = rig.limits.valve
+    clip = nl.spool_saturation
     k_v = valve.k_v
     u_spool = valve.spool_limit / k_v  # command that asks for the full spool travel
+    u_check = min(v_lim, u_spool)
     spool = valve.spool_limit if nl.spool_saturation else math.inf
     g2, p_s = valve.gamma2, valve.supply_pressure
     orifice = nl.orifice
@@ -278,13 +280,17 @@ def run(
                 else:
                     u = v
                 au = u if u >= 0.0 else -u
-                if au >= u_spool:
-                    if k_v * au > s_pk:
-                        s_pk = k_v * au
-                    if au > u_lim:
+                if au >= u_check:
+                    applied = au
+                    if au > v_lim:
                         if au > v_pk:
                             v_pk = au
-                        u = u_lim if u > 0.0 else -u_lim
+                        if clip:
+                            u = v_lim if u > 0.0 else -v_lim
+                            applied = v_lim
+                    # the spool is driven to its travel: record what the controller asked for
+                    if applied >= u_spool and k_v * au > s_pk:
+                        s_pk = k_v * au
                 if j == 0:
                     u_log[k] = u
                 m = base

@@ -21,9 +21,10 @@ class Trajectory:
     stopped_at : int or None
         Outer sample at which the stroke interlock tripped (the last one simulated).
     saturation : dict of str to ndarray, optional
-        Nonlinear runs: per outer sample, the largest controller output clipped at the
-        valve-command limit (``valve``, V) and the largest spool demand ``K_v |u|`` while the
-        spool was at its travel limit (``spool``); 0 where nothing saturated.
+        Nonlinear runs, per outer sample: the largest controller output beyond the
+        valve-command limit (``valve``, V; clipped there when spool saturation is on) and
+        the largest spool demand ``K_v |u|`` of the controller while the valve command drove
+        the spool to or beyond its travel (``spool``); 0 where neither happened.
     """
 
     x_cmd: np.ndarray
