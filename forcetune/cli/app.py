@@ -5,7 +5,7 @@ from __future__ import annotations
 import typer
 
 from forcetune import __version__
-from forcetune.cli import excite, info
+from forcetune.cli import excite, info, rigs, simulate
 
 app = typer.Typer(
     name="forcetune",
@@ -37,3 +37,5 @@ def _root(
 
 app.command("excite")(excite.excite)
 app.command("info")(info.info)
+app.command("rigs")(rigs.rigs)
+app.command("simulate")(simulate.simulate)
