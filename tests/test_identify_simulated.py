@@ -7,12 +7,11 @@ import pytest
 
 simulator = pytest.importorskip("forcetune.simulator", reason="needs forcetune.simulator")
 
-from forcetune.rig import load_rig  # noqa: E402
-from forcetune.simulator.response import inner_loop_frf  # noqa: E402
-
 from forcetune.excitation import design_multisine  # noqa: E402
 from forcetune.logs import read_log, write_log  # noqa: E402
 from forcetune.pipeline.identify import identify  # noqa: E402
+from forcetune.rig import load_rig  # noqa: E402
+from forcetune.simulator.response import inner_loop_frf  # noqa: E402
 
 
 def _excitation(kind="position", peak=2e-3):
@@ -67,3 +66,22 @@ def test_identify_simulated_force_mode_case1():
     for name in ("m_st", "c_st", "k_st"):
         assert abs(getattr(st, name) - getattr(rig.structure, name)) < 4 * sd[name], name
     assert abs(model.compliance.k_lc - rig.compliance.k_lc) < 4 * model.compliance.k_lc_std
+
+
+def test_excite_simulate_identify_commands(cli, tmp_path):
+    """The documented chain: excite -> simulate -> identify, all through the CLI."""
+    from forcetune.excitation import write_excitation
+
+    stem = tmp_path / "exc"
+    write_excitation(_excitation(), stem, formats=())
+    log = tmp_path / "run.mcap"
+    r = cli("simulate", "--rig", "paper-case2", "--excitation", f"{stem}.json", "--out", log)
+    assert r.code == 0, r.err
+    out = tmp_path / "model.json"
+    r = cli("identify", log, "--out", out, "--json")
+    assert r.code == 0, r.err
+    d = r.json()
+    assert abs(d["structure"]["k_st"] - 27320.0) < 4 * d["structure"]["k_st_std"]
+    assert abs(d["compliance"]["k_lc"] - 19440.0) < 4 * d["compliance"]["k_lc_std"]
+    assert d["provenance"]["rig"] == "paper-case2"
+    assert d["inner_loop"]["dynamic"]["kind"] == "delay-rational"
