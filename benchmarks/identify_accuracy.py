@@ -7,9 +7,9 @@ with 50 seeds.  Each run is identified by
 * ``forcetune``: :func:`forcetune.pipeline.identify.identify` (period-averaged spectra,
   errors-in-variables ML fits with the transient term, joint covariance);
 * the **baseline** labs use today: Welch H1 estimates with Hann windows (16 s segments,
-  50 % overlap) on the same 32 s of measured data, then linear least squares of
-  ``1/H1 = k - m w^2 + j c w`` on every Welch bin in the band (each equation divided by
-  ``|1/H1|``, i.e. relative errors: the baseline's best shot), ``k_LC`` as the mean of
+  50 % overlap) on the same 32 s of measured data, at the excited lines, then linear
+  least squares of ``1/H1 = k - m w^2 + j c w`` (each equation divided by ``|1/H1|``,
+  i.e. relative errors: the baseline's best shot), ``k_LC`` as the mean of
   ``Re H1(f/(x_p - x_st))``, and the delay from the least-squares phase slope of
   ``H1(x_p/x_cmd)``; standard errors from the ordinary least-squares residuals.
 
@@ -33,7 +33,7 @@ from scipy.signal import csd, welch
 from forcetune.excitation import design_multisine
 from forcetune.pipeline.identify import identify
 
-PARAMS = ("tau_s", "m_st", "k_st", "zeta", "k_lc")
+PARAMS = ("tau_s", "m_st", "c_st", "k_st", "zeta", "k_lc")
 #: Targets of issue 5 (fraction of the truth), by case; tau has none of its own.
 TARGETS = {
     1: {"m_st": 0.003, "k_st": 0.003, "k_lc": 0.005, "zeta": 0.05},
@@ -61,8 +61,9 @@ def truth(rig, ms) -> dict[str, float]:
     least-squares ``K exp(-s tau)`` over the excited lines (uniform weights: the
     excitation is flat).
     """
-    from forcetune.simulator.response import inner_loop_frf
     from scipy.optimize import least_squares
+
+    from forcetune.simulator.response import inner_loop_frf
 
     st = rig.structure
     f = ms.frequencies_hz
@@ -77,6 +78,7 @@ def truth(rig, ms) -> dict[str, float]:
     return {
         "tau_s": tau,
         "m_st": st.m_st,
+        "c_st": st.c_st,
         "k_st": st.k_st,
         "zeta": st.c_st / (2 * np.sqrt(st.k_st * st.m_st)),
         "k_lc": rig.compliance.k_lc,
@@ -89,6 +91,7 @@ def ours(log) -> tuple[dict[str, float], dict[str, float], object]:
     est = {
         "tau_s": model.inner_loop.tau_s,
         "m_st": st.m_st,
+        "c_st": st.c_st,
         "k_st": st.k_st,
         "zeta": st.zeta,
         "k_lc": model.compliance.k_lc,
@@ -96,6 +99,7 @@ def ours(log) -> tuple[dict[str, float], dict[str, float], object]:
     std = {
         "tau_s": model.inner_loop.tau_std_s,
         "m_st": sd["m_st"],
+        "c_st": sd["c_st"],
         "k_st": sd["k_st"],
         "zeta": sd["zeta"],
         "k_lc": model.compliance.k_lc_std,
@@ -126,7 +130,9 @@ def baseline(log, ms) -> tuple[dict[str, float], dict[str, float]]:
             return f, sxy / sxx
 
     f, h_st = h1(sig["f"], sig["x_st"])
-    keep = (f >= 0.5) & (f <= 20.0)
+    # The Welch bins at the excited lines (every other bin of a 16 s segment): between
+    # them a multisine has only leakage and noise, which would be unfair to the baseline.
+    keep = np.isin(np.round(f / ms.frequency_resolution_hz, 6), ms.lines)
     f, h_st = f[keep], h_st[keep]
     w = 2 * np.pi * f
     d = 1 / h_st  # f / x_st = k - m w^2 + j c w
@@ -151,10 +157,11 @@ def baseline(log, ms) -> tuple[dict[str, float], dict[str, float]]:
     ph = np.unwrap(np.angle(h_il[keep]))
     tau = -float(np.sum(w * ph) / np.sum(w * w))
     s2_tau = float(np.sum((ph + w * tau) ** 2)) / (w.size - 1)
-    est = {"tau_s": tau, "m_st": m, "k_st": k, "zeta": z, "k_lc": float(kc.mean())}
+    est = {"tau_s": tau, "m_st": m, "c_st": c, "k_st": k, "zeta": z, "k_lc": float(kc.mean())}
     std = {
         "tau_s": float(np.sqrt(s2_tau / np.sum(w * w))),
         "m_st": float(np.sqrt(cov[1, 1])),
+        "c_st": float(np.sqrt(cov[2, 2])),
         "k_st": float(np.sqrt(cov[0, 0])),
         "zeta": float(np.sqrt(grad @ cov @ grad)),
         "k_lc": float(kc.std(ddof=1) / np.sqrt(kc.size)),
@@ -168,6 +175,14 @@ def inner_loop_errors(model, rig) -> dict[str, tuple[float, float]]:
     f = np.arange(0.5, 20.0 + 1e-9, 0.01)
     true = inner_loop_frf(rig, f)
     out = {}
+    if model.inner_loop_dynamic is not None:
+        f0 = np.array([0.01, 0.02])
+        ph = np.unwrap(np.angle(inner_loop_frf(rig, f0)))
+        true_lf = -float(np.diff(ph)[0] / (2 * np.pi * np.diff(f0)[0]))
+        out["low_frequency_delay"] = (
+            model.inner_loop_dynamic.params["low_frequency_delay_s"],
+            true_lf,
+        )
     for name, m in (("delay", model.inner_loop), ("delay-rational", model.inner_loop_dynamic)):
         if m is None:
             continue
@@ -182,6 +197,7 @@ def inner_loop_errors(model, rig) -> dict[str, tuple[float, float]]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--reps", type=int, default=50)
+    parser.add_argument("--first-seed", type=int, default=0, help="seeds first-seed ... + reps - 1")
     parser.add_argument("--no-timing", action="store_true", help="skip the 10-minute log")
     args = parser.parse_args()
     try:
@@ -197,7 +213,7 @@ def main() -> None:
         rows = {"ours": {p: [] for p in PARAMS}, "baseline": {p: [] for p in PARAMS}}
         il_err = []
         t0 = time.perf_counter()
-        for seed in range(args.reps):
+        for seed in range(args.first_seed, args.first_seed + args.reps):
             log = simulate(rig, ms, seed=seed).log
             est, std, model = ours(log)
             b_est, b_std = baseline(log, ms)
@@ -207,7 +223,13 @@ def main() -> None:
             il_err.append(inner_loop_errors(model, rig))
         elapsed = time.perf_counter() - t0
         true_all = true
-        print(f"\npaper-case{case}: {args.reps} seeded runs ({elapsed:.0f} s)")
+        # Binomial spread of a coverage estimate from this many runs, at 95 % coverage.
+        spread = 100 * Z95 * np.sqrt(0.95 * 0.05 / args.reps)
+        print(
+            f"\npaper-case{case}: {args.reps} seeded runs (seeds {args.first_seed}-"
+            f"{args.first_seed + args.reps - 1}, {elapsed:.0f} s); a true 95 % coverage reads"
+            f" as 95 +- {spread:.0f} % from {args.reps} runs"
+        )
         print(
             f"{'parameter':10} {'method':9} {'median err':>11} {'95% err':>9} {'target':>8}"
             f" {'within':>7} {'95% CI covers':>14} {'median std':>11}"
@@ -226,6 +248,13 @@ def main() -> None:
                     f" {tgt:>8} {within:>7} {100 * np.mean(cover):13.0f}%"
                     f" {100 * np.median(vals[:, 1] / np.abs(vals[:, 0])):10.3f}%{note}"
                 )
+        lf = [e.get("low_frequency_delay") for e in il_err if e.get("low_frequency_delay")]
+        if lf:
+            lf = np.array(lf)
+            print(
+                f"inner loop low-frequency delay (delay-rational): median {1e3 * np.median(lf[:, 0]):.4f} ms"
+                f" vs the simulator's {1e3 * lf[0, 1]:.4f} ms"
+            )
         for kind in ("delay", "delay-rational"):
             errs = np.array([e[kind] for e in il_err if kind in e])
             if errs.size:
