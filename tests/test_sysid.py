@@ -8,6 +8,8 @@ amplitudes of ~1.5e-4 m, and of the force 0.022 N against ~4 N.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from synthetic import CASE1, CASE2, excitation, responses, synthetic_log
@@ -235,3 +237,21 @@ def test_too_few_periods_and_short_logs_are_refused(clean, ms):
     short = {k: v[: 1024 + ms.measured_stop - 10] for k, v in sig.items()}
     with pytest.raises(InputError, match="shorter than the excitation"):
         periodic_spectra(short, ms, 1024)
+
+
+def test_errors_in_variables_no_noise_bias(ms, clean):
+    """Noisy input: H1 (cross over auto spectrum) is biased low, our fit is not.
+
+    With 1 mm of displacement noise the per-period power SNR of x_p - x_st is ~10 per line
+    (line amplitude ~1e-4 m, noise 2 sqrt(2) sigma / sqrt(N) = 3e-5 m), so H1 of
+    f / (x_p - x_st) is low by about 1 / (1 + 1/SNR) - 1 ~ -9 % (its mean over 157 lines
+    is good to ~1 %); the ratio of averaged spectra and the EIV weights remove that.
+    """
+    rig = dataclasses.replace(CASE2, noise_x=1e-3)
+    ps = spectra_of(synthetic_log(rig, ms, 9, clean=clean[2]), ms)
+    z, f = ps.channel("x_p-x_st"), ps.channel("f")
+    h1 = np.sum(np.conj(z) * f, axis=0) / np.sum(np.abs(z) ** 2, axis=0)
+    co, _ = fit_compliance([relation_data(ps, "x_p-x_st", "f")])
+    assert np.mean(h1.real) / CASE2.k_lc - 1 < -0.04  # the classical bias (-6 %)
+    assert abs(co.k_lc - CASE2.k_lc) < 4 * co.k_lc_std
+    assert co.k_lc_std / co.k_lc < 0.01

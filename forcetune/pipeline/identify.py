@@ -436,6 +436,7 @@ def identify(
             "compliance": ["x_p", "x_st", "f"],
         },
         "band_hz": list(band),
+        "coherence_min": {k: float(v.coherence.min()) for k, v in frf.items()},
         "periods": [a.spectra.periods for a in analyses],
         "sample_rate_hz": analyses[0].sample_rate_hz,
         "rig": analyses[0].log.metadata.get("rig"),
