@@ -34,6 +34,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.fft import irfft, next_fast_len, rfft
 from scipy.ndimage import median_filter
+from scipy.sparse import csr_matrix
 from scipy.stats import chi2
 
 from forcetune.errors import InputError
@@ -375,7 +376,7 @@ def periodic_spectra(
 
 # -- noise from the period-to-period scatter ------------------------------------------------
 def _lpm_matrix(n_lines: int, window: int = LPM_WINDOW, degree: int = LPM_DEGREE):
-    """Rows of the local-polynomial smoother across lines (a band matrix, as a dense array).
+    """The local-polynomial smoother across lines, a sparse band matrix (or ``None``).
 
     Row ``k`` fits a polynomial of ``degree`` to the ``window`` lines nearest to ``k``
     (shifted inwards at the edges) and evaluates it at ``k``.
@@ -384,7 +385,6 @@ def _lpm_matrix(n_lines: int, window: int = LPM_WINDOW, degree: int = LPM_DEGREE
     d = min(degree, w - 2)
     if d < 0:
         return None
-    s = np.zeros((n_lines, n_lines))
     half = w // 2
 
     def row(offset: int) -> np.ndarray:
@@ -392,25 +392,25 @@ def _lpm_matrix(n_lines: int, window: int = LPM_WINDOW, degree: int = LPM_DEGREE
         x = (np.arange(w) - offset).astype(float)
         return np.linalg.pinv(np.vander(x, d + 1, increasing=True))[0]
 
-    centre = row(half)
-    for k in range(n_lines):
-        lo = min(max(0, k - half), n_lines - w)
-        s[k, lo : lo + w] = centre if k - lo == half else row(k - lo)
-    return s
+    rows = {offset: row(offset) for offset in range(w)}
+    k = np.arange(n_lines)
+    lo = np.clip(k - half, 0, n_lines - w)
+    cols = lo[:, None] + np.arange(w)
+    vals = np.stack([rows[int(o)] for o in k - lo])
+    return csr_matrix((vals.ravel(), (np.repeat(k, w), cols.ravel())), shape=(n_lines, n_lines))
 
 
-_LPM_CACHE: dict[int, tuple[np.ndarray | None, np.ndarray]] = {}
+_LPM_CACHE: dict[int, tuple] = {}
 
 
-def _lpm(n_lines: int) -> tuple[np.ndarray | None, np.ndarray]:
+def _lpm(n_lines: int):
     """LPM smoother and the variance factor of its residual, ``diag((I-S)(I-S)^T)``."""
     if n_lines not in _LPM_CACHE:
         s = _lpm_matrix(n_lines)
         if s is None:
             factor = np.ones(n_lines)
         else:
-            r = np.eye(n_lines) - s
-            factor = np.einsum("ij,ij->i", r, r)
+            factor = 1 - 2 * s.diagonal() + np.asarray(s.multiply(s).sum(axis=1)).ravel()
         _LPM_CACHE[n_lines] = (s, factor)
         if len(_LPM_CACHE) > 32:
             _LPM_CACHE.pop(next(iter(_LPM_CACHE)))
@@ -447,7 +447,7 @@ def period_deviations(x: np.ndarray, transient: str = "lpm", degree: int = 3, s=
     if transient == "lpm":
         sm, factor = _lpm(n_lines)
         if sm is not None:
-            dev = (dev - dev @ sm.T) / np.sqrt(factor)
+            dev = (dev - (sm @ dev.T).T) / np.sqrt(factor)
     elif transient == "polynomial":
         basis = transient_basis(s, degree)
         if basis.shape[1] < 2 * n_lines:
