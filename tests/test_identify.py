@@ -17,7 +17,7 @@ from synthetic import (
     with_signal,
 )
 
-import forcetune.logs
+import forcetune.pipeline.identify
 from forcetune.errors import InputError
 from forcetune.logs import Event, Log
 from forcetune.pipeline.identify import identify
@@ -90,6 +90,9 @@ def test_identify_writes_a_model_that_round_trips(tmp_path, log2):
     np.testing.assert_allclose(il.h, CASE2.inner_loop(il.f_hz), rtol=1e-3)
     with pytest.raises(InputError, match="already exists"):
         identify([log2], out=out, dynamic=False)
+    with pytest.raises(InputError, match="inner_loop.png already exists"):
+        identify([log2], out=tmp_path / "other.json", plot_dir=tmp_path / "plots")
+    assert not (tmp_path / "other.json").exists()
 
 
 def test_case1_transient_and_pure_delay_warnings(ms):
@@ -187,14 +190,14 @@ def test_low_coherence_and_two_period_warnings(ms, clean2):
 # -- the command line ---------------------------------------------------------------------
 @pytest.fixture
 def fake_reader(monkeypatch, tmp_path, log2):
-    """``forcetune.logs.read_log`` returning the synthetic log (the MCAP reader is elsewhere)."""
+    """The reader returning the synthetic log as if read from ``run.mcap`` (no MCAP write)."""
     path = tmp_path / "run.mcap"
     path.write_bytes(b"stand-in")
 
     def read_log(p):
         return dataclasses.replace(log2, source=str(p))
 
-    monkeypatch.setattr(forcetune.logs, "read_log", read_log, raising=False)
+    monkeypatch.setattr(forcetune.pipeline.identify, "read_log", read_log)
     return path
 
 

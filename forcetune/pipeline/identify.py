@@ -24,7 +24,8 @@ import numpy as np
 from forcetune import __version__
 from forcetune.errors import InputError
 from forcetune.excitation import Multisine
-from forcetune.logs import Log
+from forcetune.fileio import check_new
+from forcetune.logs import Log, read_log
 from forcetune.sysid.checks import events_in, find_clipping
 from forcetune.sysid.compliance import fit_compliance
 from forcetune.sysid.frf import (
@@ -46,6 +47,7 @@ from forcetune.sysid.inner_loop import (
     pure_delay_valid_to_hz,
 )
 from forcetune.sysid.model import FRF, IdentifiedModel
+from forcetune.sysid.plot import PLOTS, write_plots
 from forcetune.sysid.relation import RelationFit, joint_covariance, relation_data
 from forcetune.sysid.structure import fit_structure
 
@@ -323,10 +325,10 @@ def identify(
             raise InputError(f"band [{f_lo:g}, {f_hi:g}] Hz is not an increasing band")
         band_hz = (f_lo, f_hi)
     # Refuse existing outputs before the work, not after it.
-    if out is not None:
-        from forcetune.fileio import check_new
-
-        check_new([out], force)
+    targets = [] if out is None else [Path(out)]
+    if plot_dir is not None:
+        targets += [Path(plot_dir) / f"{name}.png" for name in PLOTS]
+    check_new(targets, force)
     analyses = [analyse_log(log, excitation, band_hz) for log in logs]
     warnings: list[str] = [w for a in analyses for w in a.warnings]
     names = [a.name for a in analyses]
@@ -458,8 +460,6 @@ def identify(
     result = IdentifyResult(model, analyses, {**fits})
     files: list[Path] = []
     if plot_dir is not None:
-        from forcetune.sysid.plot import write_plots
-
         files += write_plots(model, plot_dir, force=force)
     if out is not None:
         files.append(model.save(out, force=force))
@@ -505,12 +505,8 @@ def read_logs(paths: Sequence[str | os.PathLike]) -> list[Log]:
     Raises
     ------
     InputError
-        If a file is missing, or this installation has no log reader.
+        If a file is missing or not a readable log.
     """
-    try:
-        from forcetune.logs import read_log
-    except ImportError:  # pragma: no cover - the reader lands with the MCAP work
-        raise InputError("this forcetune has no log reader (forcetune.logs.read_log)") from None
     out = []
     for p in paths:
         if not Path(p).exists():
