@@ -90,7 +90,7 @@ def test_identify_writes_a_model_that_round_trips(tmp_path, log2):
     np.testing.assert_allclose(il.h, CASE2.inner_loop(il.f_hz), rtol=1e-3)
     with pytest.raises(InputError, match="already exists"):
         identify([log2], out=out, dynamic=False)
-    with pytest.raises(InputError, match="inner_loop.png already exists"):
+    with pytest.raises(InputError, match=r"inner_loop\.png already exists"):
         identify([log2], out=tmp_path / "other.json", plot_dir=tmp_path / "plots")
     assert not (tmp_path / "other.json").exists()
 

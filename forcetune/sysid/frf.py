@@ -29,7 +29,7 @@ from __future__ import annotations
 import math
 import re
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy.fft import irfft, next_fast_len, rfft
@@ -243,16 +243,11 @@ class PeriodicSpectra:
                 f" (excitation {self.excitation.id} excites {self.f_hz[0]:g} -"
                 f" {self.f_hz[-1]:g} Hz)"
             )
-        return PeriodicSpectra(
-            self.excitation,
-            self.f_hz[keep],
-            self.lines[keep],
-            {k: v[:, keep] for k, v in self.spectra.items()},
-            self.start,
-            self.first_period,
-            self.detection,
-            self.detection_bins,
-            self.source,
+        return replace(
+            self,
+            f_hz=self.f_hz[keep],
+            lines=self.lines[keep],
+            spectra={k: v[:, keep] for k, v in self.spectra.items()},
         )
 
     def frf(self, output: str, input: str, unit: str) -> FRF:
