@@ -196,7 +196,9 @@ def inner_loop_errors(model, rig) -> dict[str, tuple[float, float]]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--reps", type=int, default=50)
+    parser.add_argument(
+        "--reps", type=int, default=50, help="seeded runs per case (0: timing only)"
+    )
     parser.add_argument("--first-seed", type=int, default=0, help="seeds first-seed ... + reps - 1")
     parser.add_argument("--no-timing", action="store_true", help="skip the 10-minute log")
     args = parser.parse_args()
@@ -207,7 +209,7 @@ def main() -> None:
         raise SystemExit("needs forcetune.simulator and forcetune.rig") from None
 
     ms = reference_excitation()
-    for case in (1, 2):
+    for case in (1, 2) if args.reps > 0 else ():
         rig = load_rig(f"paper-case{case}")
         true = truth(rig, ms)
         rows = {"ours": {p: [] for p in PARAMS}, "baseline": {p: [] for p in PARAMS}}
