@@ -15,8 +15,19 @@ from forcetune.logs import Event
 #: valve, not a peak.
 CLIP_RUN = 8
 
-#: Event kinds that invalidate the samples they occur in.
-LIMIT_EVENTS = ("stroke", "force", "spool_saturation", "interlock", "velocity", "valve")
+#: Event kinds that invalidate the samples they occur in (the simulator's and a rig
+#: logger's limit events: the rig left its linear range or a channel left its ADC's).
+LIMIT_EVENTS = (
+    "stroke",
+    "force",
+    "velocity",
+    "acceleration",
+    "valve",
+    "spool_saturation",
+    "end_stop",
+    "adc_overrange",
+    "interlock",
+)
 
 
 @dataclass(frozen=True)
