@@ -85,3 +85,14 @@ def test_excite_simulate_identify_commands(cli, tmp_path):
     assert abs(d["compliance"]["k_lc"] - 19440.0) < 4 * d["compliance"]["k_lc_std"]
     assert d["provenance"]["rig"] == "paper-case2"
     assert d["inner_loop"]["dynamic"]["kind"] == "delay-rational"
+
+
+def test_limit_events_during_the_measured_periods_are_refused():
+    """C2 = 1 at 200 N on the resonant case drives the piston past its velocity limit."""
+    from forcetune.errors import InputError
+
+    rig = load_rig("paper-case1")
+    result = simulator.simulate(rig, _excitation("force", 200.0), mode="force", seed=0)
+    assert result.events
+    with pytest.raises(InputError, match="event during the measured periods"):
+        identify([result.log])
