@@ -69,10 +69,17 @@ def test_bad_coefficient_files_are_refused(mutate, message):
 def _model() -> IdentifiedModel:
     f = np.linspace(0.5, 20, 40)
     il = InnerLoopModel("delay", 5.7e-3, 1e-5, 1.0, 1e-3, (0.5, 20.0), 0.004)
-    st = StructureModel(77.1, 2 * 0.01 * np.sqrt(27320 * 77.1), 27320.0, np.diag([0.01, 0.1, 10.0]), (0.5, 20.0))
+    st = StructureModel(
+        77.1, 2 * 0.01 * np.sqrt(27320 * 77.1), 27320.0, np.diag([0.01, 0.1, 10.0]), (0.5, 20.0)
+    )
     frf = FRF(f, il.response(f), np.full(f.size, 1e-3), "x_cmd", "x_p", "m/m", np.ones(f.size), 4)
-    return IdentifiedModel(il, st, ComplianceModel(19440.0, 20.0, (0.5, 20.0)), frf={"inner_loop": frf},
-                           covariance=np.eye(5))
+    return IdentifiedModel(
+        il,
+        st,
+        ComplianceModel(19440.0, 20.0, (0.5, 20.0)),
+        frf={"inner_loop": frf},
+        covariance=np.eye(5),
+    )
 
 
 def test_model_round_trip(tmp_path):

@@ -5,7 +5,7 @@ from __future__ import annotations
 import typer
 
 from forcetune import __version__
-from forcetune.cli import excite
+from forcetune.cli import excite, tune
 
 app = typer.Typer(
     name="forcetune",
@@ -36,3 +36,4 @@ def _root(
 
 
 app.command("excite")(excite.excite)
+app.command("tune")(tune.tune)

@@ -400,7 +400,9 @@ class IdentifiedModel:
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready form of the whole model file."""
         il = self.inner_loop.to_dict()
-        il["dynamic"] = None if self.inner_loop_dynamic is None else self.inner_loop_dynamic.to_dict()
+        il["dynamic"] = (
+            None if self.inner_loop_dynamic is None else self.inner_loop_dynamic.to_dict()
+        )
         il["pure_delay_valid_to_hz"] = self.pure_delay_valid_to_hz
         cov = np.asarray(self.covariance, dtype=float)
         return {
@@ -449,7 +451,10 @@ class IdentifiedModel:
                 structure=StructureModel.from_dict(d["structure"]),
                 compliance=ComplianceModel.from_dict(d["compliance"]),
                 covariance=np.array(
-                    [[np.nan if v is None else v for v in row] for row in d["covariance"]["matrix"]],
+                    [
+                        [np.nan if v is None else v for v in row]
+                        for row in d["covariance"]["matrix"]
+                    ],
                     dtype=float,
                 ).reshape(5, 5),
                 frf={k: FRF.from_dict(v) for k, v in (d.get("frf") or {}).items()},

@@ -1,0 +1,219 @@
+"""Choosing the inner-loop model used *inside* the compensator.
+
+The paper takes the inner-loop model from the best fit of the inner-loop FRF.  What the
+force actually depends on is different: near the structure's resonance the mismatch
+``IL_measured / IL_model - 1`` is amplified by about ``|1 + k_lc S|`` (35 on the paper
+rig's case 1), elsewhere hardly at all, so the delay that fits the whole band best in
+least squares (5.84 ms there) is not the delay that makes the force track best (5.66 ms,
+1 % instead of 13 % error).  This module picks the internal model by the *predicted force
+tracking* instead: for each candidate kind (``delay``, and ``delay-rational`` when
+identification fitted one) the internal delay ``tau`` is searched in 1-D, scoring each
+``tau`` with the worst-case complex tracking error of
+:mod:`forcetune.compensator.prediction` computed from the measured inner-loop FRF and the
+identified structure, and the best candidate wins.
+
+The search (:func:`search_delay`) is robust rather than clever: a grid over
+``tau0 (1 +- span)`` (the objective is a max over lines, not smooth, and can have several
+local minima), widened when the best point is at an edge, then a bounded Brent search
+between the grid neighbours of the best point.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from scipy.optimize import minimize_scalar
+
+from forcetune.compensator.prediction import TrackingError, force_ratio, tracking_error
+from forcetune.compensator.predictor import CompensatorDesign, design_compensator, with_delay
+from forcetune.sysid.model import InnerLoopModel, StructureModel
+
+
+@dataclass(frozen=True, eq=False)
+class DelaySearch:
+    """Result of a 1-D search of the internal delay.
+
+    Attributes
+    ----------
+    tau_s : float
+        Best delay, s.
+    error : float
+        Objective there.
+    grid_s, grid_error : ndarray
+        The grid evaluated before refining.
+    evaluations : int
+        Objective evaluations in all.
+    """
+
+    tau_s: float
+    error: float
+    grid_s: np.ndarray
+    grid_error: np.ndarray
+    evaluations: int
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready form (without the grid)."""
+        return {
+            "tau_s": self.tau_s,
+            "error": self.error,
+            "grid_lo_s": float(self.grid_s[0]),
+            "grid_hi_s": float(self.grid_s[-1]),
+            "grid_points": int(self.grid_s.size),
+            "evaluations": self.evaluations,
+        }
+
+
+def search_delay(
+    objective: Callable[[float], float],
+    tau0: float,
+    span: float = 0.3,
+    points: int = 33,
+    widen: int = 3,
+    xatol: float = 1e-9,
+    tau_min: float = 0.0,
+) -> DelaySearch:
+    """Minimise ``objective(tau)`` near ``tau0``.
+
+    Parameters
+    ----------
+    objective : callable
+        ``tau`` (s) -> error.
+    tau0 : float
+        Centre of the first grid, s.
+    span : float
+        Half-width of the grid as a fraction of ``tau0`` (at least 1 ms).
+    points : int
+        Grid points.
+    widen : int
+        How many times the grid may be shifted outwards when its best point is at an edge.
+    xatol : float
+        Tolerance of the final Brent search, s.
+    tau_min : float
+        Smallest delay allowed, s.
+    """
+    half = max(span * tau0, 1e-3)
+    lo, hi = max(tau_min, tau0 - half), tau0 + half
+    n_eval = 0
+    xs: list[float] = []
+    ys: list[float] = []
+    for _ in range(widen + 1):
+        grid = np.linspace(lo, hi, points)
+        vals = [objective(float(t)) for t in grid]
+        n_eval += len(grid)
+        xs.extend(grid.tolist())
+        ys.extend(vals)
+        i = int(np.argmin(vals))
+        width = hi - lo
+        if i == 0 and lo > tau_min:
+            lo, hi = max(tau_min, lo - width), lo
+        elif i == points - 1:
+            lo, hi = hi, hi + width
+        else:
+            break
+    order = np.argsort(xs)
+    gx = np.asarray(xs)[order]
+    gy = np.asarray(ys)[order]
+    j = int(np.argmin(gy))
+    a, b = gx[max(j - 1, 0)], gx[min(j + 1, gx.size - 1)]
+    counter = {"n": 0}
+
+    def counted(t: float) -> float:
+        counter["n"] += 1
+        return objective(t)
+
+    res = minimize_scalar(counted, bounds=(a, b), method="bounded", options={"xatol": xatol})
+    n_eval += counter["n"]
+    if res.fun <= gy[j]:
+        return DelaySearch(float(res.x), float(res.fun), gx, gy, n_eval)
+    return DelaySearch(float(gx[j]), float(gy[j]), gx, gy, n_eval)
+
+
+@dataclass(frozen=True, eq=False)
+class InternalModelChoice:
+    """The internal inner-loop model chosen by predicted force tracking.
+
+    Attributes
+    ----------
+    design : CompensatorDesign
+        The compensator with the chosen internal model.
+    tracking : TrackingError
+        Its predicted tracking over the band.
+    searches : dict of str to DelaySearch
+        The delay search of each candidate kind.
+    errors : dict of str to float
+        Best predicted error of each candidate kind.
+    """
+
+    design: CompensatorDesign
+    tracking: TrackingError
+    searches: dict[str, DelaySearch] = field(default_factory=dict)
+    errors: dict[str, float] = field(default_factory=dict)
+
+
+def predicted_tracking(
+    design: CompensatorDesign,
+    f_hz: np.ndarray,
+    inner_loop: np.ndarray,
+    compliance: np.ndarray,
+    k_lc: float,
+    designed_delay_s: float | None = None,
+) -> tuple[np.ndarray, TrackingError]:
+    """``f/f_des`` of ``design`` on a rig with the given inner loop and structure, scored."""
+    g_r, g_y = design.response(f_hz)
+    ratio = force_ratio(g_r, g_y, compliance, k_lc, inner_loop)
+    return ratio, tracking_error(f_hz, ratio, designed_delay_s)
+
+
+def choose_internal_model(
+    f_hz: np.ndarray,
+    inner_loop_measured: np.ndarray,
+    structure: StructureModel,
+    k_lc: float,
+    candidates: list[InnerLoopModel],
+    sample_rate_hz: float,
+    **design: Any,
+) -> InternalModelChoice:
+    """Search the internal delay of each candidate model and keep the best.
+
+    Parameters
+    ----------
+    f_hz : ndarray, shape (L,)
+        Lines of the band, Hz.
+    inner_loop_measured : ndarray of complex, shape (L,)
+        Measured inner-loop FRF ``x_p / x_cmd`` at the lines.
+    structure : StructureModel
+        Identified structure (used inside the compensator *and* as the rig's structure in
+        the prediction).
+    k_lc : float
+        Identified added-compliance stiffness, N/m.
+    candidates : list of InnerLoopModel
+        Starting models (their ``tau_s`` centres the search); kinds must differ.
+    sample_rate_hz : float
+        Compensator rate, Hz.
+    **design
+        Keyword arguments of :func:`~forcetune.compensator.predictor.design_compensator`.
+    """
+    compliance = structure.compliance(f_hz)
+    best: InternalModelChoice | None = None
+    searches: dict[str, DelaySearch] = {}
+    errors: dict[str, float] = {}
+    for cand in candidates:
+
+        def objective(tau: float, cand: InnerLoopModel = cand) -> float:
+            d = design_compensator(structure, k_lc, with_delay(cand, tau), sample_rate_hz, **design)
+            return predicted_tracking(d, f_hz, inner_loop_measured, compliance, k_lc)[1].error_max
+
+        search = search_delay(objective, cand.tau_s)
+        searches[cand.kind] = search
+        errors[cand.kind] = search.error
+        d = design_compensator(
+            structure, k_lc, with_delay(cand, search.tau_s), sample_rate_hz, **design
+        )
+        tracking = predicted_tracking(d, f_hz, inner_loop_measured, compliance, k_lc)[1]
+        if best is None or tracking.error_max < best.tracking.error_max:
+            best = InternalModelChoice(d, tracking)
+    assert best is not None
+    return InternalModelChoice(best.design, best.tracking, searches, errors)

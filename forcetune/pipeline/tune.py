@@ -1,0 +1,872 @@
+"""The tune stage: compensator coefficients from an identified model, checked before writing.
+
+:func:`design` does the work without touching files: it picks the internal inner-loop
+model by predicted force tracking (:mod:`forcetune.compensator.tuning`), builds the
+discrete ``G_r``, ``G_y`` (:mod:`forcetune.compensator.predictor`), and checks
+
+1. stability: the filters themselves and the closed loop with the identified model, with
+   margins (:mod:`forcetune.compensator.stability`);
+2. the predicted ``f/f_des`` over the band from the *measured* inner-loop FRF and the
+   identified structure, next to the same design with the least-squares delay, the
+   paper's Smith predictor and ``C2 = 1``;
+3. its uncertainty: a seeded Monte Carlo over the identified parameters
+   ``(tau_s, m_st, c_st, k_st, k_lc)`` drawn from their joint covariance, each draw a rig
+   the fixed compensator has to work on;
+4. the stroke the force test needs, ``x_p = (1/k_lc + S) f`` (and ``x_cmd``), for a force
+   excitation definition or a peak force, against the rig's stroke limit.
+
+An unstable or over-stroke design raises :class:`~forcetune.errors.Refused` unless
+``force=True``.  :func:`tune` loads the model file, calls :func:`design` and writes the
+coefficient file, the ``C2 = 1`` baseline and the C header, all or none.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import math
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from forcetune.compensator import Coefficients, c2_one
+from forcetune.compensator.export import c_header
+from forcetune.compensator.prediction import (
+    TrackingError,
+    force_ratio,
+    stroke_ratio,
+    tracking_error,
+)
+from forcetune.compensator.predictor import (
+    FORMS,
+    CompensatorDesign,
+    design_compensator,
+    with_delay,
+)
+from forcetune.compensator.stability import (
+    LoopStability,
+    closed_loop_poles,
+    loop_stability,
+    plant_polynomials,
+)
+from forcetune.compensator.tuning import DelaySearch, choose_internal_model
+from forcetune.compensator.zpoly import bilinear_constant
+from forcetune.errors import InputError, Refused
+from forcetune.excitation import Multisine, load_excitation, signal_extremes
+from forcetune.fileio import check_new, write_outputs
+from forcetune.sysid.model import COVARIANCE_PARAMETERS, IdentifiedModel, load_model
+
+DEFAULT_SAMPLE_RATE_HZ = 1024.0
+DEFAULT_MC_DRAWS = 200
+INNER_LOOP_CHOICES = ("auto", "delay", "delay-rational")
+#: Direct-form coefficients must reproduce the designed response this well in double.
+CONDITIONING_LIMIT = 1e-6
+
+
+# -- results ---------------------------------------------------------------------------
+@dataclass(frozen=True, eq=False)
+class Prediction:
+    """A predicted ``f/f_des`` over the band and its score.
+
+    Attributes
+    ----------
+    name : str
+        ``chosen``, ``ls_delay``, ``smith`` or ``c2_one``.
+    description : str
+    internal_delay_s : float or None
+        Internal delay of the compensator (None for ``C2 = 1``), s.
+    ratio : ndarray of complex, shape (L,)
+    tracking : TrackingError
+        Scored against its own minimax delay.
+    stable : bool or None
+        Whether that compensator is stable (filters and loop), where checked.
+    """
+
+    name: str
+    description: str
+    internal_delay_s: float | None
+    ratio: np.ndarray
+    tracking: TrackingError
+    stable: bool | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready summary."""
+        d: dict[str, Any] = {"description": self.description}
+        d["internal_delay_s"] = self.internal_delay_s
+        d.update(self.tracking.to_dict())
+        if self.stable is not None:
+            d["stable"] = self.stable
+        return d
+
+
+@dataclass(frozen=True, eq=False)
+class MonteCarlo:
+    """The predicted tracking of the chosen design over rigs drawn from the model covariance.
+
+    Attributes
+    ----------
+    draws : int
+        Rigs evaluated.
+    seed : int
+    rejected : int
+        Draws discarded as non-physical (non-positive mass, stiffness or delay).
+    error_max : ndarray, shape (draws,)
+        Worst-case tracking error of each draw against the designed delay.
+    magnitude_min, magnitude_max, phase_error_max_deg : ndarray, shape (draws,)
+    magnitude_band, phase_band_deg : ndarray, shape (2, L)
+        2.5 and 97.5 percentiles over the draws at each line (phase against the designed
+        delay).
+    stable_fraction : float
+        Fraction of draws whose closed loop with the compensator is stable.
+    """
+
+    draws: int
+    seed: int
+    rejected: int
+    error_max: np.ndarray
+    magnitude_min: np.ndarray
+    magnitude_max: np.ndarray
+    phase_error_max_deg: np.ndarray
+    magnitude_band: np.ndarray
+    phase_band_deg: np.ndarray
+    stable_fraction: float
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready summary (percentiles over the draws)."""
+        return {
+            "draws": self.draws,
+            "seed": self.seed,
+            "rejected": self.rejected,
+            "error_max_p50": float(np.percentile(self.error_max, 50)),
+            "error_max_p95": float(np.percentile(self.error_max, 95)),
+            "magnitude_min_p2_5": float(np.percentile(self.magnitude_min, 2.5)),
+            "magnitude_max_p97_5": float(np.percentile(self.magnitude_max, 97.5)),
+            "phase_error_max_deg_p95": float(np.percentile(self.phase_error_max_deg, 95)),
+            "stable_fraction": self.stable_fraction,
+        }
+
+
+@dataclass(frozen=True)
+class StrokeCheck:
+    """The stroke a force test will need against the rig's limit.
+
+    Attributes
+    ----------
+    source : str
+        What was checked (an excitation id, or a peak force).
+    x_p_peak_m, x_cmd_peak_m : float
+        Largest piston displacement and position command, m (from mid-stroke).
+    required_m : float
+        The larger of the two, m.
+    limit_m : float or None
+        The rig's stroke limit (displacement from mid-stroke), m.
+    worst_hz : float or None
+        For a peak force: the line where a sine of that peak needs the most stroke.
+    """
+
+    source: str
+    x_p_peak_m: float
+    x_cmd_peak_m: float
+    required_m: float
+    limit_m: float | None
+    worst_hz: float | None = None
+
+    @property
+    def ok(self) -> bool | None:
+        """Within the limit (None when no limit was given)."""
+        return None if self.limit_m is None else self.required_m <= self.limit_m
+
+    def describe(self) -> str:
+        """One line for messages."""
+        s = f"{self.source} needs {1e3 * self.required_m:.4g} mm of stroke"
+        if self.limit_m is not None:
+            s += f" against a limit of {1e3 * self.limit_m:.4g} mm"
+        return s
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready form."""
+        d = dataclasses.asdict(self)
+        d["ok"] = self.ok
+        return d
+
+
+@dataclass(frozen=True, eq=False)
+class TuneResult:
+    """Everything :func:`design` found.
+
+    Attributes
+    ----------
+    design : CompensatorDesign
+        The chosen compensator.
+    coefficients : Coefficients
+        Its coefficient file content.
+    baseline : Coefficients
+        The ``C2 = 1`` coefficient file content.
+    f_hz : ndarray, shape (L,)
+        Lines of the band, Hz.
+    inner_loop_measured : ndarray of complex, shape (L,)
+        The inner-loop FRF the prediction used.
+    predictions : dict of str to Prediction
+        ``chosen``, ``ls_delay``, ``c2_one`` and (for the predictive form) ``smith``.
+    searches : dict of str to DelaySearch
+        Internal-delay searches by inner-loop model kind (empty if the delay was given).
+    stability : LoopStability
+    monte_carlo : MonteCarlo or None
+    stroke : StrokeCheck or None
+    delay_error : dict
+        Error of the fractional-delay element over the band.
+    conditioning : dict
+        Direct-form accuracy of the coefficients (double and single precision).
+    noise_gain : float
+        RMS of ``G_y`` over the whole frequency axis: ``x_cmd`` RMS per RMS of white
+        noise on the ``x_st`` sensor (before the loop).
+    ls_delay_s : float
+        The least-squares inner-loop delay of the identified model, s.
+    warnings : list of str
+    files : list of Path
+    wall_s : float
+    """
+
+    design: CompensatorDesign
+    coefficients: Coefficients
+    baseline: Coefficients
+    f_hz: np.ndarray
+    inner_loop_measured: np.ndarray
+    predictions: dict[str, Prediction]
+    searches: dict[str, DelaySearch]
+    stability: LoopStability
+    monte_carlo: MonteCarlo | None
+    stroke: StrokeCheck | None
+    delay_error: dict[str, Any]
+    conditioning: dict[str, float]
+    noise_gain: float
+    ls_delay_s: float
+    warnings: list[str] = field(default_factory=list)
+    files: list[Path] = field(default_factory=list)
+    wall_s: float = 0.0
+
+    @property
+    def chosen(self) -> Prediction:
+        """The prediction of the design written."""
+        return self.predictions["chosen"]
+
+    def summary(self) -> dict[str, Any]:
+        """JSON-ready summary (the keys of ``forcetune tune --json``)."""
+        d = self.design
+        chosen = self.chosen.tracking
+        mc = self.monte_carlo
+        resp: dict[str, Any] = {
+            "f_hz": self.f_hz,
+            "magnitude": np.abs(self.chosen.ratio),
+            "phase_error_deg": np.degrees(
+                np.angle(
+                    self.chosen.ratio * np.exp(2j * np.pi * self.f_hz * chosen.designed_delay_s)
+                )
+            ),
+            "c2_one_magnitude": np.abs(self.predictions["c2_one"].ratio),
+            "ls_delay_magnitude": np.abs(self.predictions["ls_delay"].ratio),
+        }
+        if mc is not None:
+            resp.update(
+                magnitude_p2_5=mc.magnitude_band[0],
+                magnitude_p97_5=mc.magnitude_band[1],
+                phase_error_deg_p2_5=mc.phase_band_deg[0],
+                phase_error_deg_p97_5=mc.phase_band_deg[1],
+            )
+        return {
+            "form": d.form,
+            "sample_rate_hz": d.sample_rate_hz,
+            "band_hz": [float(self.f_hz[0]), float(self.f_hz[-1])],
+            "lines": int(self.f_hz.size),
+            "inner_loop_kind": d.inner_loop.kind,
+            "internal_delay_s": d.internal_delay_s,
+            "ls_delay_s": self.ls_delay_s,
+            "designed_delay_s": chosen.designed_delay_s,
+            "error_max": chosen.error_max,
+            "magnitude_min": chosen.magnitude_min,
+            "magnitude_max": chosen.magnitude_max,
+            "phase_error_max_deg": chosen.phase_error_max_deg,
+            "delay": {**d.delay.to_dict(), "error": self.delay_error},
+            "design": d.describe(),
+            "stability": self.stability.to_dict(),
+            "predicted": {k: v.to_dict() for k, v in self.predictions.items()},
+            "searches": {k: v.to_dict() for k, v in self.searches.items()},
+            "monte_carlo": None if mc is None else mc.to_dict(),
+            "stroke": None if self.stroke is None else self.stroke.to_dict(),
+            "conditioning": self.conditioning,
+            "x_st_noise_gain": self.noise_gain,
+            "response": resp,
+            "warnings": list(self.warnings),
+            "files": [str(f) for f in self.files],
+            "wall_s": self.wall_s,
+        }
+
+
+# -- pieces ----------------------------------------------------------------------------
+def _band_lines(
+    model: IdentifiedModel, band_hz: tuple[float, float] | None, fs: float, source: str
+) -> tuple[np.ndarray, np.ndarray, list[str]]:
+    """Lines of the band and the inner-loop FRF there (measured, or the model's)."""
+    notes: list[str] = []
+    frf = model.frf.get("inner_loop")
+    if frf is not None and frf.f_hz.size:
+        lo, hi = float(frf.f_hz.min()), float(frf.f_hz.max())
+    else:
+        lo, hi = (float(v) for v in model.inner_loop.band_hz)
+    if band_hz is None:
+        band_hz = (lo, hi)
+    f_lo, f_hi = (float(v) for v in band_hz)
+    if not (math.isfinite(f_lo) and math.isfinite(f_hi) and 0 <= f_lo < f_hi):
+        raise InputError(f"band {f_lo:g}-{f_hi:g} Hz is not an increasing pair of frequencies")
+    tol = 1e-9 * max(1.0, hi)
+    if f_lo < lo - tol or f_hi > hi + tol:
+        raise InputError(
+            f"band {f_lo:g}-{f_hi:g} Hz is outside the model's band {lo:g}-{hi:g} Hz ({source})"
+        )
+    if f_hi >= fs / 2:
+        raise InputError(f"band top {f_hi:g} Hz is not below Nyquist ({fs / 2:g} Hz)")
+    if frf is not None and frf.f_hz.size:
+        keep = (frf.f_hz >= f_lo - tol) & (frf.f_hz <= f_hi + tol)
+        f, il = frf.f_hz[keep], frf.h[keep]
+        if not np.all(np.isfinite(il)) or np.any(np.abs(il) == 0):
+            raise InputError(f"{source}: the measured inner-loop FRF has non-finite or zero values")
+    else:
+        f = np.linspace(f_lo, f_hi, 157)
+        il = model.inner_loop.response(f)
+        notes.append(
+            "the model has no measured inner-loop FRF: the prediction assumes the fitted"
+            " inner-loop model is exact, so the internal delay cannot be optimised against it"
+        )
+    if f.size < 3:
+        raise InputError(f"band {f_lo:g}-{f_hi:g} Hz holds {f.size} measured lines; need 3")
+    order = np.argsort(f)
+    return f[order], il[order], notes
+
+
+def draw_parameters(model: IdentifiedModel, draws: int, seed: int) -> tuple[np.ndarray, int] | None:
+    """Parameters ``(tau_s, m_st, c_st, k_st, k_lc)`` drawn from the model's covariance.
+
+    Returns
+    -------
+    (ndarray of shape (n, 5), int) or None
+        The physical draws and how many were rejected; None when the covariance is not
+        available (non-finite).  Negative damping draws are clipped to zero; draws with a
+        non-positive mass, stiffness, k_lc or delay are rejected.
+    """
+    cov = np.asarray(model.covariance, dtype=float)
+    if cov.shape != (5, 5) or not np.all(np.isfinite(cov)):
+        return None
+    cov = 0.5 * (cov + cov.T)
+    lam, vec = np.linalg.eigh(cov)
+    root = vec * np.sqrt(np.clip(lam, 0.0, None))
+    nominal = np.array([model.parameters()[k] for k in COVARIANCE_PARAMETERS])
+    rng = np.random.default_rng(seed)
+    theta = nominal + rng.standard_normal((draws, 5)) @ root.T
+    theta[:, 2] = np.clip(theta[:, 2], 0.0, None)
+    ok = np.all(theta[:, [0, 1, 3, 4]] > 0, axis=1)
+    return theta[ok], int(draws - ok.sum())
+
+
+def monte_carlo(
+    design: CompensatorDesign,
+    model: IdentifiedModel,
+    f_hz: np.ndarray,
+    inner_loop_measured: np.ndarray,
+    designed_delay_s: float,
+    draws: int = DEFAULT_MC_DRAWS,
+    seed: int = 0,
+) -> MonteCarlo | None:
+    """Predicted tracking of a fixed compensator over rigs drawn from the model covariance.
+
+    Each draw is a rig with structure ``(m_st, c_st, k_st)``, compliance ``k_lc`` and an
+    inner loop ``IL_measured exp(-j w (tau - tau_hat))`` (the measured FRF with the delay
+    moved by the drawn deviation).  Its closed loop with the compensator is checked for
+    stability with the discretised plant of the draw.
+
+    Returns None when the covariance is not available.
+    """
+    drawn = draw_parameters(model, draws, seed)
+    if drawn is None:
+        return None
+    theta, rejected = drawn
+    if theta.shape[0] == 0:
+        return None
+    tau_hat = model.inner_loop.tau_s
+    w = 2 * np.pi * f_hz
+    tau, m, c, k, klc = (theta[:, i : i + 1] for i in range(5))
+    s = 1j * w[None, :]
+    compliance = 1.0 / (m * s**2 + c * s + k)
+    il = inner_loop_measured[None, :] * np.exp(-1j * w[None, :] * (tau - tau_hat))
+    g_r, g_y = design.response(f_hz)
+    ratio = force_ratio(g_r[None, :], g_y[None, :], compliance, klc, il)
+    rel = ratio * np.exp(1j * w[None, :] * designed_delay_s)
+    mag = np.abs(ratio)
+    phase = np.degrees(np.angle(rel))
+    stable = 0
+    for t, mm, cc, kk, kl in theta:
+        pn, pd = plant_polynomials(
+            mm,
+            cc,
+            kk,
+            kl,
+            with_delay(model.inner_loop, t),
+            design.sample_rate_hz,
+            design.delay.method,
+            max(design.delay.order, 1),
+        )
+        poles = closed_loop_poles(design.g_y, pn, pd)
+        stable += bool(poles.size == 0 or np.max(np.abs(poles)) < 1.0)
+    return MonteCarlo(
+        draws=int(theta.shape[0]),
+        seed=int(seed),
+        rejected=rejected,
+        error_max=np.max(np.abs(rel - 1.0), axis=1),
+        magnitude_min=mag.min(axis=1),
+        magnitude_max=mag.max(axis=1),
+        phase_error_max_deg=np.max(np.abs(phase), axis=1),
+        magnitude_band=np.percentile(mag, [2.5, 97.5], axis=0),
+        phase_band_deg=np.percentile(phase, [2.5, 97.5], axis=0),
+        stable_fraction=stable / theta.shape[0] if design.is_stable() else 0.0,
+    )
+
+
+def _command_ratios(
+    design: CompensatorDesign, model: IdentifiedModel, f_hz: np.ndarray, il: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """``x_p / f_des`` and ``x_cmd / f_des`` predicted at ``f_hz`` (m/N)."""
+    k = model.compliance.k_lc
+    sc = model.structure.compliance(f_hz)
+    g_r, g_y = design.response(f_hz)
+    ratio = force_ratio(g_r, g_y, sc, k, il)
+    x_p = stroke_ratio(sc, k, ratio)
+    return x_p, x_p / il
+
+
+def stroke_check(
+    design: CompensatorDesign,
+    model: IdentifiedModel,
+    f_hz: np.ndarray,
+    inner_loop_measured: np.ndarray,
+    *,
+    excitation: Multisine | None = None,
+    peak_force: float | None = None,
+    limit_m: float | None = None,
+) -> StrokeCheck | None:
+    """The stroke a force test needs with this compensator.
+
+    For an ``excitation`` (a force multisine) the steady-state piston displacement and
+    command are built line by line from the predicted ``x_p / f_des`` and
+    ``x_cmd / f_des`` (the inner loop from the identified model at the excitation's
+    lines) and their peaks taken on the 16x oversampled reconstruction with the fades
+    (:func:`~forcetune.excitation.signal_extremes`).  For a ``peak_force`` the bound is a
+    sine of that amplitude at the measured line that needs the most stroke: the worst
+    force history of that peak within the band.
+
+    Returns None when neither is given.
+    """
+    if excitation is not None:
+        if excitation.kind != "force":
+            raise InputError(
+                f"excitation {excitation.id} drives {excitation.signal_name}; the stroke check"
+                " needs a force excitation (kind force, f_des)"
+            )
+        fe = excitation.frequencies_hz
+        il = (model.inner_loop_dynamic or model.inner_loop).response(fe)
+        peaks = []
+        for x in _command_ratios(design, model, fe, il):
+            derived = dataclasses.replace(
+                excitation,
+                amplitudes=excitation.amplitudes * np.abs(x),
+                phases=excitation.phases + np.angle(x),
+                kind="position",
+                limits={},
+            )
+            peaks.append(signal_extremes(derived)["value"])
+        source = f"force excitation {excitation.id} (peak {excitation.peak_intersample:.4g} N)"
+        return StrokeCheck(source, peaks[0], peaks[1], max(peaks), limit_m)
+    if peak_force is not None:
+        if not (math.isfinite(peak_force) and peak_force > 0):
+            raise InputError(f"peak force must be positive, got {peak_force!r} N")
+        x_p, x_cmd = _command_ratios(design, model, f_hz, inner_loop_measured)
+        worst = np.maximum(np.abs(x_p), np.abs(x_cmd))
+        i = int(np.argmax(worst))
+        return StrokeCheck(
+            f"a {peak_force:g} N sine at {f_hz[i]:g} Hz (worst line of the band)",
+            float(peak_force * np.abs(x_p[i])),
+            float(peak_force * np.abs(x_cmd[i])),
+            float(peak_force * worst[i]),
+            limit_m,
+            float(f_hz[i]),
+        )
+    return None
+
+
+def noise_gain(design: CompensatorDesign, points: int = 4096) -> float:
+    """RMS gain of ``G_y`` for white noise on ``x_st`` (mean of ``|G_y|^2`` to Nyquist)."""
+    fs = design.sample_rate_hz
+    f = (np.arange(points) + 0.5) * (fs / 2) / points
+    return float(np.sqrt(np.mean(np.abs(design.g_y.frequency_response(f, fs)) ** 2)))
+
+
+def _predict(
+    name: str,
+    description: str,
+    g_r: np.ndarray,
+    g_y: np.ndarray,
+    f_hz: np.ndarray,
+    il: np.ndarray,
+    model: IdentifiedModel,
+    internal_delay_s: float | None,
+    stable: bool | None = None,
+) -> Prediction:
+    ratio = force_ratio(g_r, g_y, model.structure.compliance(f_hz), model.compliance.k_lc, il)
+    return Prediction(
+        name, description, internal_delay_s, ratio, tracking_error(f_hz, ratio), stable
+    )
+
+
+def _candidates(model: IdentifiedModel, inner_loop: str) -> list:
+    if inner_loop not in INNER_LOOP_CHOICES:
+        raise InputError(
+            f"unknown inner-loop model {inner_loop!r}; choose {', '.join(INNER_LOOP_CHOICES)}"
+        )
+    if inner_loop == "delay-rational":
+        if model.inner_loop_dynamic is None:
+            raise InputError("the model has no delay-rational inner-loop fit")
+        return [model.inner_loop_dynamic]
+    if inner_loop == "delay" or model.inner_loop_dynamic is None:
+        return [model.inner_loop]
+    return [model.inner_loop, model.inner_loop_dynamic]
+
+
+def model_record(model: IdentifiedModel, source: str | os.PathLike | None = None) -> dict:
+    """What a coefficient file records under ``model``: the model without its FRF arrays."""
+    d = model.summary()
+    if source is not None:
+        p = Path(source)
+        d["source"] = {"file": p.name}
+        if p.is_file():
+            d["source"]["sha256"] = hashlib.sha256(p.read_bytes()).hexdigest()
+    return d
+
+
+# -- the stage -------------------------------------------------------------------------
+def design(
+    model: IdentifiedModel,
+    *,
+    sample_rate_hz: float | None = None,
+    band_hz: tuple[float, float] | None = None,
+    form: str = "predictive",
+    delay_method: str = "thiran",
+    delay_order: int = 3,
+    prewarp_hz: float | None = None,
+    internal_delay_s: float | None = None,
+    inner_loop: str = "auto",
+    predictor_order: int = 3,
+    predictor_corner_hz: float | None = None,
+    excitation: Multisine | None = None,
+    peak_force: float | None = None,
+    stroke: float | None = None,
+    mc_draws: int = DEFAULT_MC_DRAWS,
+    seed: int = 0,
+    force: bool = False,
+    model_source: str | os.PathLike | None = None,
+) -> TuneResult:
+    """Design and check a compensator for an identified rig.
+
+    Parameters
+    ----------
+    model : IdentifiedModel
+    sample_rate_hz : float, optional
+        Compensator (outer-loop) rate, Hz; default the rate the model's logs were taken at,
+        else 1024 Hz.
+    band_hz : (float, float), optional
+        Band of the prediction and the delay search, Hz; default the model's band.  Must
+        lie within it.
+    form : {"predictive", "smith"}
+        See :mod:`forcetune.compensator.predictor`.
+    delay_method : {"thiran", "lagrange", "pade"}
+    delay_order : int
+    prewarp_hz : float, optional
+    internal_delay_s : float, optional
+        Use this internal delay instead of searching it, s.
+    inner_loop : {"auto", "delay", "delay-rational"}
+        Candidate internal inner-loop models (``auto``: both where identified).
+    predictor_order : int
+    predictor_corner_hz : float, optional
+        Roll-off of the predictor (``predictive`` form); default twice the band's top.
+    excitation : Multisine, optional
+        Force excitation whose stroke is checked.
+    peak_force : float, optional
+        Peak force whose worst-case stroke is checked (if no excitation), N.
+    stroke : float, optional
+        Rig stroke limit, m from mid-stroke.
+    mc_draws : int
+        Monte Carlo draws (0: none).
+    seed : int
+        Seed of the Monte Carlo.
+    force : bool
+        Return an unstable or over-stroke design (with warnings) instead of refusing it.
+    model_source : path-like, optional
+        Model file, recorded (name and SHA-256) in the coefficient file.
+
+    Returns
+    -------
+    TuneResult
+
+    Raises
+    ------
+    InputError
+        Bad options or a model that cannot be used.
+    Refused
+        An unstable or over-stroke design, unless ``force``.
+    """
+    t0 = time.perf_counter()
+    model.validate()
+    source = str(model_source) if model_source is not None else "model"
+    fs = sample_rate_hz
+    warnings: list[str] = []
+    model_fs = model.provenance.get("sample_rate_hz")
+    if fs is None:
+        fs = float(model_fs) if model_fs else DEFAULT_SAMPLE_RATE_HZ
+    fs = float(fs)
+    if not (math.isfinite(fs) and fs > 0):
+        raise InputError(f"sample rate must be positive, got {sample_rate_hz!r}")
+    if model_fs and abs(float(model_fs) - fs) > 1e-9 * fs:
+        warnings.append(
+            f"the model's FRFs were measured at {float(model_fs):g} Hz but the compensator"
+            f" runs at {fs:g} Hz: the sample-and-hold inside the measured inner loop differs"
+        )
+    if form not in FORMS:
+        raise InputError(f"unknown compensator form {form!r}; choose {', '.join(FORMS)}")
+    if stroke is not None and not (math.isfinite(stroke) and stroke > 0):
+        raise InputError(f"stroke limit must be positive, got {stroke!r} m")
+    if excitation is not None and peak_force is not None:
+        raise InputError("give either an excitation or a peak force, not both")
+    if mc_draws < 0:
+        raise InputError(f"Monte Carlo draws must be non-negative, got {mc_draws}")
+    f, il_meas, notes = _band_lines(model, band_hz, fs, source)
+    warnings += notes
+    corner = 2.0 * float(f[-1]) if predictor_corner_hz is None else float(predictor_corner_hz)
+    corner = min(corner, 0.45 * fs)
+    opts: dict[str, Any] = {
+        "form": form,
+        "delay_method": delay_method,
+        "delay_order": delay_order,
+        "prewarp_hz": prewarp_hz,
+        "predictor_order": predictor_order,
+        "predictor_corner_hz": corner,
+    }
+    if prewarp_hz is not None:
+        try:
+            bilinear_constant(fs, prewarp_hz)
+        except ValueError as exc:
+            raise InputError(str(exc)) from None
+    structure, k_lc = model.structure, model.compliance.k_lc
+    candidates = _candidates(model, inner_loop)
+    searches: dict[str, DelaySearch] = {}
+    if internal_delay_s is not None:
+        if not (math.isfinite(internal_delay_s) and internal_delay_s >= 0):
+            raise InputError(f"internal delay must be non-negative, got {internal_delay_s!r} s")
+        chosen = design_compensator(
+            structure, k_lc, with_delay(candidates[0], internal_delay_s), fs, **opts
+        )
+        how = "given internal delay"
+    else:
+        choice = choose_internal_model(f, il_meas, structure, k_lc, candidates, fs, **opts)
+        chosen, searches = choice.design, choice.searches
+        how = "internal model chosen by predicted force tracking"
+    g_r, g_y = chosen.response(f)
+    # Plant for the stability check: the best identified inner-loop model.
+    plant_il = model.inner_loop_dynamic or model.inner_loop
+    pn, pd = plant_polynomials(
+        structure.m_st,
+        structure.c_st,
+        structure.k_st,
+        k_lc,
+        plant_il,
+        fs,
+        chosen.delay.method,
+        max(chosen.delay.order, 1),
+    )
+    stab = loop_stability(chosen.g_r, chosen.g_y, pn, pd, fs)
+    predictions = {
+        "chosen": _predict(
+            "chosen",
+            f"{chosen.form}, {how}",
+            g_r,
+            g_y,
+            f,
+            il_meas,
+            model,
+            chosen.internal_delay_s,
+            stab.stable,
+        )
+    }
+    ls = design_compensator(structure, k_lc, model.inner_loop, fs, **opts)
+    ls_stab = loop_stability(ls.g_r, ls.g_y, pn, pd, fs).stable
+    predictions["ls_delay"] = _predict(
+        "ls_delay",
+        f"{ls.form}, least-squares inner-loop delay",
+        *ls.response(f),
+        f,
+        il_meas,
+        model,
+        ls.internal_delay_s,
+        ls_stab,
+    )
+    if chosen.form != "smith":
+        sm = design_compensator(structure, k_lc, chosen.inner_loop, fs, **{**opts, "form": "smith"})
+        predictions["smith"] = _predict(
+            "smith",
+            "paper's Smith predictor with the same internal model",
+            *sm.response(f),
+            f,
+            il_meas,
+            model,
+            sm.internal_delay_s,
+            loop_stability(sm.g_r, sm.g_y, pn, pd, fs).stable,
+        )
+    base = c2_one(k_lc, fs)
+    predictions["c2_one"] = _predict(
+        "c2_one",
+        "no compensation (C2 = 1)",
+        *(base.g_r.frequency_response(f, fs), base.g_y.frequency_response(f, fs)),
+        f,
+        il_meas,
+        model,
+        None,
+        True,
+    )
+    tau_d = predictions["chosen"].tracking.designed_delay_s
+    mc = monte_carlo(chosen, model, f, il_meas, tau_d, mc_draws, seed) if mc_draws > 0 else None
+    if mc_draws > 0 and mc is None:
+        warnings.append("no usable parameter covariance in the model: no uncertainty band")
+    st = stroke_check(
+        chosen, model, f, il_meas, excitation=excitation, peak_force=peak_force, limit_m=stroke
+    )
+    if stroke is not None and st is None:
+        warnings.append("a stroke limit was given but no excitation or peak force to check")
+    cond = chosen.conditioning(f)
+    if cond["double"] > CONDITIONING_LIMIT:
+        warnings.append(
+            f"the direct-form coefficients reproduce the design only to {cond['double']:.2g}"
+            " (relative) in double precision"
+        )
+    if cond["single"] > 1e-3:
+        warnings.append(
+            f"run the filters in double precision: rounded to single precision the"
+            f" coefficients are off by {100 * cond['single']:.3g} % over the band"
+        )
+    refusals = []
+    if not stab.stable:
+        refusals.append("unstable design: " + stab.reason())
+    if st is not None and st.ok is False:
+        refusals.append("over-stroke: " + st.describe())
+    if refusals:
+        if not force:
+            hint = (
+                "; the predictive form (--form predictive) is stable for any structure"
+                if chosen.form == "smith" and not stab.filters_stable
+                else ""
+            )
+            raise Refused("; ".join(refusals) + hint + " (use --force to write it anyway)")
+        warnings += [f"written despite: {r}" for r in refusals]
+    delay_error = chosen.delay.error(f, fs)
+    extra = {"designed_delay_s": tau_d}
+    record = model_record(model, model_source)
+    record["design"] = {
+        **chosen.describe(),
+        "band_hz": [float(f[0]), float(f[-1])],
+        "predicted": predictions["chosen"].tracking.to_dict(),
+    }
+    coeffs = chosen.coefficients(record, extra)
+    baseline = c2_one(k_lc, fs, model_record(model, model_source))
+    return TuneResult(
+        design=chosen,
+        coefficients=coeffs,
+        baseline=baseline,
+        f_hz=f,
+        inner_loop_measured=il_meas,
+        predictions=predictions,
+        searches=searches,
+        stability=stab,
+        monte_carlo=mc,
+        stroke=st,
+        delay_error=delay_error,
+        conditioning=cond,
+        noise_gain=noise_gain(chosen),
+        ls_delay_s=model.inner_loop.tau_s,
+        warnings=warnings,
+        wall_s=time.perf_counter() - t0,
+    )
+
+
+def default_outputs(out: str | os.PathLike) -> tuple[Path, Path, Path]:
+    """Default baseline and header names next to the coefficient file ``out``.
+
+    ``coeffs.json`` -> ``coeffs.json``, ``coeffs-c2one.json``, ``coeffs.h``.
+    """
+    out = Path(out)
+    stem = out.name[: -len(out.suffix)] if out.suffix else out.name
+    return out, out.with_name(f"{stem}-c2one.json"), out.with_name(f"{stem}.h")
+
+
+def tune(
+    model_path: str | os.PathLike,
+    out: str | os.PathLike = "coefficients.json",
+    *,
+    baseline_out: str | os.PathLike | None = None,
+    header: str | os.PathLike | None = None,
+    excitation_path: str | os.PathLike | None = None,
+    force: bool = False,
+    **options: Any,
+) -> TuneResult:
+    """Load a model, design and check the compensator, write its files (all or none).
+
+    Parameters
+    ----------
+    model_path : path-like
+        ``forcetune.model/1`` file.
+    out : path-like
+        Coefficient file (``forcetune.coefficients/1``).
+    baseline_out, header : path-like, optional
+        ``C2 = 1`` coefficient file and C header; default ``STEM-c2one.json`` and
+        ``STEM.h`` next to ``out``.
+    excitation_path : path-like, optional
+        Force excitation definition whose stroke is checked.
+    force : bool
+        Replace existing files, and write an unstable or over-stroke design.
+    **options
+        Keyword arguments of :func:`design`.
+    """
+    t0 = time.perf_counter()
+    out, default_base, default_header = default_outputs(out)
+    baseline_out = Path(baseline_out) if baseline_out is not None else default_base
+    header = Path(header) if header is not None else default_header
+    # Refuse before any work if an output exists.
+    check_new([out, baseline_out, header], force)
+    model = load_model(model_path)
+    excitation = load_excitation(excitation_path) if excitation_path is not None else None
+    result = design(model, excitation=excitation, force=force, model_source=model_path, **options)
+    text = result.coefficients.to_json().encode()
+    base_text = result.baseline.to_json().encode()
+    h_text = c_header(result.coefficients, prefix=_prefix(out), source=out.name).encode()
+    files = write_outputs(
+        {
+            out: lambda fh: fh.write(text),
+            baseline_out: lambda fh: fh.write(base_text),
+            header: lambda fh: fh.write(h_text),
+        },
+        force=force,
+    )
+    return dataclasses.replace(result, files=files, wall_s=time.perf_counter() - t0)
+
+
+def _prefix(out: Path) -> str:
+    stem = out.name[: -len(out.suffix)] if out.suffix else out.name
+    return f"forcetune_{stem}"

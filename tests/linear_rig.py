@@ -1,0 +1,151 @@
+"""The paper rig's linear physics (physics.md sections 2-3), for tests of tune.
+
+Six-state plant ``(x_p, v_p, P, x_v, x_st, v_st)`` driven by the valve command ``u``; the
+inner loop is a proportional controller of 1500 V/m on ``x_cmd - x_p`` with a 1 ms
+transport delay.  Frequency responses are exact (the delay is ``exp(-s T)``, not an
+approximation).  :func:`identified_model` wraps the true parameters and the inner-loop FRF
+computed here into the ``IdentifiedModel`` that identification would produce from a
+noise-free test, with the least-squares delay fit of the inner-loop phase.
+"""
+
+from __future__ import annotations
+
+import math
+
+import control
+import numpy as np
+
+from forcetune.sysid.model import (
+    FRF,
+    ComplianceModel,
+    IdentifiedModel,
+    InnerLoopModel,
+    StructureModel,
+)
+
+A_P = 4.66e-4  # m^2
+HALF_STROKE = 0.05  # m
+M_P = 2.0  # kg
+KAPPA = 1.0e9  # Pa
+GAMMA1 = 5e-12  # m^3/(s Pa)
+GAMMA2 = 5.5e-4  # m^3/s at full spool
+K_V = 0.1  # 1/V
+TAU_V = 1 / (2 * math.pi * 80)  # s
+KP = 1500.0  # V/m
+TRANSPORT_DELAY = 1e-3  # s
+M_ST = 77.1  # kg
+K_ST = 27320.0  # N/m
+K_LC = 19440.0  # N/m
+ZETA = {1: 0.01, 2: 0.17}
+#: Lines of an 8 s multisine period over 0.5-20 Hz (what excite's defaults give at 1024 Hz).
+LINES_HZ = np.arange(4, 161) / 8.0
+
+
+def c_st(case: int) -> float:
+    """Structure damping of a case, N s/m."""
+    return 2 * ZETA[case] * math.sqrt(K_ST * M_ST)
+
+
+def plant(case: int) -> control.StateSpace:
+    """The open-loop plant ``u -> (x_p, x_st)`` (physics.md eq. 4, linear, no friction)."""
+    c = c_st(case)
+    b = 2 * KAPPA / (A_P * HALF_STROKE)
+    a = np.array(
+        [
+            [0, 1, 0, 0, 0, 0],
+            [-K_LC / M_P, 0, A_P / M_P, 0, K_LC / M_P, 0],
+            [0, -b * A_P, -b * GAMMA1, b * GAMMA2, 0, 0],
+            [0, 0, 0, -1 / TAU_V, 0, 0],
+            [0, 0, 0, 0, 0, 1],
+            [K_LC / M_ST, 0, 0, 0, -(K_ST + K_LC) / M_ST, -c / M_ST],
+        ]
+    )
+    bm = np.array([[0], [0], [0], [K_V / TAU_V], [0], [0]])
+    cm = np.array([[1.0, 0, 0, 0, 0, 0], [0, 0, 0, 0, 1.0, 0]])
+    return control.ss(a, bm, cm, np.zeros((2, 1)))
+
+
+def inner_loop(case: int, f_hz: np.ndarray) -> np.ndarray:
+    """``x_p / x_cmd`` of the closed inner loop at ``f_hz`` (exact transport delay)."""
+    f_hz = np.asarray(f_hz, dtype=float)
+    resp = plant(case)(2j * np.pi * f_hz)  # shape (2, 1, F)
+    g_p = resp[0, 0]
+    c = KP * np.exp(-2j * np.pi * f_hz * TRANSPORT_DELAY)
+    return c * g_p / (1 + c * g_p)
+
+
+def structure_compliance(case: int, f_hz: np.ndarray, m=M_ST, c=None, k=K_ST) -> np.ndarray:
+    """``S = x_st / f`` of the structure, m/N."""
+    s = 2j * np.pi * np.asarray(f_hz, dtype=float)
+    c = c_st(case) if c is None else c
+    return 1.0 / (m * s**2 + c * s + k)
+
+
+def ls_delay(f_hz: np.ndarray, h: np.ndarray) -> float:
+    """Least-squares phase-slope delay of ``h`` (through the origin), s."""
+    w = 2 * np.pi * np.asarray(f_hz, dtype=float)
+    ph = np.unwrap(np.angle(h))
+    return float(-np.sum(w * ph) / np.sum(w * w))
+
+
+def identified_model(
+    case: int,
+    f_hz: np.ndarray = LINES_HZ,
+    covariance: np.ndarray | None = None,
+    **overrides: float,
+) -> IdentifiedModel:
+    """The model identification would find on the noise-free linear rig.
+
+    Parameters
+    ----------
+    case : {1, 2}
+        Damping case.
+    f_hz : ndarray
+        Lines of the measured FRFs, Hz.
+    covariance : ndarray, shape (5, 5), optional
+        Joint covariance of ``(tau_s, m_st, c_st, k_st, k_lc)``; default a realistic
+        diagonal one (0.01 ms, 0.2 % of m and k, 3 % of c, 0.2 % of k_lc).
+    **overrides
+        Replace ``tau_s``, ``m_st``, ``c_st``, ``k_st`` or ``k_lc`` of the model (the FRFs
+        stay those of the true rig).
+    """
+    il_h = inner_loop(case, f_hz)
+    tau = ls_delay(f_hz, il_h)
+    params = {"tau_s": tau, "m_st": M_ST, "c_st": c_st(case), "k_st": K_ST, "k_lc": K_LC}
+    params.update(overrides)
+    if covariance is None:
+        std = np.array(
+            [1e-5, 0.002 * M_ST, 0.03 * c_st(case), 0.002 * K_ST, 0.002 * K_LC], dtype=float
+        )
+        covariance = np.diag(std**2)
+    band = (float(f_hz[0]), float(f_hz[-1]))
+    s_h = structure_compliance(case, f_hz)
+    zeros = np.zeros(len(f_hz))
+    frf = {
+        "inner_loop": FRF(f_hz, il_h, zeros, "x_cmd", "x_p", "m/m", np.ones(len(f_hz)), 4),
+        "structure": FRF(f_hz, s_h, zeros, "f", "x_st", "m/N", np.ones(len(f_hz)), 4),
+        "compliance": FRF(
+            f_hz, np.full(len(f_hz), K_LC + 0j), zeros, "x_p-x_st", "f", "N/m", None, 4
+        ),
+    }
+    cov = np.asarray(covariance, dtype=float)
+    return IdentifiedModel(
+        inner_loop=InnerLoopModel(
+            kind="delay",
+            tau_s=params["tau_s"],
+            tau_std_s=math.sqrt(cov[0, 0]),
+            gain=1.0,
+            gain_std=0.0,
+            band_hz=band,
+            residual=float(
+                np.sqrt(np.mean(np.abs(il_h * np.exp(2j * np.pi * f_hz * tau) - 1) ** 2))
+            ),
+        ),
+        structure=StructureModel(
+            params["m_st"], params["c_st"], params["k_st"], cov[1:4, 1:4], band, 0.0
+        ),
+        compliance=ComplianceModel(params["k_lc"], math.sqrt(cov[4, 4]), band, 0.0),
+        covariance=cov,
+        frf=frf,
+        provenance={"rig": f"paper-case{case} (linear physics)", "sample_rate_hz": 1024.0},
+    )
