@@ -149,3 +149,46 @@ def identified_model(
         frf=frf,
         provenance={"rig": f"paper-case{case} (linear physics)", "sample_rate_hz": 1024.0},
     )
+
+
+class DF2T:
+    """Direct form II transposed filter stepped one sample at a time (test reference)."""
+
+    def __init__(self, num: np.ndarray, den: np.ndarray):
+        n = max(len(num), len(den))
+        self.b = np.pad(np.asarray(num, float), (0, n - len(num))) / den[0]
+        self.a = np.pad(np.asarray(den, float), (0, n - len(den))) / den[0]
+        self.z = np.zeros(n - 1)
+
+    def peek(self) -> float:
+        """Output for a zero input now (the output when ``b[0] == 0``)."""
+        return float(self.z[0]) if self.z.size else 0.0
+
+    def step(self, x: float) -> float:
+        y = self.b[0] * x + (self.z[0] if self.z.size else 0.0)
+        if self.z.size:
+            self.z[:-1] = self.z[1:] + self.b[1:-1] * x - self.a[1:-1] * y
+            self.z[-1] = self.b[-1] * x - self.a[-1] * y
+        return float(y)
+
+
+def simulate_force_loop(coefficients, il_num, il_den, p_num, p_den, k_lc, f_des):
+    """Run a coefficient file against a discrete linear rig, sample by sample.
+
+    ``x_p = IL(z) x_cmd`` (``IL`` must have no feedthrough), ``x_st = P(z) x_p``,
+    ``x_cmd = G_r f_des + G_y x_st`` with both filters run by ``scipy``-style direct form
+    from the file's ``num``/``den``; returns the force ``k_lc (x_p - x_st)``.
+    """
+    assert abs(il_num[0]) == 0.0, "the inner loop must delay by at least one sample"
+    g_r = DF2T(coefficients.g_r.num, coefficients.g_r.den)
+    g_y = DF2T(coefficients.g_y.num, coefficients.g_y.den)
+    il = DF2T(il_num, il_den)
+    p = DF2T(p_num, p_den)
+    f = np.empty(len(f_des))
+    for k, fd in enumerate(f_des):
+        x_p = il.peek()
+        x_st = p.step(x_p)
+        x_cmd = g_r.step(fd) + g_y.step(x_st)
+        il.step(x_cmd)
+        f[k] = k_lc * (x_p - x_st)
+    return f

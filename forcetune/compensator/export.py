@@ -3,8 +3,8 @@
 The header holds ``static const double`` arrays of ``G_r`` and ``G_y`` (numerator and
 denominator in powers of ``z^-1``), their lengths, the sample rate, and the difference
 equation in a comment.  The JSON coefficient file stays the reference; the header is
-generated from it and says so.  Coefficients are printed with 17 significant digits, which
-round-trips IEEE double exactly.
+generated from it and says so.  Numbers are printed as Python's shortest round-trip
+``repr``, so the C compiler reads back exactly the same IEEE doubles.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from forcetune.compensator.coefficients import Coefficients, DiscreteTF
 
 
 def _c_array(name: str, values: Iterable[float]) -> str:
-    vals = [f"{v:.17g}" for v in values]
+    vals = [repr(float(v)) for v in values]
     lines = []
     for i in range(0, len(vals), 4):
         lines.append("    " + ", ".join(vals[i : i + 4]) + ",")
@@ -82,7 +82,7 @@ def c_header(coefficients: Coefficients, prefix: str = "forcetune", source: str 
         f"#ifndef {up}_COEFFICIENTS_H",
         f"#define {up}_COEFFICIENTS_H",
         "",
-        f"#define {up}_SAMPLE_RATE_HZ {fs:.17g}",
+        f"#define {up}_SAMPLE_RATE_HZ {float(fs)!r}",
     ]
     for name, tf in tfs:
         lines.append(f"#define {up}_{name.upper()}_NUM_LEN {tf.num.size}")

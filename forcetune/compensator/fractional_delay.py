@@ -50,8 +50,8 @@ def thiran(delay: float, order: int) -> tuple[np.ndarray, np.ndarray]:
         return np.array([1.0]), np.array([1.0])
     if delay <= n - 1:
         raise ValueError(f"Thiran filter of order {n} is unstable for a delay of {delay} samples")
-    a = np.empty(n + 1)
-    for k in range(n + 1):
+    a = np.ones(n + 1)
+    for k in range(1, n + 1):  # a_0 = 1 (the formula is 0/0 there when D = N)
         prod = 1.0
         for i in range(n + 1):
             prod *= (delay - n + i) / (delay - n + k + i)

@@ -1,0 +1,272 @@
+"""``forcetune tune`` on the command line: files, JSON contract, refusals and bad input."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import shutil
+import subprocess
+
+import linear_rig as lr
+import numpy as np
+import pytest
+from scipy import signal
+
+from forcetune.cli import main
+from forcetune.compensator import load_coefficients
+from forcetune.compensator.coefficients import FORMAT as COEFF_FORMAT
+from forcetune.excitation import design_multisine, write_excitation
+
+CONTRACT_KEYS = {"format", "sample_rate_hz", "law", "G_r", "G_y", "model", "delay"}
+
+
+@pytest.fixture(scope="module")
+def models(tmp_path_factory):
+    d = tmp_path_factory.mktemp("models")
+    paths = {}
+    for case in (1, 2):
+        paths[case] = lr.identified_model(case).save(d / f"case{case}.json")
+    return paths
+
+
+@pytest.fixture(scope="module")
+def case1_run(models, tmp_path_factory):
+    """One default run on case 1, shared by the tests that only read its outputs."""
+    out = tmp_path_factory.mktemp("run") / "coeffs.json"
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        try:
+            main(["tune", str(models[1]), "--out", str(out), "--json"])
+        except SystemExit as exc:
+            assert exc.code in (0, None)
+    return out, json.loads(buf.getvalue())
+
+
+def test_default_run_writes_three_files_and_the_json_contract(case1_run):
+    out, s = case1_run
+    assert s["files"] == [
+        str(out),
+        str(out.with_name("coeffs-c2one.json")),
+        str(out.with_suffix(".h")),
+    ]
+    for key in (
+        "internal_delay_s",
+        "ls_delay_s",
+        "designed_delay_s",
+        "magnitude_min",
+        "magnitude_max",
+        "phase_error_max_deg",
+        "stability",
+        "predicted",
+        "monte_carlo",
+        "stroke",
+        "delay",
+        "files",
+    ):
+        assert key in s
+    for key in ("gain_margin", "phase_margin_deg", "stability_margin", "stable"):
+        assert key in s["stability"]
+    for name in ("chosen", "ls_delay", "c2_one", "smith"):
+        for key in ("magnitude_min", "magnitude_max", "phase_error_max_deg", "error_max"):
+            assert key in s["predicted"][name]
+    assert s["internal_delay_s"] == pytest.approx(5.66e-3, abs=0.02e-3)
+    assert s["predicted"]["ls_delay"]["magnitude_max"] == pytest.approx(1.13, abs=0.01)
+    assert s["predicted"]["c2_one"]["magnitude_min"] == pytest.approx(0.21, abs=0.005)
+    assert s["monte_carlo"]["draws"] == 200
+    assert s["stroke"] is None
+    assert len(s["response"]["f_hz"]) == s["lines"] == 157
+
+
+def test_coefficient_file_is_exactly_the_contract(case1_run, models):
+    out, s = case1_run
+    d = json.loads(out.read_text())
+    assert set(d) == CONTRACT_KEYS
+    assert d["format"] == COEFF_FORMAT and d["sample_rate_hz"] == 1024.0
+    assert d["law"] == "x_cmd[k] = G_r(z) f_des[k] + G_y(z) x_st[k]"
+    assert d["G_r"]["unit"] == "m/N" and d["G_y"]["unit"] == "m/m"
+    assert d["G_r"]["den"][0] == 1.0 and d["G_y"]["den"][0] == 1.0
+    assert d["delay"]["method"] == "thiran" and d["delay"]["order"] == 3
+    assert d["delay"]["designed_delay_s"] == pytest.approx(s["designed_delay_s"])
+    assert d["model"]["format"] == "forcetune.model/1" and "frf" not in d["model"]
+    assert len(d["model"]["source"]["sha256"]) == 64
+    c = load_coefficients(out)
+    assert c.g_r.is_stable() and c.g_y.is_stable()
+
+
+def test_lfilter_on_the_file_reproduces_the_designed_response(case1_run):
+    out, _ = case1_run
+    c = load_coefficients(out)
+    # G_y's poles are the predictor's (|z| = 0.78) and the delay element's: steady state in a
+    # few dozen samples.  A 2 Hz cosine over 4 s; compare the last second with the response.
+    fs, f0 = c.sample_rate_hz, 2.0
+    t = np.arange(int(4 * fs)) / fs
+    y = signal.lfilter(c.g_y.num, c.g_y.den, np.cos(2 * np.pi * f0 * t))
+    h = c.g_y.frequency_response(np.array([f0]), fs)[0]
+    ref = np.abs(h) * np.cos(2 * np.pi * f0 * t + np.angle(h))
+    assert np.max(np.abs(y[-1024:] - ref[-1024:])) < 1e-9 * np.abs(h)
+
+
+def test_baseline_file_is_c2_one(case1_run):
+    out, _ = case1_run
+    b = load_coefficients(out.with_name("coeffs-c2one.json"))
+    assert b.g_r.num.tolist() == pytest.approx([1 / lr.K_LC])
+    assert b.g_y.num.tolist() == [1.0] and b.g_r.den.tolist() == [1.0]
+    assert set(json.loads(out.with_name("coeffs-c2one.json").read_text())) == CONTRACT_KEYS
+
+
+@pytest.mark.skipif(shutil.which("cc") is None, reason="no C compiler")
+def test_c_header_compiles_and_runs_the_same_filters(case1_run, tmp_path):
+    out, _ = case1_run
+    hdr = out.with_suffix(".h")
+    prog = tmp_path / "run.c"
+    prog.write_text(
+        f'#include <stdio.h>\n#include "{hdr}"\n'
+        """
+static double run(const double *b, int nb, const double *a, int na, int k) {
+    /* impulse response sample k by the difference equation */
+    static double u[64], y[64];
+    for (int n = 0; n <= k; n++) {
+        u[n] = (n == 0);
+        double acc = 0;
+        for (int i = 0; i < nb; i++) if (n - i >= 0) acc += b[i] * u[n - i];
+        for (int i = 1; i < na; i++) if (n - i >= 0) acc -= a[i] * y[n - i];
+        y[n] = acc;
+    }
+    return y[k];
+}
+int main(void) {
+    printf("%.17g\\n", FORCETUNE_COEFFS_SAMPLE_RATE_HZ);
+    for (int k = 0; k < 40; k++)
+        printf("%.17g %.17g\\n",
+               run(forcetune_coeffs_G_r_num, FORCETUNE_COEFFS_G_R_NUM_LEN,
+                   forcetune_coeffs_G_r_den, FORCETUNE_COEFFS_G_R_DEN_LEN, k),
+               run(forcetune_coeffs_G_y_num, FORCETUNE_COEFFS_G_Y_NUM_LEN,
+                   forcetune_coeffs_G_y_den, FORCETUNE_COEFFS_G_Y_DEN_LEN, k));
+    return 0;
+}
+"""
+    )
+    exe = tmp_path / "run"
+    subprocess.run(["cc", "-std=c99", "-Wall", "-Werror", "-o", str(exe), str(prog)], check=True)
+    lines = subprocess.run([str(exe)], check=True, capture_output=True, text=True).stdout.split(
+        "\n"
+    )
+    assert float(lines[0]) == 1024.0
+    got = np.array([[float(v) for v in ln.split()] for ln in lines[1:41]])
+    c = load_coefficients(out)
+    imp = np.zeros(40)
+    imp[0] = 1.0
+    ref_r = signal.lfilter(c.g_r.num, c.g_r.den, imp)
+    ref_y = signal.lfilter(c.g_y.num, c.g_y.den, imp)
+    # Same coefficients in double; the C loop (direct form I) and lfilter (transposed form)
+    # round differently, and G_r's recursion amplifies rounding (poles near z = 1): compare
+    # against the size of the response, not sample by sample.
+    assert np.max(np.abs(got[:, 0] - ref_r)) < 1e-11 * np.max(np.abs(ref_r))
+    assert np.max(np.abs(got[:, 1] - ref_y)) < 1e-11 * np.max(np.abs(ref_y))
+
+
+def test_existing_files_are_not_replaced_without_force(cli, models, tmp_path):
+    out = tmp_path / "c.json"
+    out.write_text("precious")
+    r = cli("tune", models[2], "--out", out, "--mc", "0")
+    assert r.code == 2 and "already exists" in r.err and "--force" in r.err
+    assert out.read_text() == "precious"
+    assert not (tmp_path / "c-c2one.json").exists() and not (tmp_path / "c.h").exists()
+    r = cli("tune", models[2], "--out", out, "--mc", "0", "--force", "--json")
+    assert r.code == 0
+    assert load_coefficients(out).sample_rate_hz == 1024.0
+
+
+def test_unstable_design_exits_1_and_writes_nothing(cli, models, tmp_path):
+    out = tmp_path / "s.json"
+    r = cli("tune", models[1], "--out", out, "--form", "smith", "--mc", "0")
+    assert r.code == 1
+    assert r.err.count("\n") == 1 and "unstable design" in r.err and "--form predictive" in r.err
+    assert list(tmp_path.iterdir()) == []
+    r = cli("tune", models[1], "--out", out, "--form", "smith", "--mc", "0", "--force")
+    assert r.code == 0 and "written despite: unstable" in r.out
+    assert out.exists()
+
+
+def test_over_stroke_exits_1(cli, models, tmp_path):
+    r = cli(
+        "tune",
+        models[1],
+        "--out",
+        tmp_path / "c.json",
+        "--peak-force",
+        "200",
+        "--stroke",
+        "0.05",
+        "--mc",
+        "0",
+    )
+    assert r.code == 1 and "over-stroke" in r.err and "mm of stroke" in r.err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_force_excitation_stroke_check(cli, models, tmp_path):
+    ms = design_multisine(kind="force", peak=100.0, starts=2, seed=2)
+    write_excitation(ms, tmp_path / "force", formats=())
+    r = cli(
+        "tune",
+        models[2],
+        "--out",
+        tmp_path / "c.json",
+        "--excitation",
+        tmp_path / "force.json",
+        "--stroke",
+        "0.05",
+        "--mc",
+        "0",
+        "--json",
+    )
+    assert r.code == 0, r.err
+    st = r.json()["stroke"]
+    assert st["ok"] is True and 0 < st["required_m"] < 0.05 and ms.id in st["source"]
+    pos = design_multisine(kind="position", starts=2)
+    write_excitation(pos, tmp_path / "pos", formats=())
+    r = cli("tune", models[2], "--out", tmp_path / "d.json", "--excitation", tmp_path / "pos.json")
+    assert r.code == 2 and "force excitation" in r.err
+
+
+def _bad(tmp_path, mutate):
+    d = lr.identified_model(2).to_dict()
+    mutate(d)
+    p = tmp_path / "bad.json"
+    p.write_text(json.dumps(d, default=lambda o: None))
+    return p
+
+
+@pytest.mark.parametrize(
+    ("mutate", "match"),
+    [
+        (lambda d: d["structure"].pop("k_st"), "missing key 'k_st'"),
+        (lambda d: d["structure"].update(m_st=-3.0), "structure.m_st"),
+        (lambda d: d["compliance"].update(k_lc=0.0), "compliance.k_lc"),
+        (lambda d: d.update(format="forcetune.coefficients/1"), "not a forcetune.model/1"),
+        (lambda d: d["inner_loop"].update(tau_s=float("nan")), "inner_loop"),
+    ],
+)
+def test_bad_model_files_are_one_line_exit_2(cli, tmp_path, mutate, match):
+    r = cli("tune", _bad(tmp_path, mutate), "--out", tmp_path / "c.json", "--mc", "0")
+    assert r.code == 2
+    assert r.err.count("\n") == 1 and match in r.err and "Traceback" not in r.err
+    assert not (tmp_path / "c.json").exists()
+
+
+def test_missing_model_and_band_outside_are_exit_2(cli, models, tmp_path):
+    r = cli("tune", tmp_path / "nope.json", "--out", tmp_path / "c.json")
+    assert r.code == 2 and "does not exist" in r.err
+    r = cli("tune", models[2], "--out", tmp_path / "c.json", "--band", "0.1", "30")
+    assert r.code == 2 and "outside the model's band 0.5-20 Hz" in r.err
+    assert r.err.count("\n") == 1
+
+
+def test_human_readable_output(cli, models, tmp_path):
+    r = cli("tune", models[2], "--out", tmp_path / "c.json", "--mc", "20")
+    assert r.code == 0
+    assert "predictive compensator at 1024 Hz over 0.5-20 Hz" in r.out
+    assert "no compensation (C2 = 1)" in r.out and "stability: stable" in r.out
+    assert "delay element: thiran order 3" in r.out and "wrote" in r.out
