@@ -182,7 +182,7 @@ def test_delay_rational_candidate_is_searched_and_the_better_one_kept():
     r = design(dataclasses.replace(model, inner_loop_dynamic=dyn), mc_draws=0)
     assert set(r.searches) == {"delay", "delay-rational"}
     best = min(s.error for s in r.searches.values())
-    assert r.chosen.tracking.error_max == pytest.approx(best, rel=1e-6)
+    assert r.chosen.tracking.spec_ratio == pytest.approx(best, rel=1e-6)
 
 
 def test_fixed_internal_delay_and_other_delay_elements():

@@ -7,6 +7,7 @@ from pathlib import Path
 import typer
 
 from forcetune.cli.common import handle_errors, print_json, print_table
+from forcetune.compensator.prediction import Spec
 from forcetune.pipeline.tune import DEFAULT_MC_DRAWS
 from forcetune.pipeline.tune import tune as run_tune
 
@@ -64,6 +65,18 @@ def tune(
     stroke: float = typer.Option(
         None, "--stroke", help="Rig stroke limit: displacement from mid-stroke, m."
     ),
+    objective: str = typer.Option(
+        "spec",
+        "--objective",
+        help="What the internal delay minimises: spec (fraction of --spec-magnitude and"
+        " --spec-phase used) or complex (|f/f_des e^{jw tau_d} - 1|).",
+    ),
+    spec_magnitude: float = typer.Option(
+        0.02, "--spec-magnitude", help="Tracking spec: allowed | |f/f_des| - 1 | (fraction)."
+    ),
+    spec_phase: float = typer.Option(
+        3.0, "--spec-phase", help="Tracking spec: allowed phase error vs the designed delay, deg."
+    ),
     mc: int = typer.Option(
         DEFAULT_MC_DRAWS, "--mc", help="Monte Carlo draws over the model covariance (0: none)."
     ),
@@ -93,6 +106,8 @@ def tune(
         predictor_corner_hz=predictor_corner,
         peak_force=peak_force,
         stroke=stroke,
+        objective=objective,
+        spec=Spec(spec_magnitude, spec_phase),
         mc_draws=mc,
         seed=seed,
     )
@@ -101,12 +116,14 @@ def tune(
         print_json(summary)
         return
     d = result.design
+    sp = result.chosen.tracking.spec
     typer.echo(
         f"{d.form} compensator at {d.sample_rate_hz:g} Hz over"
         f" {summary['band_hz'][0]:g}-{summary['band_hz'][1]:g} Hz ({summary['lines']} lines):"
         f" internal delay {1e3 * d.internal_delay_s:.4f} ms ({d.inner_loop.kind}),"
         f" least-squares fit {1e3 * result.ls_delay_s:.4f} ms,"
-        f" designed delay {1e3 * summary['designed_delay_s']:.4f} ms"
+        f" designed delay {1e3 * summary['designed_delay_s']:.4f} ms;"
+        f" spec +-{100 * sp.magnitude:g} % / +-{sp.phase_deg:g} deg ({result.objective} objective)"
     )
     rows = []
     for p in result.predictions.values():
@@ -119,6 +136,7 @@ def tune(
                 f"{t.magnitude_max:.4f}",
                 f"{t.phase_error_max_deg:.2f}",
                 f"{100 * t.error_max:.2f}",
+                f"{t.spec_ratio:.3g}",
                 {True: "yes", False: "NO", None: "-"}[p.stable],
             ]
         )
@@ -131,6 +149,7 @@ def tune(
             "|.| max",
             "phase deg",
             "err %",
+            "of spec",
             "stable",
         ],
     )
@@ -147,6 +166,7 @@ def tune(
             f"uncertainty ({mc_res['draws']} draws): error {100 * mc_res['error_max_p50']:.2f} %"
             f" median, {100 * mc_res['error_max_p95']:.2f} % at 95 %; |f/f_des| 95 % band"
             f" {mc_res['magnitude_min_p2_5']:.4f}-{mc_res['magnitude_max_p97_5']:.4f};"
+            f" spec met in {100 * mc_res['spec_met_fraction']:.0f} %,"
             f" stable in {100 * mc_res['stable_fraction']:.0f} %"
         )
     e = result.delay_error

@@ -10,15 +10,22 @@ This holds for any compensator written in the contract's form, ``C2 = 1`` includ
 (``G_r = 1/k_lc``, ``G_y = 1``).  Evaluated with the *measured* inner-loop FRF and the
 identified structure it is the prediction that the tuner optimises.
 
-The error measure is the complex tracking error against a pure delay ``tau_d``,
+Two error measures, both against a pure delay ``tau_d`` (the designed delay: the force
+should arrive intact, ``tau_d`` late):
 
-    e(f) = | f/f_des (f) * exp(+j 2 pi f tau_d) - 1 |,
+``spec`` (default)
+    The fraction of a tracking spec used: ``max_f max(| |f/f_des| - 1 | / tol_mag,
+    |angle(f/f_des exp(+j w tau_d))| / tol_phase)`` with ``tau_d`` the minimax fit of the
+    phase.  At most 1 means the spec is met; the default spec is issue 6's case-1 target,
+    +-2 % and +-3 degrees.  Weighing magnitude and phase as the acceptance test does matters:
+    the phase residual of an inner loop that is not quite a delay (about 0.5 degree on the
+    paper rig) cannot be tuned away, the magnitude error at the structure's resonance can.
+``complex``
+    ``max_f | f/f_des exp(+j w tau_d) - 1 |`` with ``tau_d`` its own minimax delay: the
+    relative error of a sinusoidal force delivered ``tau_d`` late.  It bounds the magnitude
+    error and the phase error (``|phase| <= asin e``) at once, weighing 1 % like 0.57 degree.
 
-worst case over the band: the relative error of a sinusoidal force delivered ``tau_d``
-late.  It bounds both the magnitude error (``| |f/f_des| - 1 | <= e``) and the phase error
-against the delay (``|phase| <= asin e``).  The designed delay ``tau_d`` is the one that
-minimises the worst case (a minimax delay fit), so the score says how close the rig comes
-to "the force arrives intact, ``tau_d`` late".
+Both are reported for every prediction (:class:`TrackingError`).
 """
 
 from __future__ import annotations
@@ -28,6 +35,8 @@ from typing import Any
 
 import numpy as np
 from scipy.optimize import minimize_scalar
+
+from forcetune.errors import InputError
 
 
 def force_ratio(
@@ -80,6 +89,51 @@ def ls_phase_delay(f_hz: np.ndarray, h: np.ndarray) -> float:
     return float(-np.sum(w * ph) / np.sum(w * w))
 
 
+@dataclass(frozen=True)
+class Spec:
+    """A force-tracking spec over a band.
+
+    Attributes
+    ----------
+    magnitude : float
+        Allowed ``| |f/f_des| - 1 |`` (fraction).
+    phase_deg : float
+        Allowed phase error against the designed delay, degrees.
+    """
+
+    magnitude: float = 0.02
+    phase_deg: float = 3.0
+
+    def __post_init__(self) -> None:
+        for name in ("magnitude", "phase_deg"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v > 0):
+                raise InputError(f"spec {name} must be positive, got {v!r}")
+
+
+OBJECTIVES = ("spec", "complex")
+
+
+def minimax_phase_delay(f_hz: np.ndarray, h: np.ndarray) -> float:
+    """The delay ``tau_d`` minimising ``max_f |angle(h) + 2 pi f tau_d|`` (unwrapped), s.
+
+    The worst case is convex in ``tau_d``; searched within ``+-1/(8 f_max)`` of the
+    least-squares slope.
+    """
+    f_hz = np.asarray(f_hz, dtype=float)
+    w = 2 * np.pi * f_hz
+    ph = np.unwrap(np.angle(h))
+    tau0 = ls_phase_delay(f_hz, h)
+    half = 1.0 / (8 * float(np.max(f_hz)))
+    res = minimize_scalar(
+        lambda t: float(np.max(np.abs(ph + w * t))),
+        bounds=(tau0 - half, tau0 + half),
+        method="bounded",
+        options={"xatol": 1e-11},
+    )
+    return float(res.x)
+
+
 def minimax_delay(f_hz: np.ndarray, h: np.ndarray) -> float:
     """The delay ``tau_d`` minimising ``max_f |h exp(j 2 pi f tau_d) - 1|``, s.
 
@@ -120,6 +174,9 @@ class TrackingError:
         Largest ``|angle(f/f_des) + w tau_d|``, degrees.
     band_hz : (float, float)
         First and last line, Hz.
+    spec_ratio : float
+        Fraction of ``spec`` used (at most 1: met).
+    spec : Spec
     """
 
     designed_delay_s: float
@@ -131,6 +188,12 @@ class TrackingError:
     magnitude_max_hz: float
     phase_error_max_deg: float
     band_hz: tuple[float, float]
+    spec_ratio: float = float("nan")
+    spec: Spec = Spec()
+
+    def score(self, objective: str) -> float:
+        """The objective value: ``spec_ratio`` or ``error_max``."""
+        return self.spec_ratio if objective == "spec" else self.error_max
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready form."""
@@ -144,11 +207,17 @@ class TrackingError:
             "magnitude_max_hz": self.magnitude_max_hz,
             "phase_error_max_deg": self.phase_error_max_deg,
             "band_hz": list(self.band_hz),
+            "spec_ratio": self.spec_ratio,
+            "spec": {"magnitude": self.spec.magnitude, "phase_deg": self.spec.phase_deg},
         }
 
 
 def tracking_error(
-    f_hz: np.ndarray, ratio: np.ndarray, designed_delay_s: float | None = None
+    f_hz: np.ndarray,
+    ratio: np.ndarray,
+    designed_delay_s: float | None = None,
+    spec: Spec | None = None,
+    objective: str = "spec",
 ) -> TrackingError:
     """Score a predicted (or measured) ``f/f_des`` over the lines ``f_hz``.
 
@@ -159,14 +228,30 @@ def tracking_error(
     ratio : ndarray of complex, shape (L,)
         ``f / f_des`` at the lines.
     designed_delay_s : float, optional
-        ``tau_d``; default the minimax delay of ``ratio`` (:func:`minimax_delay`).
+        ``tau_d``; default the delay the objective fits: the minimax phase delay
+        (:func:`minimax_phase_delay`) for ``spec``, the minimax complex delay
+        (:func:`minimax_delay`) for ``complex``.
+    spec : Spec, optional
+        Spec of :attr:`TrackingError.spec_ratio` (default +-2 %, +-3 degrees).
+    objective : {"spec", "complex"}
+        Which fit gives the default ``tau_d``.
     """
+    if objective not in OBJECTIVES:
+        raise InputError(f"unknown objective {objective!r}; choose {', '.join(OBJECTIVES)}")
+    spec = spec or Spec()
     f_hz = np.asarray(f_hz, dtype=float)
     ratio = np.asarray(ratio, dtype=complex)
-    tau = minimax_delay(f_hz, ratio) if designed_delay_s is None else float(designed_delay_s)
+    if designed_delay_s is not None:
+        tau = float(designed_delay_s)
+    elif objective == "spec":
+        tau = minimax_phase_delay(f_hz, ratio)
+    else:
+        tau = minimax_delay(f_hz, ratio)
     rel = ratio * np.exp(2j * np.pi * f_hz * tau)
     err = np.abs(rel - 1.0)
     mag = np.abs(ratio)
+    phase = np.degrees(np.abs(np.angle(rel)))
+    ratio_spec = np.maximum(np.abs(mag - 1.0) / spec.magnitude, phase / spec.phase_deg)
     i_e, i_lo, i_hi = int(np.argmax(err)), int(np.argmin(mag)), int(np.argmax(mag))
     return TrackingError(
         designed_delay_s=tau,
@@ -176,6 +261,8 @@ def tracking_error(
         magnitude_min_hz=float(f_hz[i_lo]),
         magnitude_max=float(mag[i_hi]),
         magnitude_max_hz=float(f_hz[i_hi]),
-        phase_error_max_deg=float(np.degrees(np.max(np.abs(np.angle(rel))))),
+        phase_error_max_deg=float(np.max(phase)),
         band_hz=(float(f_hz[0]), float(f_hz[-1])),
+        spec_ratio=float(np.max(ratio_spec)),
+        spec=spec,
     )

@@ -127,6 +127,14 @@ def closed_loop_poles(g_y: DiscreteTF, plant_num: np.ndarray, plant_den: np.ndar
     return np.roots(char) if char.size > 1 else np.array([], dtype=complex)
 
 
+def loop_is_stable(
+    g_r: DiscreteTF, g_y: DiscreteTF, plant_num: np.ndarray, plant_den: np.ndarray
+) -> bool:
+    """Filters and closed loop stable (the verdict of :func:`loop_stability`, without margins)."""
+    cl = closed_loop_poles(g_y, plant_num, plant_den)
+    return g_r.is_stable() and g_y.is_stable() and _radius(cl) < 1.0
+
+
 def _radius(p: np.ndarray) -> float:
     return float(np.max(np.abs(p))) if p.size else 0.0
 

@@ -10,7 +10,9 @@ tracking* instead: for each candidate kind (``delay``, and ``delay-rational`` wh
 identification fitted one) the internal delay ``tau`` is searched in 1-D, scoring each
 ``tau`` with the worst-case complex tracking error of
 :mod:`forcetune.compensator.prediction` computed from the measured inner-loop FRF and the
-identified structure, and the best candidate wins.
+identified structure, and the best candidate wins.  The score is the fraction of a
+tracking spec used (magnitude and phase against the designed delay, the way the
+acceptance test judges it) or the complex error (:mod:`forcetune.compensator.prediction`).
 
 The search (:func:`search_delay`) is robust rather than clever: a grid over
 ``tau0 (1 +- span)`` (the objective is a max over lines, not smooth, and can have several
@@ -27,7 +29,7 @@ from typing import Any
 import numpy as np
 from scipy.optimize import minimize_scalar
 
-from forcetune.compensator.prediction import TrackingError, force_ratio, tracking_error
+from forcetune.compensator.prediction import Spec, TrackingError, force_ratio, tracking_error
 from forcetune.compensator.predictor import CompensatorDesign, design_compensator, with_delay
 from forcetune.sysid.model import InnerLoopModel, StructureModel
 
@@ -160,11 +162,13 @@ def predicted_tracking(
     compliance: np.ndarray,
     k_lc: float,
     designed_delay_s: float | None = None,
+    spec: Spec | None = None,
+    objective: str = "spec",
 ) -> tuple[np.ndarray, TrackingError]:
     """``f/f_des`` of ``design`` on a rig with the given inner loop and structure, scored."""
     g_r, g_y = design.response(f_hz)
     ratio = force_ratio(g_r, g_y, compliance, k_lc, inner_loop)
-    return ratio, tracking_error(f_hz, ratio, designed_delay_s)
+    return ratio, tracking_error(f_hz, ratio, designed_delay_s, spec, objective)
 
 
 def choose_internal_model(
@@ -174,6 +178,8 @@ def choose_internal_model(
     k_lc: float,
     candidates: list[InnerLoopModel],
     sample_rate_hz: float,
+    objective: str = "spec",
+    spec: Spec | None = None,
     **design: Any,
 ) -> InternalModelChoice:
     """Search the internal delay of each candidate model and keep the best.
@@ -193,6 +199,10 @@ def choose_internal_model(
         Starting models (their ``tau_s`` centres the search); kinds must differ.
     sample_rate_hz : float
         Compensator rate, Hz.
+    objective : {"spec", "complex"}
+        What is minimised: :attr:`TrackingError.spec_ratio` or :attr:`TrackingError.error_max`.
+    spec : Spec, optional
+        The spec of the ``spec`` objective (default +-2 %, +-3 degrees).
     **design
         Keyword arguments of :func:`~forcetune.compensator.predictor.design_compensator`.
     """
@@ -202,18 +212,23 @@ def choose_internal_model(
     errors: dict[str, float] = {}
     for cand in candidates:
 
-        def objective(tau: float, cand: InnerLoopModel = cand) -> float:
+        def score_of(tau: float, cand: InnerLoopModel = cand) -> float:
             d = design_compensator(structure, k_lc, with_delay(cand, tau), sample_rate_hz, **design)
-            return predicted_tracking(d, f_hz, inner_loop_measured, compliance, k_lc)[1].error_max
+            t = predicted_tracking(
+                d, f_hz, inner_loop_measured, compliance, k_lc, None, spec, objective
+            )[1]
+            return t.score(objective)
 
-        search = search_delay(objective, cand.tau_s)
+        search = search_delay(score_of, cand.tau_s)
         searches[cand.kind] = search
         errors[cand.kind] = search.error
         d = design_compensator(
             structure, k_lc, with_delay(cand, search.tau_s), sample_rate_hz, **design
         )
-        tracking = predicted_tracking(d, f_hz, inner_loop_measured, compliance, k_lc)[1]
-        if best is None or tracking.error_max < best.tracking.error_max:
+        tracking = predicted_tracking(
+            d, f_hz, inner_loop_measured, compliance, k_lc, None, spec, objective
+        )[1]
+        if best is None or tracking.score(objective) < best.tracking.score(objective):
             best = InternalModelChoice(d, tracking)
     assert best is not None
     return InternalModelChoice(best.design, best.tracking, searches, errors)

@@ -12,7 +12,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy import signal
 
 
 def padd(*polys: np.ndarray) -> np.ndarray:
@@ -117,11 +116,20 @@ def bilinear(
     if den_s.size == 1:
         return np.array([num_s[-1] / den_s[0] if num_s.size else 0.0]), np.array([1.0])
     k = bilinear_constant(sample_rate_hz, prewarp_hz)
-    b, a = signal.bilinear(num_s, den_s, fs=k / 2)
-    b = np.atleast_1d(b)
-    a = np.atleast_1d(a)
-    # scipy strips leading zeros of the numerator in z: in powers of z^-1 that is a delay.
-    b = np.concatenate([np.zeros(a.size - b.size), b])
+    n = den_s.size - 1
+    # p(s) (1 + z^-1)^n = sum_i p_i K^i (1 - z^-1)^i (1 + z^-1)^(n - i)
+    minus = [np.array([1.0])]
+    plus = [np.array([1.0])]
+    for _ in range(n):
+        minus.append(np.convolve(minus[-1], [1.0, -1.0]))
+        plus.append(np.convolve(plus[-1], [1.0, 1.0]))
+    basis = [k**i * np.convolve(minus[i], plus[n - i]) for i in range(n + 1)]
+
+    def transform(p: np.ndarray) -> np.ndarray:
+        asc = p[::-1]  # p_0, p_1, ... (ascending powers of s)
+        return sum((c * basis[i] for i, c in enumerate(asc)), np.zeros(n + 1))
+
+    b, a = transform(num_s), transform(den_s)
     return b / a[0], a / a[0]
 
 

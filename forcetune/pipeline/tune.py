@@ -36,6 +36,8 @@ import numpy as np
 from forcetune.compensator import Coefficients, c2_one
 from forcetune.compensator.export import c_header
 from forcetune.compensator.prediction import (
+    OBJECTIVES,
+    Spec,
     TrackingError,
     force_ratio,
     stroke_ratio,
@@ -50,6 +52,7 @@ from forcetune.compensator.predictor import (
 from forcetune.compensator.stability import (
     LoopStability,
     closed_loop_poles,
+    loop_is_stable,
     loop_stability,
     plant_polynomials,
 )
@@ -117,6 +120,8 @@ class MonteCarlo:
     error_max : ndarray, shape (draws,)
         Worst-case tracking error of each draw against the designed delay.
     magnitude_min, magnitude_max, phase_error_max_deg : ndarray, shape (draws,)
+    spec_ratio : ndarray, shape (draws,)
+        Fraction of the spec used by each draw.
     magnitude_band, phase_band_deg : ndarray, shape (2, L)
         2.5 and 97.5 percentiles over the draws at each line (phase against the designed
         delay).
@@ -131,6 +136,7 @@ class MonteCarlo:
     magnitude_min: np.ndarray
     magnitude_max: np.ndarray
     phase_error_max_deg: np.ndarray
+    spec_ratio: np.ndarray
     magnitude_band: np.ndarray
     phase_band_deg: np.ndarray
     stable_fraction: float
@@ -146,6 +152,9 @@ class MonteCarlo:
             "magnitude_min_p2_5": float(np.percentile(self.magnitude_min, 2.5)),
             "magnitude_max_p97_5": float(np.percentile(self.magnitude_max, 97.5)),
             "phase_error_max_deg_p95": float(np.percentile(self.phase_error_max_deg, 95)),
+            "spec_ratio_p50": float(np.percentile(self.spec_ratio, 50)),
+            "spec_ratio_p95": float(np.percentile(self.spec_ratio, 95)),
+            "spec_met_fraction": float(np.mean(self.spec_ratio <= 1.0)),
             "stable_fraction": self.stable_fraction,
         }
 
@@ -226,6 +235,8 @@ class TuneResult:
         noise on the ``x_st`` sensor (before the loop).
     ls_delay_s : float
         The least-squares inner-loop delay of the identified model, s.
+    objective : str
+        What the internal-model search minimised.
     warnings : list of str
     files : list of Path
     wall_s : float
@@ -245,6 +256,7 @@ class TuneResult:
     conditioning: dict[str, float]
     noise_gain: float
     ls_delay_s: float
+    objective: str = "spec"
     warnings: list[str] = field(default_factory=list)
     files: list[Path] = field(default_factory=list)
     wall_s: float = 0.0
@@ -286,6 +298,9 @@ class TuneResult:
             "internal_delay_s": d.internal_delay_s,
             "ls_delay_s": self.ls_delay_s,
             "designed_delay_s": chosen.designed_delay_s,
+            "objective": self.objective,
+            "spec": {"magnitude": chosen.spec.magnitude, "phase_deg": chosen.spec.phase_deg},
+            "spec_ratio": chosen.spec_ratio,
             "error_max": chosen.error_max,
             "magnitude_min": chosen.magnitude_min,
             "magnitude_max": chosen.magnitude_max,
@@ -379,6 +394,7 @@ def monte_carlo(
     designed_delay_s: float,
     draws: int = DEFAULT_MC_DRAWS,
     seed: int = 0,
+    spec: Spec | None = None,
 ) -> MonteCarlo | None:
     """Predicted tracking of a fixed compensator over rigs drawn from the model covariance.
 
@@ -406,6 +422,8 @@ def monte_carlo(
     rel = ratio * np.exp(1j * w[None, :] * designed_delay_s)
     mag = np.abs(ratio)
     phase = np.degrees(np.angle(rel))
+    spec = spec or Spec()
+    spec_ratio = np.maximum(np.abs(mag - 1) / spec.magnitude, np.abs(phase) / spec.phase_deg)
     stable = 0
     for t, mm, cc, kk, kl in theta:
         pn, pd = plant_polynomials(
@@ -428,6 +446,7 @@ def monte_carlo(
         magnitude_min=mag.min(axis=1),
         magnitude_max=mag.max(axis=1),
         phase_error_max_deg=np.max(np.abs(phase), axis=1),
+        spec_ratio=np.max(spec_ratio, axis=1),
         magnitude_band=np.percentile(mag, [2.5, 97.5], axis=0),
         phase_band_deg=np.percentile(phase, [2.5, 97.5], axis=0),
         stable_fraction=stable / theta.shape[0] if design.is_stable() else 0.0,
@@ -521,12 +540,13 @@ def _predict(
     il: np.ndarray,
     model: IdentifiedModel,
     internal_delay_s: float | None,
-    stable: bool | None = None,
+    stable: bool | None,
+    spec: Spec,
+    objective: str,
 ) -> Prediction:
     ratio = force_ratio(g_r, g_y, model.structure.compliance(f_hz), model.compliance.k_lc, il)
-    return Prediction(
-        name, description, internal_delay_s, ratio, tracking_error(f_hz, ratio), stable
-    )
+    tracking = tracking_error(f_hz, ratio, spec=spec, objective=objective)
+    return Prediction(name, description, internal_delay_s, ratio, tracking, stable)
 
 
 def _candidates(model: IdentifiedModel, inner_loop: str) -> list:
@@ -571,6 +591,8 @@ def design(
     excitation: Multisine | None = None,
     peak_force: float | None = None,
     stroke: float | None = None,
+    objective: str = "spec",
+    spec: Spec | None = None,
     mc_draws: int = DEFAULT_MC_DRAWS,
     seed: int = 0,
     force: bool = False,
@@ -605,6 +627,11 @@ def design(
         Peak force whose worst-case stroke is checked (if no excitation), N.
     stroke : float, optional
         Rig stroke limit, m from mid-stroke.
+    objective : {"spec", "complex"}
+        What the internal-model search minimises (:mod:`forcetune.compensator.prediction`).
+    spec : Spec, optional
+        Tracking spec of the ``spec`` objective and of every ``spec_ratio`` reported
+        (default +-2 %, +-3 degrees).
     mc_draws : int
         Monte Carlo draws (0: none).
     seed : int
@@ -649,6 +676,9 @@ def design(
         raise InputError("give either an excitation or a peak force, not both")
     if mc_draws < 0:
         raise InputError(f"Monte Carlo draws must be non-negative, got {mc_draws}")
+    if objective not in OBJECTIVES:
+        raise InputError(f"unknown objective {objective!r}; choose {', '.join(OBJECTIVES)}")
+    spec = spec or Spec()
     f, il_meas, notes = _band_lines(model, band_hz, fs, source)
     warnings += notes
     corner = 2.0 * float(f[-1]) if predictor_corner_hz is None else float(predictor_corner_hz)
@@ -677,10 +707,11 @@ def design(
         )
         how = "given internal delay"
     else:
-        choice = choose_internal_model(f, il_meas, structure, k_lc, candidates, fs, **opts)
+        choice = choose_internal_model(
+            f, il_meas, structure, k_lc, candidates, fs, objective, spec, **opts
+        )
         chosen, searches = choice.design, choice.searches
         how = "internal model chosen by predicted force tracking"
-    g_r, g_y = chosen.response(f)
     # Plant for the stability check: the best identified inner-loop model.
     plant_il = model.inner_loop_dynamic or model.inner_loop
     pn, pd = plant_polynomials(
@@ -694,56 +725,41 @@ def design(
         max(chosen.delay.order, 1),
     )
     stab = loop_stability(chosen.g_r, chosen.g_y, pn, pd, fs)
-    predictions = {
-        "chosen": _predict(
-            "chosen",
-            f"{chosen.form}, {how}",
-            g_r,
-            g_y,
+
+    def predict(name: str, text: str, d: CompensatorDesign | None) -> Prediction:
+        if d is None:  # C2 = 1
+            base = c2_one(k_lc, fs)
+            resp = (base.g_r.frequency_response(f, fs), base.g_y.frequency_response(f, fs))
+            return _predict(name, text, *resp, f, il_meas, model, None, True, spec, objective)
+        stable = stab.stable if d is chosen else loop_is_stable(d.g_r, d.g_y, pn, pd)
+        return _predict(
+            name,
+            text,
+            *d.response(f),
             f,
             il_meas,
             model,
-            chosen.internal_delay_s,
-            stab.stable,
+            d.internal_delay_s,
+            stable,
+            spec,
+            objective,
         )
-    }
+
+    predictions = {"chosen": predict("chosen", f"{chosen.form}, {how}", chosen)}
     ls = design_compensator(structure, k_lc, model.inner_loop, fs, **opts)
-    ls_stab = loop_stability(ls.g_r, ls.g_y, pn, pd, fs).stable
-    predictions["ls_delay"] = _predict(
-        "ls_delay",
-        f"{ls.form}, least-squares inner-loop delay",
-        *ls.response(f),
-        f,
-        il_meas,
-        model,
-        ls.internal_delay_s,
-        ls_stab,
-    )
+    predictions["ls_delay"] = predict("ls_delay", f"{ls.form}, least-squares inner-loop delay", ls)
     if chosen.form != "smith":
         sm = design_compensator(structure, k_lc, chosen.inner_loop, fs, **{**opts, "form": "smith"})
-        predictions["smith"] = _predict(
-            "smith",
-            "paper's Smith predictor with the same internal model",
-            *sm.response(f),
-            f,
-            il_meas,
-            model,
-            sm.internal_delay_s,
-            loop_stability(sm.g_r, sm.g_y, pn, pd, fs).stable,
+        predictions["smith"] = predict(
+            "smith", "paper's Smith predictor with the same internal model", sm
         )
-    base = c2_one(k_lc, fs)
-    predictions["c2_one"] = _predict(
-        "c2_one",
-        "no compensation (C2 = 1)",
-        *(base.g_r.frequency_response(f, fs), base.g_y.frequency_response(f, fs)),
-        f,
-        il_meas,
-        model,
-        None,
-        True,
-    )
+    predictions["c2_one"] = predict("c2_one", "no compensation (C2 = 1)", None)
     tau_d = predictions["chosen"].tracking.designed_delay_s
-    mc = monte_carlo(chosen, model, f, il_meas, tau_d, mc_draws, seed) if mc_draws > 0 else None
+    mc = (
+        monte_carlo(chosen, model, f, il_meas, tau_d, mc_draws, seed, spec)
+        if mc_draws > 0
+        else None
+    )
     if mc_draws > 0 and mc is None:
         warnings.append("no usable parameter covariance in the model: no uncertainty band")
     st = stroke_check(
@@ -801,6 +817,7 @@ def design(
         conditioning=cond,
         noise_gain=noise_gain(chosen),
         ls_delay_s=model.inner_loop.tau_s,
+        objective=objective,
         warnings=warnings,
         wall_s=time.perf_counter() - t0,
     )
