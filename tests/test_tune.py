@@ -10,10 +10,11 @@ import numpy as np
 import pytest
 
 from forcetune.compensator.prediction import force_ratio
+from forcetune.compensator.uncertainty import draw_parameters
 from forcetune.errors import InputError, Refused
 from forcetune.excitation import design_multisine, periodic_signal
 from forcetune.excitation.multisine import OVERSAMPLE
-from forcetune.pipeline.tune import design, draw_parameters
+from forcetune.pipeline.tune import design
 from forcetune.sysid.model import InnerLoopModel
 
 
@@ -182,7 +183,7 @@ def test_delay_rational_candidate_is_searched_and_the_better_one_kept():
     r = design(dataclasses.replace(model, inner_loop_dynamic=dyn), mc_draws=0)
     assert set(r.searches) == {"delay", "delay-rational"}
     best = min(s.error for s in r.searches.values())
-    assert r.chosen.tracking.spec_ratio == pytest.approx(best, rel=1e-6)
+    assert r.chosen.tracking.score("spec") == pytest.approx(best, rel=1e-6)  # no covariance draws
 
 
 def test_fixed_internal_delay_and_other_delay_elements():

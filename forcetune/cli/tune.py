@@ -66,10 +66,11 @@ def tune(
         None, "--stroke", help="Rig stroke limit: displacement from mid-stroke, m."
     ),
     objective: str = typer.Option(
-        "spec",
+        "robust",
         "--objective",
-        help="What the internal delay minimises: spec (fraction of --spec-magnitude and"
-        " --spec-phase used) or complex (|f/f_des e^{jw tau_d} - 1|).",
+        help="What the internal delay minimises: robust (fraction of the spec used, mean over"
+        " rigs drawn from the model covariance), spec (the same on the nominal rig) or"
+        " complex (worst |f/f_des e^{jw tau_d} - 1| on the nominal rig).",
     ),
     spec_magnitude: float = typer.Option(
         0.02, "--spec-magnitude", help="Tracking spec: allowed | |f/f_des| - 1 | (fraction)."

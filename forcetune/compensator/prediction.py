@@ -25,7 +25,11 @@ should arrive intact, ``tau_d`` late):
     relative error of a sinusoidal force delivered ``tau_d`` late.  It bounds the magnitude
     error and the phase error (``|phase| <= asin e``) at once, weighing 1 % like 0.57 degree.
 
-Both are reported for every prediction (:class:`TrackingError`).
+Both are reported for every prediction (:class:`TrackingError`).  As an objective
+(:meth:`TrackingError.score`) each is the worst case plus ``TIE_BREAK`` times its mean over
+the lines: where the worst case is set by something the compensator cannot change (the
+inner loop's own magnitude ripple at high frequency, say), the mean still prefers the
+design that tracks better everywhere else, instead of an arbitrary point of a flat floor.
 """
 
 from __future__ import annotations
@@ -111,7 +115,9 @@ class Spec:
                 raise InputError(f"spec {name} must be positive, got {v!r}")
 
 
-OBJECTIVES = ("spec", "complex")
+NOMINAL_OBJECTIVES = ("spec", "complex")
+#: Weight of the mean over the lines in :meth:`TrackingError.score`.
+TIE_BREAK = 0.05
 
 
 def minimax_phase_delay(f_hz: np.ndarray, h: np.ndarray) -> float:
@@ -177,6 +183,8 @@ class TrackingError:
     spec_ratio : float
         Fraction of ``spec`` used (at most 1: met).
     spec : Spec
+    error_mean, spec_ratio_mean : float
+        Means over the lines of the complex error and of the fraction of the spec used.
     """
 
     designed_delay_s: float
@@ -190,10 +198,14 @@ class TrackingError:
     band_hz: tuple[float, float]
     spec_ratio: float = float("nan")
     spec: Spec = Spec()
+    error_mean: float = float("nan")
+    spec_ratio_mean: float = float("nan")
 
     def score(self, objective: str) -> float:
-        """The objective value: ``spec_ratio`` or ``error_max``."""
-        return self.spec_ratio if objective == "spec" else self.error_max
+        """Objective value: worst case plus ``TIE_BREAK`` times the mean over the lines."""
+        if objective == "spec":
+            return self.spec_ratio + TIE_BREAK * self.spec_ratio_mean
+        return self.error_max + TIE_BREAK * self.error_mean
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready form."""
@@ -236,8 +248,8 @@ def tracking_error(
     objective : {"spec", "complex"}
         Which fit gives the default ``tau_d``.
     """
-    if objective not in OBJECTIVES:
-        raise InputError(f"unknown objective {objective!r}; choose {', '.join(OBJECTIVES)}")
+    if objective not in NOMINAL_OBJECTIVES:
+        raise InputError(f"unknown objective {objective!r}; choose {', '.join(NOMINAL_OBJECTIVES)}")
     spec = spec or Spec()
     f_hz = np.asarray(f_hz, dtype=float)
     ratio = np.asarray(ratio, dtype=complex)
@@ -265,4 +277,6 @@ def tracking_error(
         band_hz=(float(f_hz[0]), float(f_hz[-1])),
         spec_ratio=float(np.max(ratio_spec)),
         spec=spec,
+        error_mean=float(np.mean(err)),
+        spec_ratio_mean=float(np.mean(ratio_spec)),
     )

@@ -10,9 +10,19 @@ tracking* instead: for each candidate kind (``delay``, and ``delay-rational`` wh
 identification fitted one) the internal delay ``tau`` is searched in 1-D, scoring each
 ``tau`` with the worst-case complex tracking error of
 :mod:`forcetune.compensator.prediction` computed from the measured inner-loop FRF and the
-identified structure, and the best candidate wins.  The score is the fraction of a
-tracking spec used (magnitude and phase against the designed delay, the way the
-acceptance test judges it) or the complex error (:mod:`forcetune.compensator.prediction`).
+identified structure, and the best candidate wins.  Scores (``objective``):
+
+``robust``
+    The mean, over rigs drawn from the model's covariance
+    (:mod:`forcetune.compensator.uncertainty`), of the fraction of the tracking spec each
+    rig uses.  Where the nominal worst case is flat in ``tau`` (set by the inner loop's own
+    ripple, which no internal delay changes) this still picks the delay that keeps the
+    sensitive resonance region in spec on the most rigs.
+``spec``
+    The fraction of the spec used on the nominal rig (magnitude and phase against the
+    designed delay, the way the acceptance test judges it).
+``complex``
+    The nominal worst-case complex error (:mod:`forcetune.compensator.prediction`).
 
 The search (:func:`search_delay`) is robust rather than clever: a grid over
 ``tau0 (1 +- span)`` (the objective is a max over lines, not smooth, and can have several
@@ -29,9 +39,19 @@ from typing import Any
 import numpy as np
 from scipy.optimize import minimize_scalar
 
-from forcetune.compensator.prediction import Spec, TrackingError, force_ratio, tracking_error
+from forcetune.compensator.prediction import (
+    NOMINAL_OBJECTIVES,
+    Spec,
+    TrackingError,
+    force_ratio,
+    tracking_error,
+)
 from forcetune.compensator.predictor import CompensatorDesign, design_compensator, with_delay
+from forcetune.compensator.uncertainty import RigEnsemble
+from forcetune.errors import InputError
 from forcetune.sysid.model import InnerLoopModel, StructureModel
+
+OBJECTIVES = ("robust", *NOMINAL_OBJECTIVES)
 
 
 @dataclass(frozen=True, eq=False)
@@ -180,6 +200,7 @@ def choose_internal_model(
     sample_rate_hz: float,
     objective: str = "spec",
     spec: Spec | None = None,
+    ensemble: RigEnsemble | None = None,
     **design: Any,
 ) -> InternalModelChoice:
     """Search the internal delay of each candidate model and keep the best.
@@ -199,25 +220,40 @@ def choose_internal_model(
         Starting models (their ``tau_s`` centres the search); kinds must differ.
     sample_rate_hz : float
         Compensator rate, Hz.
-    objective : {"spec", "complex"}
-        What is minimised: :attr:`TrackingError.spec_ratio` or :attr:`TrackingError.error_max`.
+    objective : {"robust", "spec", "complex"}
+        What is minimised (see the module docstring).
     spec : Spec, optional
-        The spec of the ``spec`` objective (default +-2 %, +-3 degrees).
+        The spec of the ``robust`` and ``spec`` objectives (default +-2 %, +-3 degrees).
+    ensemble : RigEnsemble, optional
+        The drawn rigs of the ``robust`` objective (required for it).
     **design
         Keyword arguments of :func:`~forcetune.compensator.predictor.design_compensator`.
     """
+    if objective not in OBJECTIVES:
+        raise InputError(f"unknown objective {objective!r}; choose {', '.join(OBJECTIVES)}")
+    if objective == "robust" and ensemble is None:
+        raise InputError("the robust objective needs drawn rigs (a model covariance)")
+    spec = spec or Spec()
+    nominal = "spec" if objective == "robust" else objective
     compliance = structure.compliance(f_hz)
-    best: InternalModelChoice | None = None
+
+    def score(d: CompensatorDesign) -> tuple[float, TrackingError]:
+        t = predicted_tracking(d, f_hz, inner_loop_measured, compliance, k_lc, None, spec, nominal)[
+            1
+        ]
+        if objective != "robust":
+            return t.score(objective), t
+        g_r, g_y = d.response(f_hz)
+        return float(np.mean(ensemble.spec_ratios(g_r, g_y, t.designed_delay_s, spec))), t
+
+    best: tuple[float, InternalModelChoice] | None = None
     searches: dict[str, DelaySearch] = {}
     errors: dict[str, float] = {}
     for cand in candidates:
 
         def score_of(tau: float, cand: InnerLoopModel = cand) -> float:
             d = design_compensator(structure, k_lc, with_delay(cand, tau), sample_rate_hz, **design)
-            t = predicted_tracking(
-                d, f_hz, inner_loop_measured, compliance, k_lc, None, spec, objective
-            )[1]
-            return t.score(objective)
+            return score(d)[0]
 
         search = search_delay(score_of, cand.tau_s)
         searches[cand.kind] = search
@@ -225,10 +261,8 @@ def choose_internal_model(
         d = design_compensator(
             structure, k_lc, with_delay(cand, search.tau_s), sample_rate_hz, **design
         )
-        tracking = predicted_tracking(
-            d, f_hz, inner_loop_measured, compliance, k_lc, None, spec, objective
-        )[1]
-        if best is None or tracking.score(objective) < best.tracking.score(objective):
-            best = InternalModelChoice(d, tracking)
+        value, tracking = score(d)
+        if best is None or value < best[0]:
+            best = (value, InternalModelChoice(d, tracking))
     assert best is not None
-    return InternalModelChoice(best.design, best.tracking, searches, errors)
+    return InternalModelChoice(best[1].design, best[1].tracking, searches, errors)

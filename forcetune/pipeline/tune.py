@@ -36,7 +36,6 @@ import numpy as np
 from forcetune.compensator import Coefficients, c2_one
 from forcetune.compensator.export import c_header
 from forcetune.compensator.prediction import (
-    OBJECTIVES,
     Spec,
     TrackingError,
     force_ratio,
@@ -56,12 +55,13 @@ from forcetune.compensator.stability import (
     loop_stability,
     plant_polynomials,
 )
-from forcetune.compensator.tuning import DelaySearch, choose_internal_model
+from forcetune.compensator.tuning import OBJECTIVES, DelaySearch, choose_internal_model
+from forcetune.compensator.uncertainty import RigEnsemble, rig_ensemble
 from forcetune.compensator.zpoly import bilinear_constant
 from forcetune.errors import InputError, Refused
 from forcetune.excitation import Multisine, load_excitation, signal_extremes
 from forcetune.fileio import check_new, write_outputs
-from forcetune.sysid.model import COVARIANCE_PARAMETERS, IdentifiedModel, load_model
+from forcetune.sysid.model import IdentifiedModel, load_model
 
 DEFAULT_SAMPLE_RATE_HZ = 1024.0
 DEFAULT_MC_DRAWS = 200
@@ -362,94 +362,53 @@ def _band_lines(
     return f[order], il[order], notes
 
 
-def draw_parameters(model: IdentifiedModel, draws: int, seed: int) -> tuple[np.ndarray, int] | None:
-    """Parameters ``(tau_s, m_st, c_st, k_st, k_lc)`` drawn from the model's covariance.
-
-    Returns
-    -------
-    (ndarray of shape (n, 5), int) or None
-        The physical draws and how many were rejected; None when the covariance is not
-        available (non-finite).  Negative damping draws are clipped to zero; draws with a
-        non-positive mass, stiffness, k_lc or delay are rejected.
-    """
-    cov = np.asarray(model.covariance, dtype=float)
-    if cov.shape != (5, 5) or not np.all(np.isfinite(cov)):
-        return None
-    cov = 0.5 * (cov + cov.T)
-    lam, vec = np.linalg.eigh(cov)
-    root = vec * np.sqrt(np.clip(lam, 0.0, None))
-    nominal = np.array([model.parameters()[k] for k in COVARIANCE_PARAMETERS])
-    rng = np.random.default_rng(seed)
-    theta = nominal + rng.standard_normal((draws, 5)) @ root.T
-    theta[:, 2] = np.clip(theta[:, 2], 0.0, None)
-    ok = np.all(theta[:, [0, 1, 3, 4]] > 0, axis=1)
-    return theta[ok], int(draws - ok.sum())
-
-
 def monte_carlo(
     design: CompensatorDesign,
     model: IdentifiedModel,
-    f_hz: np.ndarray,
-    inner_loop_measured: np.ndarray,
+    ensemble: RigEnsemble,
     designed_delay_s: float,
-    draws: int = DEFAULT_MC_DRAWS,
-    seed: int = 0,
     spec: Spec | None = None,
-) -> MonteCarlo | None:
-    """Predicted tracking of a fixed compensator over rigs drawn from the model covariance.
+) -> MonteCarlo:
+    """Predicted tracking of a fixed compensator on rigs drawn from the model covariance.
 
-    Each draw is a rig with structure ``(m_st, c_st, k_st)``, compliance ``k_lc`` and an
-    inner loop ``IL_measured exp(-j w (tau - tau_hat))`` (the measured FRF with the delay
-    moved by the drawn deviation).  Its closed loop with the compensator is checked for
-    stability with the discretised plant of the draw.
-
-    Returns None when the covariance is not available.
+    Each rig's closed loop with the compensator is also checked for stability, with the
+    discretised plant of the draw (its structure, compliance and delay).
     """
-    drawn = draw_parameters(model, draws, seed)
-    if drawn is None:
-        return None
-    theta, rejected = drawn
-    if theta.shape[0] == 0:
-        return None
-    tau_hat = model.inner_loop.tau_s
+    spec = spec or Spec()
+    f_hz = ensemble.f_hz
     w = 2 * np.pi * f_hz
-    tau, m, c, k, klc = (theta[:, i : i + 1] for i in range(5))
-    s = 1j * w[None, :]
-    compliance = 1.0 / (m * s**2 + c * s + k)
-    il = inner_loop_measured[None, :] * np.exp(-1j * w[None, :] * (tau - tau_hat))
     g_r, g_y = design.response(f_hz)
-    ratio = force_ratio(g_r[None, :], g_y[None, :], compliance, klc, il)
+    ratio = ensemble.force_ratio(g_r, g_y)
     rel = ratio * np.exp(1j * w[None, :] * designed_delay_s)
     mag = np.abs(ratio)
     phase = np.degrees(np.angle(rel))
-    spec = spec or Spec()
-    spec_ratio = np.maximum(np.abs(mag - 1) / spec.magnitude, np.abs(phase) / spec.phase_deg)
     stable = 0
-    for t, mm, cc, kk, kl in theta:
-        pn, pd = plant_polynomials(
-            mm,
-            cc,
-            kk,
-            kl,
-            with_delay(model.inner_loop, t),
-            design.sample_rate_hz,
-            design.delay.method,
-            max(design.delay.order, 1),
-        )
-        poles = closed_loop_poles(design.g_y, pn, pd)
-        stable += bool(poles.size == 0 or np.max(np.abs(poles)) < 1.0)
+    if design.is_stable():
+        for t, mm, cc, kk, kl in ensemble.parameters:
+            pn, pd = plant_polynomials(
+                mm,
+                cc,
+                kk,
+                kl,
+                with_delay(model.inner_loop, t),
+                design.sample_rate_hz,
+                design.delay.method,
+                max(design.delay.order, 1),
+            )
+            poles = closed_loop_poles(design.g_y, pn, pd)
+            stable += bool(poles.size == 0 or np.max(np.abs(poles)) < 1.0)
     return MonteCarlo(
-        draws=int(theta.shape[0]),
-        seed=int(seed),
-        rejected=rejected,
+        draws=ensemble.size,
+        seed=ensemble.seed,
+        rejected=ensemble.rejected,
         error_max=np.max(np.abs(rel - 1.0), axis=1),
         magnitude_min=mag.min(axis=1),
         magnitude_max=mag.max(axis=1),
         phase_error_max_deg=np.max(np.abs(phase), axis=1),
-        spec_ratio=np.max(spec_ratio, axis=1),
+        spec_ratio=ensemble.spec_ratios(g_r, g_y, designed_delay_s, spec),
         magnitude_band=np.percentile(mag, [2.5, 97.5], axis=0),
         phase_band_deg=np.percentile(phase, [2.5, 97.5], axis=0),
-        stable_fraction=stable / theta.shape[0] if design.is_stable() else 0.0,
+        stable_fraction=stable / ensemble.size,
     )
 
 
@@ -591,7 +550,7 @@ def design(
     excitation: Multisine | None = None,
     peak_force: float | None = None,
     stroke: float | None = None,
-    objective: str = "spec",
+    objective: str = "robust",
     spec: Spec | None = None,
     mc_draws: int = DEFAULT_MC_DRAWS,
     seed: int = 0,
@@ -627,13 +586,15 @@ def design(
         Peak force whose worst-case stroke is checked (if no excitation), N.
     stroke : float, optional
         Rig stroke limit, m from mid-stroke.
-    objective : {"spec", "complex"}
-        What the internal-model search minimises (:mod:`forcetune.compensator.prediction`).
+    objective : {"robust", "spec", "complex"}
+        What the internal-model search minimises (:mod:`forcetune.compensator.tuning`);
+        ``robust`` needs the model covariance and ``mc_draws > 0``, else ``spec`` is used.
     spec : Spec, optional
         Tracking spec of the ``spec`` objective and of every ``spec_ratio`` reported
         (default +-2 %, +-3 degrees).
     mc_draws : int
-        Monte Carlo draws (0: none).
+        Rigs drawn from the model covariance for the uncertainty band and the ``robust``
+        objective (0: none).
     seed : int
         Seed of the Monte Carlo.
     force : bool
@@ -697,6 +658,12 @@ def design(
         except ValueError as exc:
             raise InputError(str(exc)) from None
     structure, k_lc = model.structure, model.compliance.k_lc
+    ensemble = rig_ensemble(model, f, il_meas, mc_draws, seed) if mc_draws > 0 else None
+    if mc_draws > 0 and ensemble is None:
+        warnings.append("no usable parameter covariance in the model: no uncertainty band")
+    if objective == "robust" and ensemble is None:
+        objective = "spec"
+        warnings.append("the robust objective needs the model covariance: used spec instead")
     candidates = _candidates(model, inner_loop)
     searches: dict[str, DelaySearch] = {}
     if internal_delay_s is not None:
@@ -708,7 +675,7 @@ def design(
         how = "given internal delay"
     else:
         choice = choose_internal_model(
-            f, il_meas, structure, k_lc, candidates, fs, objective, spec, **opts
+            f, il_meas, structure, k_lc, candidates, fs, objective, spec, ensemble, **opts
         )
         chosen, searches = choice.design, choice.searches
         how = "internal model chosen by predicted force tracking"
@@ -726,11 +693,13 @@ def design(
     )
     stab = loop_stability(chosen.g_r, chosen.g_y, pn, pd, fs)
 
+    fit = "complex" if objective == "complex" else "spec"  # how tau_d is fitted
+
     def predict(name: str, text: str, d: CompensatorDesign | None) -> Prediction:
         if d is None:  # C2 = 1
             base = c2_one(k_lc, fs)
             resp = (base.g_r.frequency_response(f, fs), base.g_y.frequency_response(f, fs))
-            return _predict(name, text, *resp, f, il_meas, model, None, True, spec, objective)
+            return _predict(name, text, *resp, f, il_meas, model, None, True, spec, fit)
         stable = stab.stable if d is chosen else loop_is_stable(d.g_r, d.g_y, pn, pd)
         return _predict(
             name,
@@ -742,7 +711,7 @@ def design(
             d.internal_delay_s,
             stable,
             spec,
-            objective,
+            fit,
         )
 
     predictions = {"chosen": predict("chosen", f"{chosen.form}, {how}", chosen)}
@@ -755,13 +724,7 @@ def design(
         )
     predictions["c2_one"] = predict("c2_one", "no compensation (C2 = 1)", None)
     tau_d = predictions["chosen"].tracking.designed_delay_s
-    mc = (
-        monte_carlo(chosen, model, f, il_meas, tau_d, mc_draws, seed, spec)
-        if mc_draws > 0
-        else None
-    )
-    if mc_draws > 0 and mc is None:
-        warnings.append("no usable parameter covariance in the model: no uncertainty band")
+    mc = None if ensemble is None else monte_carlo(chosen, model, ensemble, tau_d, spec)
     st = stroke_check(
         chosen, model, f, il_meas, excitation=excitation, peak_force=peak_force, limit_m=stroke
     )

@@ -1,0 +1,197 @@
+"""``tune`` on the paper rig: predicted force tracking, robustness, and a multirate check.
+
+For both damping cases of the paper rig (physics.md section 3) prints, side by side:
+
+1. wall time of ``forcetune.pipeline.tune.design`` (search, checks, 200-draw Monte Carlo);
+2. predicted ``f/f_des`` over 0.5-20 Hz of the chosen design against the baselines named
+   in issue 6: ``C2 = 1`` (anchors 0.21 / 0.82 at 3 Hz), the paper's Smith predictor with
+   the least-squares delay (5.84 ms) and with the chosen internal delay;
+3. robustness: worst ``| |f/f_des| - 1 |`` when the structure model is off by 3 % (m_st,
+   k_st) or the internal delay by 5 %, for the paper's Smith predictor and the predictive
+   form (physics.md: ~20 % for the Smith predictor in case 1);
+4. a time-domain check on a multirate linear rig (inner loop at 4096 Hz with its 1 ms
+   transport delay, compensator and logging at 1024 Hz with zero-order hold, no noise):
+   identify the inner-loop FRF from a position multisine, tune from it, run a force
+   multisine through the coefficient file, and compare the measured ``f/f_des`` with the
+   prediction; the paper's Smith predictor is run the same way to show what its unstable
+   ``G_r`` does to a test longer than a minute.
+
+Run: ``python benchmarks/tune.py [--no-sim]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import scipy.linalg as sl
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+
+import linear_rig as lr
+
+from forcetune.compensator.coefficients import CompensatorFilter
+from forcetune.compensator.prediction import force_ratio, tracking_error
+from forcetune.compensator.predictor import design_compensator, with_delay
+from forcetune.excitation import periodic_signal
+from forcetune.pipeline.tune import design
+from forcetune.sysid.model import FRF
+
+FS_INNER, FS = 4096.0, 1024.0
+PERIOD = 8192  # 8 s at 1024 Hz: lines every 0.125 Hz
+LINES = np.arange(4, 161)  # 0.5 ... 20 Hz
+
+
+def _row(name, t, tau=None):
+    tau_s = "-" if tau is None else f"{1e3 * tau:.3f}"
+    return (
+        f"  {name:44s} {tau_s:>7s} {t.magnitude_min:8.4f} {t.magnitude_max:8.4f}"
+        f" {t.phase_error_max_deg:8.2f} {100 * t.error_max:7.2f}"
+    )
+
+
+def predictions(case: int) -> None:
+    model = lr.identified_model(case)
+    t0 = time.perf_counter()
+    r = design(model, force=True)
+    wall = time.perf_counter() - t0
+    print(f"paper-case{case}: design {wall:.2f} s (wall); objective {r.objective}")
+    print(
+        f"  {'predicted f/f_des, 0.5-20 Hz':44s} {'tau ms':>7s} {'|.|min':>8s} {'|.|max':>8s}"
+        f" {'ph deg':>8s} {'err %':>7s}"
+    )
+    f, il, s = r.f_hz, r.inner_loop_measured, model.structure.compliance(r.f_hz)
+    print(_row("C2 = 1 (baseline)", r.predictions["c2_one"].tracking))
+    sm_ls = design_compensator(model.structure, lr.K_LC, model.inner_loop, FS, form="smith")
+    t_ls = tracking_error(f, force_ratio(*sm_ls.response(f), s, lr.K_LC, il))
+    print(_row("paper Smith predictor, LS delay (baseline)", t_ls, model.inner_loop.tau_s))
+    if "smith" in r.predictions:
+        p = r.predictions["smith"]
+        print(_row("paper Smith predictor, chosen delay", p.tracking, p.internal_delay_s))
+    p = r.predictions["ls_delay"]
+    print(_row("predictive form, LS delay", p.tracking, p.internal_delay_s))
+    p = r.chosen
+    print(_row(f"chosen: {r.design.form}, searched delay", p.tracking, p.internal_delay_s))
+    mc = r.monte_carlo.to_dict()
+    print(
+        f"  Monte Carlo ({mc['draws']} draws): error p95 {100 * mc['error_max_p95']:.2f} %,"
+        f" |f/f_des| 95 % band {mc['magnitude_min_p2_5']:.4f}-{mc['magnitude_max_p97_5']:.4f},"
+        f" spec met {100 * mc['spec_met_fraction']:.0f} %, stable {100 * mc['stable_fraction']:.0f} %"
+    )
+    print(
+        f"  stability: filters {'stable' if r.stability.filters_stable else 'UNSTABLE'},"
+        f" smith filters {'stable' if r.predictions.get('smith', r.chosen).stable else 'UNSTABLE'}"
+    )
+    # Robustness to structure and delay errors of the model inside the compensator.
+    tau = r.design.internal_delay_s
+    print(f"  {'robustness: worst | |f/f_des| - 1 |':44s} {'smith':>8s} {'predictive':>10s}")
+    for label, kw in (
+        ("m_st +3 %", {"m": 1.03}),
+        ("m_st -3 %", {"m": 0.97}),
+        ("k_st +3 %", {"k": 1.03}),
+        ("k_st -3 %", {"k": 0.97}),
+        ("internal delay +5 %", {"t": 1.05}),
+    ):
+        st = dataclasses.replace(
+            model.structure,
+            m_st=model.structure.m_st * kw.get("m", 1.0),
+            k_st=model.structure.k_st * kw.get("k", 1.0),
+        )
+        out = []
+        for form in ("smith", "predictive"):
+            d = design_compensator(
+                st, lr.K_LC, with_delay(model.inner_loop, tau * kw.get("t", 1.0)), FS, form=form
+            )
+            h = force_ratio(*d.response(f), s, lr.K_LC, il)
+            out.append(np.max(np.abs(np.abs(h) - 1)))
+        print(f"  {label:44s} {100 * out[0]:7.2f}% {100 * out[1]:9.2f}%")
+
+
+class MultirateRig:
+    """The linear paper rig with its inner loop at 4096 Hz and ZOH from 1024 Hz."""
+
+    def __init__(self, case: int):
+        plant = lr.plant(case)
+        a, b = np.asarray(plant.A), np.asarray(plant.B)[:, 0]
+        m = sl.expm(np.block([[a, b[:, None]], [np.zeros((1, 7))]]) / FS_INNER)
+        self.ad, self.bd = m[:6, :6], m[:6, 6]
+        self.delay = round(lr.TRANSPORT_DELAY * FS_INNER)
+
+    def run(self, n, command=None, coefficients=None, f_des=None):
+        x = np.zeros(6)
+        u_line = [0.0] * self.delay
+        comp = CompensatorFilter(coefficients) if coefficients is not None else None
+        out = {k: np.empty(n) for k in ("x_cmd", "x_p", "x_st", "f")}
+        for k in range(n):
+            out["x_p"][k], out["x_st"][k] = x[0], x[4]
+            c = command[k % PERIOD] if comp is None else comp.step(f_des[k % PERIOD], x[4])
+            out["x_cmd"][k] = c
+            for _ in range(int(FS_INNER / FS)):
+                u_line.append(lr.KP * (c - x[0]))
+                x = self.ad @ x + self.bd * u_line.pop(0)
+            out["f"][k] = lr.K_LC * (out["x_p"][k] - out["x_st"][k])
+        return out
+
+
+def _lines(x):
+    return np.fft.rfft(x[-PERIOD:])[LINES]
+
+
+def multirate(case: int) -> None:
+    rig = MultirateRig(case)
+    rng = np.random.default_rng(0)
+    phases = rng.uniform(0, 2 * np.pi, LINES.size)
+    fl = LINES * FS / PERIOD
+    t0 = time.perf_counter()
+    cmd = periodic_signal(LINES, np.full(LINES.size, 2e-4), phases, PERIOD)
+    pos = rig.run(6 * PERIOD, command=cmd)
+    il = _lines(pos["x_p"]) / _lines(pos["x_cmd"])
+    tau_ls = lr.ls_delay(fl, il)
+    base = lr.identified_model(case)
+    model = dataclasses.replace(
+        base,
+        frf={**base.frf, "inner_loop": FRF(fl, il, np.zeros(fl.size), "x_cmd", "x_p", "m/m")},
+        inner_loop=dataclasses.replace(base.inner_loop, tau_s=tau_ls),
+    )
+    print(
+        f"paper-case{case}, multirate linear rig: measured inner loop LS delay"
+        f" {1e3 * tau_ls:.3f} ms (continuous: 5.84 ms + 0.49 ms zero-order hold)"
+    )
+    f_des = periodic_signal(LINES, np.full(LINES.size, 10.0), phases, PERIOD)
+    for form in ("predictive", "smith"):
+        r = design(model, form=form, force=True)
+        out = rig.run(8 * PERIOD, coefficients=r.coefficients, f_des=f_des)
+        h = _lines(out["f"]) / np.fft.rfft(f_des)[LINES]
+        td = r.chosen.tracking.designed_delay_s
+        ph = np.degrees(np.max(np.abs(np.angle(h * np.exp(2j * np.pi * fl * td)))))
+        peaks = [np.max(np.abs(out["x_cmd"][i * PERIOD : (i + 1) * PERIOD])) for i in range(8)]
+        print(
+            f"  {form:10s} internal {1e3 * r.design.internal_delay_s:.3f} ms:"
+            f" predicted |f/f_des| {r.chosen.tracking.magnitude_min:.4f}-"
+            f"{r.chosen.tracking.magnitude_max:.4f}, measured {np.min(np.abs(h)):.4f}-"
+            f"{np.max(np.abs(h)):.4f}, phase {ph:.2f} deg; measured/predicted - 1 <="
+            f" {np.max(np.abs(h / r.chosen.ratio - 1)):.1e}"
+        )
+        print(f"  {'':10s} x_cmd peak per 8 s period (m): {' '.join(f'{p:.3g}' for p in peaks)}")
+    print(f"  (simulation wall time {time.perf_counter() - t0:.1f} s)")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--no-sim", action="store_true", help="skip the multirate check")
+    args = parser.parse_args()
+    for case in (1, 2):
+        predictions(case)
+        print()
+    if not args.no_sim:
+        for case in (1, 2):
+            multirate(case)
+            print()
+
+
+if __name__ == "__main__":
+    main()
