@@ -270,3 +270,33 @@ def test_human_readable_output(cli, models, tmp_path):
     assert "predictive compensator at 1024 Hz over 0.5-20 Hz" in r.out
     assert "no compensation (C2 = 1)" in r.out and "stability: stable" in r.out
     assert "delay element: thiran order 3" in r.out and "wrote" in r.out
+
+
+def test_objective_and_spec_options(cli, models, tmp_path):
+    r = cli(
+        "tune",
+        models[2],
+        "--out",
+        tmp_path / "c.json",
+        "--objective",
+        "complex",
+        "--spec-magnitude",
+        "0.01",
+        "--spec-phase",
+        "2",
+        "--mc",
+        "0",
+        "--json",
+    )
+    assert r.code == 0, r.err
+    s = r.json()
+    assert s["objective"] == "complex" and s["spec"] == {"magnitude": 0.01, "phase_deg": 2.0}
+    assert s["spec_ratio"] == pytest.approx(
+        max(
+            (s["magnitude_max"] - 1) / 0.01,
+            (1 - s["magnitude_min"]) / 0.01,
+            s["phase_error_max_deg"] / 2,
+        )
+    )
+    r = cli("tune", models[2], "--out", tmp_path / "d.json", "--spec-phase", "0")
+    assert r.code == 2 and "spec phase_deg must be positive" in r.err

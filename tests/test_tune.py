@@ -9,7 +9,7 @@ import linear_rig as lr
 import numpy as np
 import pytest
 
-from forcetune.compensator.prediction import force_ratio
+from forcetune.compensator.prediction import Spec, force_ratio
 from forcetune.compensator.uncertainty import draw_parameters
 from forcetune.errors import InputError, Refused
 from forcetune.excitation import design_multisine, periodic_signal
@@ -197,3 +197,33 @@ def test_fixed_internal_delay_and_other_delay_elements():
         # Same optimum within the element's error (its phase error is 1e-3 deg or less).
         assert rm.design.internal_delay_s == pytest.approx(5.66e-3, abs=0.03e-3)
         assert rm.chosen.tracking.error_max < 0.015
+
+
+def test_robust_objective_minimises_the_mean_spec_use_over_the_draws():
+    model = lr.identified_model(1)
+    robust = design(model, mc_draws=100, seed=5)
+    nominal = design(model, mc_draws=100, seed=5, objective="spec")
+    assert robust.objective == "robust" and nominal.objective == "spec"
+    # Same draws (same seed): the robust choice cannot be worse on average than the nominal
+    # choice; the prediction it reports is still the nominal one.
+    assert np.mean(robust.monte_carlo.spec_ratio) <= np.mean(nominal.monte_carlo.spec_ratio) + 1e-9
+    assert robust.design.internal_delay_s == pytest.approx(5.66e-3, abs=0.02e-3)
+    fallback = design(model, mc_draws=0)
+    assert fallback.objective == "spec"
+    assert any("robust objective needs" in w for w in fallback.warnings)
+
+
+def test_complex_objective_and_spec_options():
+    model = lr.identified_model(2)
+    r = design(model, mc_draws=0, objective="complex")
+    t = r.chosen.tracking
+    assert r.objective == "complex"
+    # Complex error bounds both: | |H| - 1 | <= e and |phase| <= asin(e).
+    assert max(1 - t.magnitude_min, t.magnitude_max - 1) <= t.error_max + 1e-12
+    assert np.radians(t.phase_error_max_deg) <= np.arcsin(t.error_max) + 1e-9
+    tight = design(model, mc_draws=0, spec=Spec(0.001, 0.1))
+    assert tight.chosen.tracking.spec_ratio > 1  # the inner loop's own phase shape alone
+    with pytest.raises(InputError, match="spec magnitude"):
+        Spec(0.0, 1.0)
+    with pytest.raises(InputError, match="unknown objective"):
+        design(model, mc_draws=0, objective="best")

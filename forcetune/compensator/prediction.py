@@ -224,6 +224,20 @@ class TrackingError:
         }
 
 
+def spec_use(
+    f_hz: np.ndarray, ratio: np.ndarray, designed_delay_s: float, spec: Spec
+) -> np.ndarray:
+    """Fraction of ``spec`` used at each line (broadcasts over leading axes of ``ratio``).
+
+    ``max(| |ratio| - 1 | / spec.magnitude, |angle(ratio exp(j w tau_d))| / spec.phase_deg)``.
+    """
+    rel = ratio * np.exp(2j * np.pi * np.asarray(f_hz, dtype=float) * designed_delay_s)
+    return np.maximum(
+        np.abs(np.abs(ratio) - 1.0) / spec.magnitude,
+        np.degrees(np.abs(np.angle(rel))) / spec.phase_deg,
+    )
+
+
 def tracking_error(
     f_hz: np.ndarray,
     ratio: np.ndarray,
@@ -263,7 +277,7 @@ def tracking_error(
     err = np.abs(rel - 1.0)
     mag = np.abs(ratio)
     phase = np.degrees(np.abs(np.angle(rel)))
-    ratio_spec = np.maximum(np.abs(mag - 1.0) / spec.magnitude, phase / spec.phase_deg)
+    ratio_spec = spec_use(f_hz, ratio, tau, spec)
     i_e, i_lo, i_hi = int(np.argmax(err)), int(np.argmin(mag)), int(np.argmax(mag))
     return TrackingError(
         designed_delay_s=tau,

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from forcetune.compensator.prediction import Spec, force_ratio
+from forcetune.compensator.prediction import Spec, force_ratio, spec_use
 from forcetune.sysid.model import COVARIANCE_PARAMETERS, IdentifiedModel
 
 
@@ -82,13 +82,7 @@ class RigEnsemble:
         self, g_r: np.ndarray, g_y: np.ndarray, designed_delay_s: float, spec: Spec
     ) -> np.ndarray:
         """Fraction of ``spec`` each rig uses, shape (D,)."""
-        ratio = self.force_ratio(g_r, g_y)
-        rel = ratio * np.exp(2j * np.pi * self.f_hz[None, :] * designed_delay_s)
-        r = np.maximum(
-            np.abs(np.abs(ratio) - 1) / spec.magnitude,
-            np.degrees(np.abs(np.angle(rel))) / spec.phase_deg,
-        )
-        return r.max(axis=1)
+        return spec_use(self.f_hz, self.force_ratio(g_r, g_y), designed_delay_s, spec).max(axis=1)
 
 
 def rig_ensemble(
