@@ -30,7 +30,7 @@ Two forms, with the same nominal closed loop ``f / f_des = IL`` when the models 
     ``Q`` in place of ``1/D``; ``Q = 1/D`` gives the Smith predictor back).  Both filters
     are stable for any structure (their poles are those of ``S``, ``Q`` and the delay
     element), and the force is far less sensitive to errors of the structure model: on the
-    paper rig, case 1, a 3 % error of ``m_st`` moves ``|f/f_des|`` by about 1 % instead of
+    paper rig, case 1, a 3 % error of ``m_st`` moves ``|f/f_des|`` by under 1 % instead of
     -22 %/+20 %.  The price is a gain ``|Q|`` of a few above the roll-off on the noise of
     the ``x_st`` sensor.
 

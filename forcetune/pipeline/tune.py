@@ -440,9 +440,10 @@ def stroke_check(
     command are built line by line from the predicted ``x_p / f_des`` and
     ``x_cmd / f_des`` (the inner loop from the identified model at the excitation's
     lines) and their peaks taken on the 16x oversampled reconstruction with the fades
-    (:func:`~forcetune.excitation.signal_extremes`).  For a ``peak_force`` the bound is a
-    sine of that amplitude at the measured line that needs the most stroke: the worst
-    force history of that peak within the band.
+    (:func:`~forcetune.excitation.signal_extremes`).  For a ``peak_force`` it is the stroke
+    of a steady sine of that amplitude at the measured line that needs the most (on a
+    lightly damped structure, the resonance): a broadband force of the same peak spreads
+    its power over the band and needs much less, which ``excitation`` checks exactly.
 
     Returns None when neither is given.
     """
@@ -473,7 +474,7 @@ def stroke_check(
         worst = np.maximum(np.abs(x_p), np.abs(x_cmd))
         i = int(np.argmax(worst))
         return StrokeCheck(
-            f"a {peak_force:g} N sine at {f_hz[i]:g} Hz (worst line of the band)",
+            f"a {peak_force:g} N sine at {f_hz[i]:g} Hz (the line of the band needing most stroke)",
             float(peak_force * np.abs(x_p[i])),
             float(peak_force * np.abs(x_cmd[i])),
             float(peak_force * worst[i]),
