@@ -9,12 +9,12 @@ For both damping cases of the paper rig (physics.md section 3) prints, side by s
 3. robustness: worst ``| |f/f_des| - 1 |`` when the structure model is off by 3 % (m_st,
    k_st) or the internal delay by 5 %, for the paper's Smith predictor and the predictive
    form (physics.md: ~20 % for the Smith predictor in case 1);
-4. a time-domain check on a multirate linear rig (inner loop at 4096 Hz with its 1 ms
-   transport delay, compensator and logging at 1024 Hz with zero-order hold, no noise):
-   identify the inner-loop FRF from a position multisine, tune from it, run a force
-   multisine through the coefficient file, and compare the measured ``f/f_des`` with the
-   prediction; the paper's Smith predictor is run the same way to show what its unstable
-   ``G_r`` does to a test longer than a minute.
+4. a time-domain check on forcetune's simulator (linear model; inner loop at 4096 Hz with
+   its 4-sample transport delay, compensator and logging at 1024 Hz with zero-order hold),
+   without and with sensor noise: tune from the simulator's inner-loop FRF, run a 72 s
+   force multisine through the coefficient file, and compare ``f/f_des`` measured over
+   the last three periods with the prediction; the paper's Smith predictor is run the
+   same way to show what its unstable ``G_r`` does to a test longer than a minute.
 
 Run: ``python benchmarks/tune.py [--no-sim]``
 """
@@ -28,22 +28,20 @@ import time
 from pathlib import Path
 
 import numpy as np
-import scipy.linalg as sl
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 import linear_rig as lr
 
-from forcetune.compensator.coefficients import CompensatorFilter
 from forcetune.compensator.prediction import force_ratio, tracking_error
 from forcetune.compensator.predictor import design_compensator, with_delay
-from forcetune.excitation import periodic_signal
+from forcetune.excitation import design_multisine
 from forcetune.pipeline.tune import design
-from forcetune.sysid.model import FRF
+from forcetune.simulator import simulate
+from forcetune.simulator.response import inner_loop_frf
 
-FS_INNER, FS = 4096.0, 1024.0
+FS = 1024.0
 PERIOD = 8192  # 8 s at 1024 Hz: lines every 0.125 Hz
-LINES = np.arange(4, 161)  # 0.5 ... 20 Hz
 
 
 def _row(name, t, tau=None):
@@ -111,73 +109,46 @@ def predictions(case: int) -> None:
         print(f"  {label:44s} {100 * out[0]:7.2f}% {100 * out[1]:9.2f}%")
 
 
-class MultirateRig:
-    """The linear paper rig with its inner loop at 4096 Hz and ZOH from 1024 Hz."""
-
-    def __init__(self, case: int):
-        plant = lr.plant(case)
-        a, b = np.asarray(plant.A), np.asarray(plant.B)[:, 0]
-        m = sl.expm(np.block([[a, b[:, None]], [np.zeros((1, 7))]]) / FS_INNER)
-        self.ad, self.bd = m[:6, :6], m[:6, 6]
-        self.delay = round(lr.TRANSPORT_DELAY * FS_INNER)
-
-    def run(self, n, command=None, coefficients=None, f_des=None):
-        x = np.zeros(6)
-        u_line = [0.0] * self.delay
-        comp = CompensatorFilter(coefficients) if coefficients is not None else None
-        out = {k: np.empty(n) for k in ("x_cmd", "x_p", "x_st", "f")}
-        for k in range(n):
-            out["x_p"][k], out["x_st"][k] = x[0], x[4]
-            c = command[k % PERIOD] if comp is None else comp.step(f_des[k % PERIOD], x[4])
-            out["x_cmd"][k] = c
-            for _ in range(int(FS_INNER / FS)):
-                u_line.append(lr.KP * (c - x[0]))
-                x = self.ad @ x + self.bd * u_line.pop(0)
-            out["f"][k] = lr.K_LC * (out["x_p"][k] - out["x_st"][k])
-        return out
-
-
-def _lines(x):
-    return np.fft.rfft(x[-PERIOD:])[LINES]
-
-
-def multirate(case: int) -> None:
-    rig = MultirateRig(case)
-    rng = np.random.default_rng(0)
-    phases = rng.uniform(0, 2 * np.pi, LINES.size)
-    fl = LINES * FS / PERIOD
+def on_simulator(case: int, noise: bool) -> None:
+    rig = lr.rig(case)
     t0 = time.perf_counter()
-    cmd = periodic_signal(LINES, np.full(LINES.size, 2e-4), phases, PERIOD)
-    pos = rig.run(6 * PERIOD, command=cmd)
-    il = _lines(pos["x_p"]) / _lines(pos["x_cmd"])
-    tau_ls = lr.ls_delay(fl, il)
-    base = lr.identified_model(case)
-    model = dataclasses.replace(
-        base,
-        frf={**base.frf, "inner_loop": FRF(fl, il, np.zeros(fl.size), "x_cmd", "x_p", "m/m")},
-        inner_loop=dataclasses.replace(base.inner_loop, tau_s=tau_ls),
-    )
+    il = inner_loop_frf(rig, lr.LINES_HZ)
+    model = lr.identified_model(case, inner_loop_h=il)
     print(
-        f"paper-case{case}, multirate linear rig: measured inner loop LS delay"
-        f" {1e3 * tau_ls:.3f} ms (continuous: 5.84 ms + 0.49 ms zero-order hold)"
+        f"paper-case{case} on the simulator (linear, noise {'on' if noise else 'off'}):"
+        f" inner-loop LS delay {1e3 * model.inner_loop.tau_s:.3f} ms"
+        " (continuous 5.84 ms + half a 1024 Hz sample of zero-order hold)"
     )
-    f_des = periodic_signal(LINES, np.full(LINES.size, 10.0), phases, PERIOD)
+    ms = design_multisine(kind="force", peak=100.0, periods=8, transient_periods=1, seed=4)
+    fl = ms.frequencies_hz
     for form in ("predictive", "smith"):
-        r = design(model, form=form, force=True)
-        out = rig.run(8 * PERIOD, coefficients=r.coefficients, f_des=f_des)
-        h = _lines(out["f"]) / np.fft.rfft(f_des)[LINES]
-        td = r.chosen.tracking.designed_delay_s
-        ph = np.degrees(np.max(np.abs(np.angle(h * np.exp(2j * np.pi * fl * td)))))
-        peaks = [np.max(np.abs(out["x_cmd"][i * PERIOD : (i + 1) * PERIOD])) for i in range(8)]
-        print(
-            f"  {form:10s} internal {1e3 * r.design.internal_delay_s:.3f} ms:"
-            f" predicted |f/f_des| {r.chosen.tracking.magnitude_min:.4f}-"
-            f"{r.chosen.tracking.magnitude_max:.4f}, measured {np.min(np.abs(h)):.4f}-"
-            f"{np.max(np.abs(h)):.4f}, phase {ph:.2f} deg; measured/predicted - 1 <="
-            f" {np.max(np.abs(h / r.chosen.ratio - 1)):.1e}"
-        )
+        r = design(model, rig=rig, form=form, force=True)
+        sim = simulate(rig, ms, mode="force", coefficients=r.coefficients, noise=noise, seed=1)
+        x_cmd = sim.log.signal("x_cmd").values
+        peaks = [
+            np.max(np.abs(x_cmd[i * PERIOD : (i + 1) * PERIOD]))
+            for i in range(min(9, x_cmd.size // PERIOD))
+        ]
+        line = f"  {form:10s} internal {1e3 * r.design.internal_delay_s:.3f} ms:"
+        if sim.interlock is None:
+            a, b = ms.measured_start + 5 * PERIOD, ms.measured_stop  # last 3 periods
+            f = np.fft.rfft(sim.log.signal("f").values[a:b])[3 * ms.lines]
+            fd = np.fft.rfft(sim.log.signal("f_des").values[a:b])[3 * ms.lines]
+            h = f / fd
+            td = r.coefficients.delay["designed_delay_s"]
+            ph = np.degrees(np.max(np.abs(np.angle(h * np.exp(2j * np.pi * fl * td)))))
+            line += (
+                f" predicted |f/f_des| {r.chosen.tracking.magnitude_min:.4f}-"
+                f"{r.chosen.tracking.magnitude_max:.4f}, measured {np.min(np.abs(h)):.4f}-"
+                f"{np.max(np.abs(h)):.4f}, phase {ph:.2f} deg (designed delay"
+                f" {1e3 * td:.3f} ms); measured/predicted - 1 <="
+                f" {np.max(np.abs(h / r.chosen.ratio - 1)):.1e}"
+            )
+        else:
+            line += f" run stopped: {sim.interlock.message}"
+        print(line)
         print(f"  {'':10s} x_cmd peak per 8 s period (m): {' '.join(f'{p:.3g}' for p in peaks)}")
-    print(f"  (simulation wall time {time.perf_counter() - t0:.1f} s)")
+    print(f"  (wall time {time.perf_counter() - t0:.1f} s)")
 
 
 def main() -> None:
@@ -189,8 +160,9 @@ def main() -> None:
         print()
     if not args.no_sim:
         for case in (1, 2):
-            multirate(case)
-            print()
+            for noise in (False, True):
+                on_simulator(case, noise)
+                print()
 
 
 if __name__ == "__main__":

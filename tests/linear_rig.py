@@ -1,20 +1,27 @@
 """The paper rig's linear physics (physics.md sections 2-3), for tests of tune.
 
-Six-state plant ``(x_p, v_p, P, x_v, x_st, v_st)`` driven by the valve command ``u``; the
-inner loop is a proportional controller of 1500 V/m on ``x_cmd - x_p`` with a 1 ms
-transport delay.  Frequency responses are exact (the delay is ``exp(-s T)``, not an
-approximation).  :func:`identified_model` wraps the true parameters and the inner-loop FRF
-computed here into the ``IdentifiedModel`` that identification would produce from a
+The rig is the bundled ``paper-case1`` / ``paper-case2`` rig file and its six-state plant
+``(x_p, v_p, P, x_v, x_st, v_st)`` is the simulator's (:func:`forcetune.simulator.plant.
+plant_model`); what is added here is the *continuous* inner loop of physics.md's
+reference numbers: a proportional controller of 1500 V/m on ``x_cmd - x_p`` with an exact
+1 ms transport delay ``exp(-s T)``, no sampling.  (The simulator runs that controller at
+4096 Hz with a 4-sample delay and a zero-order hold from the 1024 Hz outer loop; its
+inner-loop FRF, :func:`forcetune.simulator.response.inner_loop_frf`, is what the
+end-to-end tests use.)  :func:`identified_model` wraps the true parameters and an
+inner-loop FRF into the ``IdentifiedModel`` that identification would produce from a
 noise-free test, with the least-squares delay fit of the inner-loop phase.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 
 import control
 import numpy as np
 
+from forcetune.rig import Rig, load_rig
+from forcetune.simulator.plant import X_P, X_ST, plant_model
 from forcetune.sysid.model import (
     FRF,
     ComplianceModel,
@@ -23,19 +30,19 @@ from forcetune.sysid.model import (
     StructureModel,
 )
 
-A_P = 4.66e-4  # m^2
-HALF_STROKE = 0.05  # m
-M_P = 2.0  # kg
-KAPPA = 1.0e9  # Pa
-GAMMA1 = 5e-12  # m^3/(s Pa)
-GAMMA2 = 5.5e-4  # m^3/s at full spool
-K_V = 0.1  # 1/V
-TAU_V = 1 / (2 * math.pi * 80)  # s
-KP = 1500.0  # V/m
-TRANSPORT_DELAY = 1e-3  # s
-M_ST = 77.1  # kg
-K_ST = 27320.0  # N/m
-K_LC = 19440.0  # N/m
+
+@functools.cache
+def rig(case: int) -> Rig:
+    """The bundled paper rig of a damping case (1: zeta 0.01, 2: zeta 0.17)."""
+    return load_rig(f"paper-case{case}")
+
+
+_R = rig(1)
+KP = _R.controller.kp  # V/m
+TRANSPORT_DELAY = 1e-3  # s, physics.md's continuous reference (the simulator: 4/4096 s)
+M_ST = _R.structure.m_st  # kg
+K_ST = _R.structure.k_st  # N/m
+K_LC = _R.compliance.k_lc  # N/m
 ZETA = {1: 0.01, 2: 0.17}
 #: Lines of an 8 s multisine period over 0.5-20 Hz (what excite's defaults give at 1024 Hz).
 LINES_HZ = np.arange(4, 161) / 8.0
@@ -43,26 +50,14 @@ LINES_HZ = np.arange(4, 161) / 8.0
 
 def c_st(case: int) -> float:
     """Structure damping of a case, N s/m."""
-    return 2 * ZETA[case] * math.sqrt(K_ST * M_ST)
+    return rig(case).structure.c_st
 
 
 def plant(case: int) -> control.StateSpace:
     """The open-loop plant ``u -> (x_p, x_st)`` (physics.md eq. 4, linear, no friction)."""
-    c = c_st(case)
-    b = 2 * KAPPA / (A_P * HALF_STROKE)
-    a = np.array(
-        [
-            [0, 1, 0, 0, 0, 0],
-            [-K_LC / M_P, 0, A_P / M_P, 0, K_LC / M_P, 0],
-            [0, -b * A_P, -b * GAMMA1, b * GAMMA2, 0, 0],
-            [0, 0, 0, -1 / TAU_V, 0, 0],
-            [0, 0, 0, 0, 0, 1],
-            [K_LC / M_ST, 0, 0, 0, -(K_ST + K_LC) / M_ST, -c / M_ST],
-        ]
-    )
-    bm = np.array([[0], [0], [0], [K_V / TAU_V], [0], [0]])
-    cm = np.array([[1.0, 0, 0, 0, 0, 0], [0, 0, 0, 0, 1.0, 0]])
-    return control.ss(a, bm, cm, np.zeros((2, 1)))
+    pm = plant_model(rig(case))
+    c = np.vstack([np.eye(pm.n)[X_P], np.eye(pm.n)[X_ST]])
+    return control.ss(pm.a, pm.b[:, :1], c, np.zeros((2, 1)))
 
 
 def inner_loop(case: int, f_hz: np.ndarray) -> np.ndarray:
@@ -92,6 +87,7 @@ def identified_model(
     case: int,
     f_hz: np.ndarray = LINES_HZ,
     covariance: np.ndarray | None = None,
+    inner_loop_h: np.ndarray | None = None,
     **overrides: float,
 ) -> IdentifiedModel:
     """The model identification would find on the noise-free linear rig.
@@ -105,11 +101,15 @@ def identified_model(
     covariance : ndarray, shape (5, 5), optional
         Joint covariance of ``(tau_s, m_st, c_st, k_st, k_lc)``; default a realistic
         diagonal one (0.01 ms, 0.2 % of m and k, 3 % of c, 0.2 % of k_lc).
+    inner_loop_h : ndarray of complex, optional
+        The measured inner-loop FRF at ``f_hz`` (default the continuous one of
+        :func:`inner_loop`; e.g. the simulator's :func:`~forcetune.simulator.response.
+        inner_loop_frf`).
     **overrides
         Replace ``tau_s``, ``m_st``, ``c_st``, ``k_st`` or ``k_lc`` of the model (the FRFs
         stay those of the true rig).
     """
-    il_h = inner_loop(case, f_hz)
+    il_h = inner_loop(case, f_hz) if inner_loop_h is None else np.asarray(inner_loop_h)
     tau = ls_delay(f_hz, il_h)
     params = {"tau_s": tau, "m_st": M_ST, "c_st": c_st(case), "k_st": K_ST, "k_lc": K_LC}
     params.update(overrides)

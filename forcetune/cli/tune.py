@@ -63,7 +63,14 @@ def tune(
         None, "--peak-force", help="Peak force for the stroke check (a sine at the worst line), N."
     ),
     stroke: float = typer.Option(
-        None, "--stroke", help="Rig stroke limit: displacement from mid-stroke, m."
+        None,
+        "--stroke",
+        help="Rig stroke limit: displacement from mid-stroke, m (default the rig's).",
+    ),
+    rig: str = typer.Option(
+        None,
+        "--rig",
+        help="Rig (bundled name or rig file): its stroke limit and outer rate are used.",
     ),
     objective: str = typer.Option(
         "robust",
@@ -107,6 +114,7 @@ def tune(
         predictor_corner_hz=predictor_corner,
         peak_force=peak_force,
         stroke=stroke,
+        rig=rig,
         objective=objective,
         spec=Spec(spec_magnitude, spec_phase),
         mc_draws=mc,

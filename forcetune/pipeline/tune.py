@@ -61,6 +61,7 @@ from forcetune.compensator.zpoly import bilinear_constant
 from forcetune.errors import InputError, Refused
 from forcetune.excitation import Multisine, load_excitation, signal_extremes
 from forcetune.fileio import check_new, write_outputs
+from forcetune.rig import Rig, load_rig
 from forcetune.sysid.model import IdentifiedModel, load_model
 
 DEFAULT_SAMPLE_RATE_HZ = 1024.0
@@ -237,6 +238,8 @@ class TuneResult:
         The least-squares inner-loop delay of the identified model, s.
     objective : str
         What the internal-model search minimised.
+    rig : str or None
+        Name of the rig whose limits and rate were used.
     warnings : list of str
     files : list of Path
     wall_s : float
@@ -257,6 +260,7 @@ class TuneResult:
     noise_gain: float
     ls_delay_s: float
     objective: str = "spec"
+    rig: str | None = None
     warnings: list[str] = field(default_factory=list)
     files: list[Path] = field(default_factory=list)
     wall_s: float = 0.0
@@ -291,6 +295,7 @@ class TuneResult:
             )
         return {
             "form": d.form,
+            "rig": self.rig,
             "sample_rate_hz": d.sample_rate_hz,
             "band_hz": [float(self.f_hz[0]), float(self.f_hz[-1])],
             "lines": int(self.f_hz.size),
@@ -551,6 +556,7 @@ def design(
     excitation: Multisine | None = None,
     peak_force: float | None = None,
     stroke: float | None = None,
+    rig: Rig | str | os.PathLike | None = None,
     objective: str = "robust",
     spec: Spec | None = None,
     mc_draws: int = DEFAULT_MC_DRAWS,
@@ -586,7 +592,10 @@ def design(
     peak_force : float, optional
         Peak force whose worst-case stroke is checked (if no excitation), N.
     stroke : float, optional
-        Rig stroke limit, m from mid-stroke.
+        Rig stroke limit, m from mid-stroke (default the rig's, if a rig is given).
+    rig : Rig or str or path-like, optional
+        The rig (a bundled rig's name or a rig file): its stroke limit, and its outer rate
+        as the compensator rate.  Nothing else is taken from it.
     objective : {"robust", "spec", "complex"}
         What the internal-model search minimises (:mod:`forcetune.compensator.tuning`);
         ``robust`` needs the model covariance and ``mc_draws > 0``, else ``spec`` is used.
@@ -620,6 +629,16 @@ def design(
     fs = sample_rate_hz
     warnings: list[str] = []
     model_fs = model.provenance.get("sample_rate_hz")
+    if rig is not None:
+        rig = load_rig(rig)
+        rig_fs = rig.controller.outer_rate_hz
+        if fs is not None and abs(float(fs) - rig_fs) > 1e-9 * rig_fs:
+            raise InputError(
+                f"--fs {float(fs):g} Hz differs from rig {rig.name}'s outer rate {rig_fs:g} Hz"
+            )
+        fs = rig_fs
+        if stroke is None:
+            stroke = rig.limits.stroke
     if fs is None:
         fs = float(model_fs) if model_fs else DEFAULT_SAMPLE_RATE_HZ
     fs = float(fs)
@@ -782,6 +801,7 @@ def design(
         noise_gain=noise_gain(chosen),
         ls_delay_s=model.inner_loop.tau_s,
         objective=objective,
+        rig=None if rig is None else rig.name,
         warnings=warnings,
         wall_s=time.perf_counter() - t0,
     )
