@@ -300,3 +300,25 @@ def test_objective_and_spec_options(cli, models, tmp_path):
     )
     r = cli("tune", models[2], "--out", tmp_path / "d.json", "--spec-phase", "0")
     assert r.code == 2 and "spec phase_deg must be positive" in r.err
+
+
+def test_rig_option(cli, models, tmp_path):
+    r = cli(
+        "tune",
+        models[1],
+        "--out",
+        tmp_path / "c.json",
+        "--rig",
+        "paper-case1",
+        "--peak-force",
+        "200",
+        "--mc",
+        "0",
+    )
+    # A 200 N sine at 3 Hz needs ~0.37 m; paper-case1's interlock is at 45 mm.
+    assert r.code == 1 and "against a limit of 45 mm" in r.err
+    r = cli("tune", models[1], "--out", tmp_path / "c.json", "--rig", "no-such-rig")
+    assert r.code == 2 and r.err.count("\n") == 1
+    r = cli("tune", models[1], "--out", tmp_path / "c.json", "--rig", "paper-case1", "--fs", "2048")
+    assert r.code == 2 and "outer rate 1024 Hz" in r.err
+    assert list(tmp_path.iterdir()) == []
