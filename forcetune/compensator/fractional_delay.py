@@ -24,7 +24,6 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-import control
 import numpy as np
 from scipy import signal
 
@@ -87,6 +86,8 @@ def pade(delay: float, order: int) -> tuple[np.ndarray, np.ndarray]:
     n = int(order)
     if n == 0 or delay == 0:
         return np.array([1.0]), np.array([1.0])
+    import control  # deferred: python-control takes a second to import
+
     num_s, den_s = control.pade(delay, n)
     return bilinear(num_s, den_s, 1.0)
 

@@ -25,7 +25,6 @@ import warnings
 from dataclasses import asdict, dataclass
 from typing import Any
 
-import control
 import numpy as np
 
 from forcetune.compensator.coefficients import DiscreteTF
@@ -147,9 +146,17 @@ def _time_constant(r: float, fs: float) -> float:
     return -1.0 / (fs * math.log(r))
 
 
-def _to_tf(num: np.ndarray, den: np.ndarray, fs: float) -> control.TransferFunction:
+def _to_tf(num: np.ndarray, den: np.ndarray, fs: float):
+    import control  # deferred: python-control takes a second to import
+
     n = max(num.size, den.size)
     return control.tf(np.pad(num, (0, n - num.size)), np.pad(den, (0, n - den.size)), 1.0 / fs)
+
+
+def _stability_margins(loop):
+    import control
+
+    return control.stability_margins(loop, returnall=True)
 
 
 def loop_stability(
@@ -178,8 +185,7 @@ def loop_stability(
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         gm, pm, sm, wpc, wgc, wms = (
-            np.atleast_1d(np.asarray(v, dtype=float))
-            for v in control.stability_margins(loop, returnall=True)
+            np.atleast_1d(np.asarray(v, dtype=float)) for v in _stability_margins(loop)
         )
     hz = 1.0 / (2 * math.pi)
     # Gain margin: the crossing factor nearest to 1 in dB (below 1: a gain *reduction*).

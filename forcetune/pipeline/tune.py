@@ -749,7 +749,10 @@ def design(
         chosen, model, f, il_meas, excitation=excitation, peak_force=peak_force, limit_m=stroke
     )
     if stroke is not None and st is None:
-        warnings.append("a stroke limit was given but no excitation or peak force to check")
+        warnings.append(
+            f"the stroke limit ({1e3 * stroke:.4g} mm) was not checked: no force excitation"
+            " or peak force was given"
+        )
     cond = chosen.conditioning(f)
     if cond["double"] > CONDITIONING_LIMIT:
         warnings.append(
