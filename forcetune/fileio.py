@@ -8,11 +8,15 @@ under the final name, and an existing file is only replaced when the caller says
 from __future__ import annotations
 
 import contextlib
+import json
+import math
 import os
 import tempfile
 from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
-from typing import BinaryIO
+from typing import Any, BinaryIO
+
+import numpy as np
 
 from forcetune.errors import InputError
 
@@ -135,3 +139,43 @@ def write_outputs(
                 os.unlink(tmp)
         raise
     return paths
+
+
+def read_json(path: str | os.PathLike, what: str) -> Any:
+    """Parse a JSON file, turning every way it can fail into one :class:`InputError`.
+
+    Parameters
+    ----------
+    path : path-like
+    what : str
+        What the file is, for the message (``"model file"``, ``"excitation file"``, ...).
+
+    Raises
+    ------
+    InputError
+        ``<what> <path> does not exist`` or ``<what> <path> is not readable JSON (...)``.
+    """
+    path = Path(path)
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise InputError(f"{what} {path} does not exist") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise InputError(f"{what} {path} is not readable JSON ({exc})") from None
+
+
+def jsonable(obj: Any) -> Any:
+    """Convert numpy scalars and arrays, paths and non-finite floats (to ``None``) for JSON."""
+    if isinstance(obj, dict):
+        return {str(k): jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return jsonable(obj.tolist())
+    if isinstance(obj, np.generic):
+        return jsonable(obj.item())
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    if isinstance(obj, os.PathLike):
+        return os.fspath(obj)
+    return obj

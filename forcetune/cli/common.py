@@ -4,15 +4,14 @@ from __future__ import annotations
 
 import functools
 import json
-import math
 import sys
 from collections.abc import Callable, Sequence
 from typing import Any
 
-import numpy as np
 import typer
 
 from forcetune.errors import ForcetuneError
+from forcetune.fileio import jsonable
 
 
 def handle_errors(func: Callable) -> Callable:
@@ -36,26 +35,9 @@ def handle_errors(func: Callable) -> Callable:
     return wrapper
 
 
-def _plain(obj: Any) -> Any:
-    """Convert numpy scalars and arrays, paths and non-finite floats for JSON."""
-    if isinstance(obj, dict):
-        return {str(k): _plain(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_plain(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return _plain(obj.tolist())
-    if isinstance(obj, np.generic):
-        return _plain(obj.item())
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    if hasattr(obj, "__fspath__"):
-        return str(obj)
-    return obj
-
-
 def print_json(summary: dict[str, Any]) -> None:
     """Print a machine-readable summary on stdout."""
-    typer.echo(json.dumps(_plain(summary), indent=2))
+    typer.echo(json.dumps(jsonable(summary), indent=2))
 
 
 def print_table(rows: Sequence[Sequence[Any]], header: Sequence[str] | None = None) -> None:

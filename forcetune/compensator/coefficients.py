@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from forcetune.errors import InputError
-from forcetune.fileio import write_text
+from forcetune.fileio import read_json, write_text
 
 FORMAT = "forcetune.coefficients/1"
 LAW = "x_cmd[k] = G_r(z) f_des[k] + G_y(z) x_st[k]"
@@ -203,14 +203,7 @@ def load_coefficients(path: str | os.PathLike) -> Coefficients:
     InputError
         If the file is missing, not JSON, or not a valid coefficient file.
     """
-    path = Path(path)
-    try:
-        d = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise InputError(f"coefficient file {path} does not exist") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise InputError(f"coefficient file {path} is not readable JSON ({exc})") from None
-    return Coefficients.from_dict(d, source=str(path))
+    return Coefficients.from_dict(read_json(path, "coefficient file"), source=str(path))
 
 
 class _DF2T:

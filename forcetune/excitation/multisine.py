@@ -19,7 +19,6 @@ import json
 import os
 from dataclasses import dataclass, field
 from functools import cached_property
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -34,6 +33,7 @@ from forcetune.excitation.crest import (
 )
 from forcetune.excitation.grid import line_bins
 from forcetune.excitation.spectrum import relative_amplitudes
+from forcetune.fileio import read_json
 
 FORMAT = "forcetune.excitation/1"
 
@@ -547,11 +547,4 @@ def load_excitation(path: str | os.PathLike) -> Multisine:
     InputError
         If the file is missing, not JSON, or not a valid definition.
     """
-    path = Path(path)
-    try:
-        d = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise InputError(f"excitation file {path} does not exist") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise InputError(f"excitation file {path} is not readable JSON ({exc})") from None
-    return Multisine.from_dict(d, source=str(path))
+    return Multisine.from_dict(read_json(path, "excitation file"), source=str(path))

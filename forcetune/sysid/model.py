@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from forcetune.errors import InputError
-from forcetune.fileio import write_text
+from forcetune.fileio import jsonable, read_json, write_text
 
 FORMAT = "forcetune.model/1"
 INNER_LOOP_KINDS = ("delay", "delay-rational")
@@ -421,7 +421,7 @@ class IdentifiedModel:
 
     def to_json(self) -> str:
         """The model file as indented JSON."""
-        return json.dumps(_jsonable(self.to_dict()), indent=2) + "\n"
+        return json.dumps(jsonable(self.to_dict()), indent=2) + "\n"
 
     def save(self, path: str | os.PathLike, force: bool = False) -> Path:
         """Write the model file atomically (refusing to replace it unless ``force``)."""
@@ -491,20 +491,6 @@ class IdentifiedModel:
             raise InputError(f"{source}: unknown inner-loop kind {self.inner_loop.kind!r}")
 
 
-def _jsonable(obj: Any) -> Any:
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return _jsonable(obj.tolist())
-    if isinstance(obj, np.generic):
-        return _jsonable(obj.item())
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj
-
-
 def load_model(path: str | os.PathLike) -> IdentifiedModel:
     """Read a ``forcetune.model/1`` file.
 
@@ -513,11 +499,4 @@ def load_model(path: str | os.PathLike) -> IdentifiedModel:
     InputError
         If the file is missing, not JSON, or not a valid model.
     """
-    path = Path(path)
-    try:
-        d = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise InputError(f"model file {path} does not exist") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise InputError(f"model file {path} is not readable JSON ({exc})") from None
-    return IdentifiedModel.from_dict(d, source=str(path))
+    return IdentifiedModel.from_dict(read_json(path, "model file"), source=str(path))
