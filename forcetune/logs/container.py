@@ -22,6 +22,7 @@ forcetune's block layout on top of it, and readers of other layouts can do the s
 
 from __future__ import annotations
 
+import collections
 import contextlib
 import functools
 import hashlib
@@ -73,6 +74,8 @@ class _Contents:
     channels: dict[int, Channel] = field(default_factory=dict)
     chunks: dict[int, records.Chunk] = field(default_factory=dict)  # by file offset
     chunk_times: dict[int, tuple[int, int]] = field(default_factory=dict)  # from the index
+    # MessageIndex records (content start, length) of each chunk, by chunk offset.
+    message_indexes: dict[int, list[tuple[int, int]]] = field(default_factory=dict)
     metadata: list[Metadata] = field(default_factory=list)
     attachments: list[Attachment] = field(default_factory=list)
     loose: records.MessageTable | None = None  # messages outside chunks
@@ -155,6 +158,7 @@ def _scan_data(buf, name: str, stop: int) -> tuple[_Contents, int | None]:
     if not (len(table) and table.opcodes[-1] == Opcode.DATA_END):
         damaged_at = table.end
     loose = []
+    last_chunk = None
     for i, (op, a, n) in enumerate(
         zip(table.opcodes.tolist(), table.starts.tolist(), table.lengths.tolist(), strict=True)
     ):
@@ -165,6 +169,10 @@ def _scan_data(buf, name: str, stop: int) -> tuple[_Contents, int | None]:
             break
         if op == Opcode.MESSAGE:
             loose.append(i)
+        elif op == Opcode.CHUNK:
+            last_chunk = a - PREFIX
+        elif op == Opcode.MESSAGE_INDEX and last_chunk is not None:
+            c.message_indexes.setdefault(last_chunk, []).append((a, n))
     if loose:
         sel = np.zeros(len(table), dtype=bool)
         sel[loose] = True
@@ -207,6 +215,7 @@ def _locate(buf, name: str) -> _Contents:
         return scanned
 
     c = _Contents(warnings=scanned.warnings, loose=scanned.loose, statistics=summary.statistics)
+    c.message_indexes = scanned.message_indexes
     c.schemas = dict(summary.schemas)
     c.channels = dict(summary.channels)
     for sid, sch in scanned.schemas.items():
@@ -222,6 +231,12 @@ def _locate(buf, name: str) -> _Contents:
                 if at is None or PREFIX + at[1] != ix.chunk_length:
                     raise RecordError("no chunk record where the index points")
                 c.chunks[off] = records.parse_chunk(buf, *at)
+                if off not in c.message_indexes:
+                    found = [
+                        _record_at(buf, o, Opcode.MESSAGE_INDEX)
+                        for o in ix.message_index_offsets.values()
+                    ]
+                    c.message_indexes[off] = [f for f in found if f is not None]
             except RecordError:
                 c.warnings.append(
                     f"{name}: the chunk at byte {off} is damaged (it is not what the index"
@@ -343,6 +358,16 @@ class Container:
         """``t=<s> s`` from :attr:`origin_ns`, for messages."""
         return f"t={(ns - self.origin_ns) * 1e-9:.3f} s"
 
+    def message_offsets(self, offset: int) -> list[np.ndarray]:
+        """Message offsets the MessageIndex records of the chunk at ``offset`` list
+        (unverified: :func:`~forcetune.logs.records.scan_chunk` checks them)."""
+        out = []
+        for a, n in self.contents.message_indexes.get(offset, ()):
+            o = records.message_index_offsets(self.buf, a, n)
+            if o is not None:
+                out.append(o)
+        return out
+
     def tables(self) -> Iterator[tuple[records.MessageTable, object]]:
         """The messages of every readable chunk, then those outside chunks.
 
@@ -359,12 +384,25 @@ class Container:
         """
         c, name = self.contents, self.name
         offsets = sorted(c.chunks)
-        jobs = [
-            self.pool.submit(records.decompress_chunk, self.buf, c.chunks[o], self.check_crc)
-            for o in offsets
-        ]
+        # Decompress a few chunks ahead on the worker threads, not all of them: the
+        # memory held stays a few chunks whatever the file size.
+        ahead = 2 * _WORKERS
+        jobs: collections.deque[Future] = collections.deque()
+
+        def submit(k: int) -> None:
+            if k < len(offsets):
+                jobs.append(
+                    self.pool.submit(
+                        records.decompress_chunk, self.buf, c.chunks[offsets[k]], self.check_crc
+                    )
+                )
+
+        for k in range(ahead):
+            submit(k)
         no_crc = False
-        for off, job in zip(offsets, jobs, strict=True):
+        for k, off in enumerate(offsets):
+            job = jobs.popleft()
+            submit(k + ahead)
             t0, t1 = self.chunk_times(off)
             no_crc |= c.chunks[off].uncompressed_crc == 0
             try:
@@ -376,7 +414,7 @@ class Container:
                     f" {self.t(t1)}) {exc}; skipped, its samples are missing"
                 )
                 continue
-            inner = records.scan_records(data)
+            inner = records.scan_chunk(data, self.message_offsets(off))
             if inner.stop_reason:
                 c.warnings.append(
                     f"{name}: chunk at byte {off} ({self.t(t0)} to {self.t(t1)}) holds a record"

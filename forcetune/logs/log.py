@@ -55,12 +55,19 @@ class Gap:
     ``clock_jump``, ``rate_change``, ``unit_change``
         The data after this point cannot be put on the signal's time base (a jump that
         is not a whole number of samples, another sample rate, another unit).  The
-        signal is cut at ``index``; the ``samples`` after it are dropped.
+        signal is cut at ``index``; the ``samples`` after it are dropped.  (Per-sample
+        logs: samples whose time stamps lie far away from the longest run of
+        consecutive samples, see :mod:`forcetune.logs.stamps`.)
+    ``nonfinite``
+        The file itself holds NaN or infinite values there (a sensor fault, a logger's
+        "no value").  They are kept as read, never replaced: ``values[index : index +
+        samples]`` are not finite.
 
     Attributes
     ----------
     kind : str
-        ``gap``, ``overlap``, ``clock_jump``, ``rate_change`` or ``unit_change``.
+        ``gap``, ``overlap``, ``clock_jump``, ``rate_change``, ``unit_change`` or
+        ``nonfinite``.
     index : int
         Sample index in :attr:`Signal.values` where it occurs.
     start_ns, stop_ns : int
@@ -92,6 +99,66 @@ class Gap:
         }
 
 
+@dataclass(frozen=True)
+class Timing:
+    """How the time stamps of a per-sample signal fitted its uniform time base.
+
+    Readers of per-sample logs (one message or row per sample) place each sample at
+    the nearest instant of a uniform grid ``t0 + k / fs`` fitted to the stamps (see
+    :mod:`forcetune.logs.stamps`); this records how well they fitted.
+
+    Attributes
+    ----------
+    source : str
+        Where the stamps came from: ``log_time``, ``publish_time``, a field path, a
+        CSV column.
+    stamps : int
+        Samples read (before duplicates were dropped).
+    rate_hz : float
+        Sample rate fitted to the stamps, Hz.
+    nominal_rate_hz : float or None
+        The rate the channel map gave, if any.
+    jitter_rms, jitter_max : float
+        Distance of the stamps from their grid instants, in sample periods (rms and
+        largest).
+    duplicates : int
+        Samples whose stamp repeats an earlier sample's exactly (dropped).
+    collisions : int
+        Samples with a distinct stamp that fell on an instant already taken (dropped;
+        the stamps are too irregular for one uniform grid there).
+    non_monotonic : int
+        Places where a stamp is earlier than the one read before it (the samples were
+        put in time order).
+    """
+
+    source: str
+    stamps: int
+    rate_hz: float
+    nominal_rate_hz: float | None
+    jitter_rms: float
+    jitter_max: float
+    duplicates: int = 0
+    collisions: int = 0
+    non_monotonic: int = 0
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready form (jitter also in s)."""
+        period = 1.0 / self.rate_hz
+        return {
+            "source": self.source,
+            "stamps": self.stamps,
+            "rate_hz": self.rate_hz,
+            "nominal_rate_hz": self.nominal_rate_hz,
+            "jitter_rms_samples": self.jitter_rms,
+            "jitter_max_samples": self.jitter_max,
+            "jitter_rms_s": self.jitter_rms * period,
+            "jitter_max_s": self.jitter_max * period,
+            "duplicates": self.duplicates,
+            "collisions": self.collisions,
+            "non_monotonic": self.non_monotonic,
+        }
+
+
 @dataclass(frozen=True, eq=False)
 class Signal:
     """One uniformly sampled signal.
@@ -116,6 +183,9 @@ class Signal:
         ``forcetune info``.
     gaps : tuple of Gap
         Discontinuities found while reading (see :class:`Gap`); empty for a clean signal.
+    timing : Timing, optional
+        How the per-sample time stamps fitted the uniform time base (per-sample
+        readers only).
     """
 
     name: str
@@ -126,6 +196,7 @@ class Signal:
     timestamps_ns: np.ndarray | None = None
     topic: str | None = None
     gaps: tuple[Gap, ...] = ()
+    timing: Timing | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "values", np.asarray(self.values, dtype=np.float64))
@@ -154,12 +225,15 @@ class Signal:
         return self.t0_ns + round(self.n * 1e9 / self.sample_rate_hz)
 
     def segments(self) -> list[tuple[int, int]]:
-        """Index ranges ``[start, stop)`` free of the NaN samples of :attr:`gaps`.
+        """Index ranges ``[start, stop)`` free of the missing (``gap``) and non-finite
+        (``nonfinite``) samples of :attr:`gaps`.
 
         A consumer that needs uninterrupted data (e.g. whole excitation periods) picks
         from these.
         """
-        holes = sorted((g.index, g.index + g.samples) for g in self.gaps if g.kind == "gap")
+        holes = sorted(
+            (g.index, g.index + g.samples) for g in self.gaps if g.kind in ("gap", "nonfinite")
+        )
         out, start = [], 0
         for a, b in holes:
             if a > start:
@@ -291,11 +365,18 @@ class Log:
     def aligned(self, names: list[str]) -> tuple[float, int, np.ndarray]:
         """Samples of several signals on one common time base.
 
-        The rule: signals must share the sample rate (within 1 ppm), and their first
-        samples must coincide to within a tenth of a sample; they are then cut to their
-        common span.  Nothing is resampled or interpolated: samples a reader could not
-        recover (see :attr:`Signal.gaps`) are NaN here too; :meth:`Signal.segments`
-        gives the uninterrupted ranges.
+        The rule (the same for every reader): signals must share the sample rate
+        (within 1 ppm), and their sampling instants must coincide to within a tenth of
+        a sample; they are then cut to their common span.  Signals at different rates,
+        or on clocks that are offset by a fraction of a sample (e.g. two per-sample
+        topics stamped by different nodes), are refused, never resampled: an FRF
+        estimated from samples taken at different instants would carry a phase error
+        of ``2 pi f dt``, which is what identification measures.  A per-sample log
+        gives every signal the uniform grid fitted to its own stamps
+        (:mod:`forcetune.logs.stamps`); signals of one message share their stamps and
+        so their grid.  Nothing is interpolated: samples a reader could not recover
+        (see :attr:`Signal.gaps`) are NaN here too; :meth:`Signal.segments` gives the
+        uninterrupted ranges.
 
         Parameters
         ----------

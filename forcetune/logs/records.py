@@ -139,6 +139,94 @@ def scan_records(
     )
 
 
+def message_index_offsets(buf, start: int, length: int) -> np.ndarray | None:
+    """Message offsets listed by the MessageIndex record whose content is at ``start``.
+
+    Returns
+    -------
+    ndarray of int64 or None
+        Offsets into the decompressed chunk (unsorted, as written); None if the record
+        is malformed.  MessageIndex records carry no CRC: callers verify the offsets
+        (:func:`scan_chunk` does).
+    """
+    if length < 6:
+        return None
+    (n,) = _U32.unpack_from(buf, start + 2)
+    if n % 16 or 6 + n > length:
+        return None
+    pairs = np.frombuffer(buf, "<u8", n // 8, start + 6).reshape(-1, 2)
+    return pairs[:, 1].astype(np.int64)
+
+
+def scan_chunk(data, offsets: list[np.ndarray] | None = None) -> RecordTable:
+    """Walk the records of a decompressed chunk, using its message index when it holds.
+
+    The walk is sequential by nature (each record's length locates the next).  For a
+    chunk of many small messages that costs about half a microsecond per record in
+    Python, so when the chunk's MessageIndex records are at hand their offsets are used
+    instead, and verified: every indexed position must hold a Message record that ends
+    inside the chunk and before the next indexed one; the stretches between them
+    (channel and schema records, messages the index leaves out) are walked
+    sequentially and must end exactly on the next indexed record.  Any mismatch falls
+    back to :func:`scan_records`.  The result is therefore always the records a
+    sequential walk from byte 0 finds.
+
+    Parameters
+    ----------
+    data : bytes-like
+        The decompressed chunk (CRC-checked by the caller).
+    offsets : list of ndarray of int64, optional
+        Message offsets from the chunk's MessageIndex records
+        (:func:`message_index_offsets`).
+
+    Returns
+    -------
+    RecordTable
+    """
+    size = len(data)
+    offs = None
+    if offsets:
+        offs = np.concatenate(offsets) if len(offsets) > 1 else offsets[0]
+        if not np.all(offs[1:] > offs[:-1]):  # one channel's index is already in order
+            offs = np.unique(offs)
+    if offs is None or offs.size < 16 or offs[0] < 0 or offs[-1] + PREFIX > size:
+        return scan_records(data)
+    raw = np.frombuffer(data, np.uint8)
+    if not np.all(raw[offs] == Opcode.MESSAGE):
+        return scan_records(data)
+    head = raw[offs[:, None] + np.arange(1, PREFIX)]
+    lengths = np.ascontiguousarray(head).view("<u8").reshape(-1)
+    if np.any(lengths > size):
+        return scan_records(data)
+    lengths = lengths.astype(np.int64)
+    ends = offs + PREFIX + lengths
+    nexts = np.append(offs[1:], size)
+    if np.any(ends > nexts):
+        return scan_records(data)
+    # Stretches not covered by the index: before the first message and between
+    # messages whose end is not the next indexed offset.
+    holes = [(0, int(offs[0]))] if offs[0] > 0 else []
+    for k in np.flatnonzero(ends < nexts).tolist():
+        holes.append((int(ends[k]), int(nexts[k])))
+    if not holes:
+        return RecordTable(
+            np.full(offs.size, Opcode.MESSAGE, np.uint8), offs + PREFIX, lengths, size
+        )
+    parts_op, parts_start, parts_len = [], [], []
+    for a, b in holes:
+        t = scan_records(data, a, b)
+        if t.stop_reason or t.end != b:
+            return scan_records(data)
+        parts_op.append(t.opcodes)
+        parts_start.append(t.starts)
+        parts_len.append(t.lengths)
+    opcodes = np.concatenate([np.full(offs.size, Opcode.MESSAGE, np.uint8), *parts_op])
+    starts = np.concatenate([offs + PREFIX, *parts_start])
+    lens = np.concatenate([lengths, *parts_len])
+    order = np.argsort(starts, kind="stable")
+    return RecordTable(opcodes[order], starts[order], lens[order], size)
+
+
 @dataclass(frozen=True)
 class MessageTable:
     """The Message records of a buffer, field by field.

@@ -25,6 +25,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from forcetune.logs.protowire import varints as _varints
+
 #: Fully qualified message name, used as the MCAP schema name.
 SCHEMA_NAME = "forcetune.SignalBlock"
 #: File name inside the descriptor set.
@@ -279,22 +281,6 @@ class Blocks:
     def bad(self) -> int:
         """Number of messages left out."""
         return int(self.failed.size)
-
-
-def _varints(raw: np.ndarray, pos: np.ndarray, width: int) -> tuple[np.ndarray, np.ndarray]:
-    """Decode one varint at each of ``pos``; returns (values as uint64, byte lengths).
-
-    A length of 0 marks a varint that does not end within ``width`` bytes (or the buffer).
-    """
-    idx = np.minimum(pos[:, None] + np.arange(width), raw.size - 1)
-    win = raw[idx].astype(np.uint64)
-    more = win >= 0x80
-    length = np.argmin(more, axis=1) + 1
-    length[more.all(axis=1)] = 0
-    keep = np.arange(width) < length[:, None]
-    shifts = (7 * np.arange(width)).astype(np.uint64)
-    value = np.bitwise_or.reduce(np.where(keep, (win & 0x7F) << shifts, 0), axis=1)
-    return value.astype(np.uint64), length
 
 
 def decode_blocks(buf, starts: np.ndarray, stops: np.ndarray) -> Blocks:

@@ -1,0 +1,166 @@
+"""What a per-sample reader asks of a payload decoder, and what it gets back.
+
+The decoders of the three encodings (:mod:`~forcetune.logs.json_fields`,
+:mod:`~forcetune.logs.protobuf_fields`, :mod:`~forcetune.logs.cdr_fields`) share this
+interface: they are built once per channel with the :class:`Want` list of the fields the
+channel map needs, then :meth:`decode` many messages of one buffer at once.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from forcetune.logs.channel_map import STAMP_FIELDS, FieldPath, format_path
+
+
+@dataclass(frozen=True)
+class Want:
+    """One value to extract from every message.
+
+    Attributes
+    ----------
+    path : FieldPath
+    kind : str
+        ``float`` (a number, as float64), ``int`` (an integer kept exact, int64; time
+        fields in ns) or ``stamp`` (a sec + nanosec message, as int64 ns).
+    """
+
+    path: FieldPath
+    kind: str = "float"
+
+
+@dataclass
+class Decoded:
+    """Values of many messages.
+
+    Attributes
+    ----------
+    values : dict of Want to ndarray, shape (m,)
+        float64 for ``float`` wants, int64 for ``int`` and ``stamp``.
+    present : dict of Want to ndarray of bool, shape (m,)
+        Whether the message holds the field (where not, the value is meaningless).
+    failed : ndarray of bool, shape (m,)
+        Messages that could not be decoded at all.
+    """
+
+    values: dict[Want, np.ndarray]
+    present: dict[Want, np.ndarray]
+    failed: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+
+
+def empty(wants: list[Want], m: int) -> Decoded:
+    """A :class:`Decoded` of ``m`` messages with nothing present yet."""
+    return Decoded(
+        {w: np.zeros(m, dtype=np.float64 if w.kind == "float" else np.int64) for w in wants},
+        {w: np.zeros(m, dtype=bool) for w in wants},
+        np.zeros(m, dtype=bool),
+    )
+
+
+class NotNumeric(ValueError):
+    """A wanted field that exists but holds no number (a string, a boolean, a message)."""
+
+    def __init__(self, path: FieldPath, what: str) -> None:
+        super().__init__(f"field {path.text!r} is {what}, not a number")
+        self.path = path
+        self.what = what
+
+
+class NoSuchField(ValueError):
+    """A wanted field the schema (or the messages) do not have."""
+
+    def __init__(self, path: FieldPath, available: list[str]) -> None:
+        have = ", ".join(available[:40]) + (" ..." if len(available) > 40 else "")
+        super().__init__(
+            f"no field {path.text!r} (the messages have: {have or 'no numeric fields'})"
+        )
+        self.path = path
+        self.available = available
+
+
+def get_path(obj, parts: tuple[str | int, ...], getter=None):
+    """Follow ``parts`` into a decoded object (dicts/lists, or attributes with ``getter``).
+
+    Raises
+    ------
+    KeyError
+        If the path does not exist.
+    """
+    for p in parts:
+        if isinstance(p, int):
+            try:
+                obj = obj[p]
+            except (IndexError, TypeError, KeyError):
+                raise KeyError(p) from None
+        elif getter is not None:
+            obj = getter(obj, p)
+        else:
+            if not isinstance(obj, dict) or p not in obj:
+                raise KeyError(p)
+            obj = obj[p]
+    return obj
+
+
+def stamp_ns(obj, getter=None) -> int:
+    """ns of a stamp object (``sec`` + ``nanosec`` or another pair of
+    :data:`~forcetune.logs.channel_map.STAMP_FIELDS`).
+
+    Raises
+    ------
+    KeyError
+        If it holds none of the pairs.
+    """
+    for s, ns in STAMP_FIELDS:
+        try:
+            a = get_path(obj, (s,), getter)
+            b = get_path(obj, (ns,), getter)
+        except KeyError:
+            continue
+        return int(a) * 1_000_000_000 + int(b)
+    raise KeyError("stamp")
+
+
+def numeric_leaves(obj, prefix: tuple = ()) -> list[tuple[tuple, object]]:
+    """(path parts, value) of every number inside a decoded JSON value, in document
+    order (booleans are not numbers)."""
+    out = []
+    if isinstance(obj, dict):
+        for k, v in obj.items():
+            out.extend(numeric_leaves(v, (*prefix, k)))
+    elif isinstance(obj, list):
+        for i, v in enumerate(obj):
+            out.extend(numeric_leaves(v, (*prefix, i)))
+    elif isinstance(obj, (int, float)) and not isinstance(obj, bool):
+        out.append((prefix, obj))
+    return out
+
+
+def describe_value(v) -> str:
+    """``a string``, ``a boolean``, ... for messages."""
+    if isinstance(v, bool):
+        return "a boolean"
+    if isinstance(v, str):
+        return "a string"
+    if isinstance(v, dict):
+        return "an object"
+    if isinstance(v, list):
+        return "an array"
+    if v is None:
+        return "null"
+    return type(v).__name__
+
+
+__all__ = [
+    "Decoded",
+    "NoSuchField",
+    "NotNumeric",
+    "Want",
+    "describe_value",
+    "empty",
+    "format_path",
+    "get_path",
+    "numeric_leaves",
+    "stamp_ns",
+]
