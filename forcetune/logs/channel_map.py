@@ -165,6 +165,13 @@ class TimeSource:
             return None
         return self.unit or ("s" if csv else "stamp")
 
+    def ns_per_unit(self, csv: bool = False) -> float:
+        """ns per unit of a numeric time field or column (``s`` -> 1e9)."""
+        unit = self.resolved_unit(csv)
+        if unit in (None, "stamp"):
+            raise ValueError(f"time source {self.source!r} is not a number with a unit")
+        return TIME_UNITS[unit]
+
     def describe(self, csv: bool = False) -> str:
         """``log_time``, ``header.stamp``, ``t (s)``."""
         unit = self.resolved_unit(csv)

@@ -19,6 +19,7 @@ and CRC-checking chunks, skipping damaged ones with a warning -- is
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 from collections.abc import Iterable
@@ -32,6 +33,7 @@ from forcetune.logs.assemble import assemble_blocks
 from forcetune.logs.container import Container, open_mcap
 from forcetune.logs.log import RUN_METADATA, Event, Log, Signal
 from forcetune.logs.signal_block import SCHEMA_NAME, Blocks, decode_blocks
+from forcetune.logs.stamps import nonfinite_gaps
 
 
 class _BlockChannel:
@@ -176,6 +178,18 @@ def _signals(mcap: Container, sinks: _Sinks) -> dict[str, Signal]:
         if bc.name in signals:
             warnings.append(f"{name}: two channels for signal {bc.name}; the second is ignored")
             continue
+        finite = sig.values.copy()
+        for g in sig.gaps:
+            if g.kind == "gap":
+                finite[g.index : g.index + g.samples] = 0.0
+        bad = nonfinite_gaps(
+            finite, sig.t0_ns, sig.sample_rate_hz, f"{bc.name} ({bc.topic})", mcap.origin_ns
+        )
+        if bad:
+            sig = dataclasses.replace(
+                sig, gaps=tuple(sorted((*sig.gaps, *bad), key=lambda g: g.index))
+            )
+            gap_warnings = [*gap_warnings, *(g.message for g in bad[:10])]
         signals[bc.name] = sig
         warnings.extend(f"{name}: {w}" for w in gap_warnings)
     return signals

@@ -1,0 +1,291 @@
+"""Read per-sample MCAP logs (other loggers: one message per sample) through a channel map.
+
+The container work (mapping the file, CRC checks, skipping damaged chunks with their
+time range, streaming a truncated file) is :func:`forcetune.logs.container.open_mcap`,
+shared with forcetune's own layout.  For each topic the map names, a decoder for its
+message encoding is built from the channel's schema (``json``:
+:mod:`~forcetune.logs.json_fields`, ``protobuf``: :mod:`~forcetune.logs.protobuf_fields`,
+``cdr``: :mod:`~forcetune.logs.cdr_fields`); each chunk's messages of that topic are
+decoded in bulk; the time stamps and values are then put on a uniform time base by
+:func:`forcetune.logs.stamps.signal_from_stamps`, which reports every irregularity.
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+from forcetune.errors import InputError
+from forcetune.logs.channel_map import RECORD_TIMES, ChannelMap, FieldPath, TimeSource
+from forcetune.logs.container import Container, open_mcap
+from forcetune.logs.fields import Decoded, NoSuchField, NotNumeric, Want
+from forcetune.logs.log import RUN_METADATA, Log, Signal
+from forcetune.logs.stamps import signal_from_stamps
+
+#: Message encodings with a decoder.
+ENCODINGS = ("json", "protobuf", "cdr")
+
+
+def time_want(ts: TimeSource) -> Want | None:
+    """The field to decode for a time source (None for log_time / publish_time)."""
+    if ts.is_record_time:
+        return None
+    unit = ts.resolved_unit()
+    return Want(
+        FieldPath.parse(ts.source),
+        "stamp" if unit == "stamp" else ("int" if unit == "ns" else "float"),
+    )
+
+
+def make_decoder(mcap: Container, channel, wants: list[Want]):
+    """A bulk decoder for ``channel``'s encoding and schema.
+
+    Raises
+    ------
+    InputError
+        No decoder for the encoding, a schema that does not parse, a wanted field that
+        is missing or not numeric (naming file, topic, field).
+    """
+    enc = channel.message_encoding
+    schema = mcap.schemas.get(channel.schema_id)
+    where = f"{mcap.name}: {channel.topic}"
+    try:
+        if enc == "json":
+            from forcetune.logs.json_fields import JsonFields
+
+            return JsonFields(wants)
+        if enc == "protobuf":
+            from forcetune.logs.protobuf_fields import ProtobufFields, SchemaError
+
+            if schema is None or schema.encoding != "protobuf":
+                raise InputError(
+                    f"{where}: protobuf messages without a protobuf schema; cannot decode"
+                )
+            try:
+                return ProtobufFields(schema.name, schema.data, wants)
+            except SchemaError as exc:
+                raise InputError(f"{where}: {exc}") from None
+        if enc == "cdr":
+            from forcetune.logs.cdr_fields import CdrFields, SchemaError
+
+            if schema is None or schema.encoding != "ros2msg":
+                got = schema.encoding if schema else "none"
+                raise InputError(
+                    f"{where}: cdr messages with schema encoding {got!r}; only ros2msg"
+                    " definitions can be decoded"
+                )
+            try:
+                return CdrFields(schema.name, bytes(schema.data).decode("utf-8"), wants)
+            except (SchemaError, UnicodeDecodeError) as exc:
+                raise InputError(f"{where}: {exc}") from None
+    except NoSuchField as exc:
+        raise InputError(f"{where}: {exc}") from None
+    except NotNumeric as exc:
+        raise InputError(f"{where}: {exc}") from None
+    raise InputError(
+        f"{where}: message encoding {enc or 'none'!r} has no decoder (forcetune reads"
+        f" {', '.join(ENCODINGS)})"
+    )
+
+
+class _Topic:
+    """Collects the decoded fields of one topic, chunk by chunk."""
+
+    def __init__(self, mcap: Container, topic: str, specs: list) -> None:
+        self.topic = topic
+        self.specs = specs
+        wants: dict[Want, None] = {}
+        for s in specs:
+            wants.setdefault(Want(s.field))
+            tw = time_want(s.time)
+            if tw is not None:
+                wants.setdefault(tw)
+        self.wants = list(wants)
+        self.mcap = mcap
+        self.decoder = None
+        self.parts: list[tuple[Decoded, np.ndarray, np.ndarray]] = []
+        self.channels: set[int] = set()
+
+    def add(self, channel, table, rows, buf) -> None:
+        if self.decoder is None:
+            self.decoder = make_decoder(self.mcap, channel, self.wants)
+        try:
+            d = self.decoder.decode(buf, table.data_start[rows], table.data_stop[rows])
+        except NotNumeric as exc:
+            raise InputError(f"{self.mcap.name}: {self.topic}: {exc}") from None
+        self.parts.append(
+            (d, table.log_time[rows].astype(np.int64), table.publish_time[rows].astype(np.int64))
+        )
+
+    def column(self, want: Want) -> tuple[np.ndarray, np.ndarray]:
+        vals = np.concatenate([d.values[want] for d, _, _ in self.parts])
+        pres = np.concatenate([d.present[want] & ~d.failed for d, _, _ in self.parts])
+        return vals, pres
+
+    def record_time(self, name: str) -> np.ndarray:
+        k = 1 if name == "log_time" else 2
+        return np.concatenate([p[k] for p in self.parts])
+
+    def failed(self) -> int:
+        return int(sum(int(d.failed.sum()) for d, _, _ in self.parts))
+
+
+def _read(mcap: Container, cmap: ChannelMap) -> Log:
+    name, warnings = mcap.name, mcap.warnings
+    cmap.for_mcap(name)
+    by_topic: dict[str, list] = {}
+    for s in cmap.signals.values():
+        by_topic.setdefault(s.topic, []).append(s)
+    topics = {t: _Topic(mcap, t, specs) for t, specs in by_topic.items()}
+    ids: dict[int, _Topic | None] = {}
+
+    def topic_of(cid: int):
+        if cid not in ids:
+            ch = mcap.channels.get(cid)
+            ids[cid] = topics.get(ch.topic) if ch is not None else None
+            if ids[cid] is not None:
+                ids[cid].channels.add(cid)
+        return ids[cid]
+
+    for table, buf in mcap.tables():
+        if not len(table):
+            continue
+        cid_all = table.channel_id
+        for cid in np.unique(cid_all).tolist():
+            tp = topic_of(cid)
+            if tp is None:
+                continue
+            rows = np.flatnonzero(cid_all == cid)
+            tp.add(mcap.channels[cid], table, rows, buf)
+
+    present_topics = sorted({ch.topic for ch in mcap.channels.values()})
+    for t, tp in topics.items():
+        if not tp.parts:
+            if t not in present_topics:
+                raise InputError(
+                    f"{name}: no topic {t!r} (named by {cmap.source}); the file has:"
+                    f" {', '.join(present_topics) or 'no topics'}"
+                )
+            if mcap.truncated_at is None and not mcap.chunks_lost:
+                raise InputError(f"{name}: topic {t!r} holds no messages")
+    truncation_note = len(warnings)
+    signals: dict[str, Signal] = {}
+    for t, tp in topics.items():
+        if not tp.parts:
+            continue
+        bad = tp.failed()
+        if bad:
+            warnings.append(
+                f"{name}: {t}: {bad} message(s) do not decode; their samples are missing"
+            )
+        for s in tp.specs:
+            w = Want(s.field)
+            found = getattr(tp.decoder, "found", None)
+            vals, pres = tp.column(w)
+            if not pres.any():
+                if found is not None and w not in found:
+                    raise InputError(f"{name}: {t}: {tp.decoder.missing(w)}")
+                raise InputError(f"{name}: {t}: field {s.field.text!r} is in no message")
+            tw = time_want(s.time)
+            if tw is None:
+                stamps, tpres = tp.record_time(s.time.source), np.ones(vals.size, bool)
+            else:
+                stamps, tpres = tp.column(tw)
+                if not tpres.any():
+                    if found is not None and tw not in found:
+                        raise InputError(f"{name}: {t}: time source: {tp.decoder.missing(tw)}")
+                    raise InputError(f"{name}: {t}: time field {s.time.source!r} is in no message")
+                if tw.kind == "float":
+                    stamps = np.rint(stamps * s.time.ns_per_unit()).astype(np.int64)
+            keep = pres & tpres
+            lost = int(vals.size - keep.sum())
+            if lost:
+                warnings.append(
+                    f"{name}: {s.signal} ({s.where()}): {lost} message(s) lack the field or"
+                    " its time stamp; those samples are missing"
+                )
+            values = vals[keep] * s.scale + s.offset
+            try:
+                sig, sw = signal_from_stamps(
+                    s.signal,
+                    stamps[keep],
+                    values,
+                    s.unit,
+                    where=s.where(),
+                    topic=t,
+                    source=s.time.describe(),
+                    rate_hz=s.time.rate_hz,
+                    origin_ns=mcap.origin_ns,
+                )
+            except ValueError as exc:
+                raise InputError(f"{name}: {exc}") from None
+            signals[s.signal] = sig
+            warnings.extend(f"{name}: {x}" for x in sw)
+    if mcap.truncated_at is not None:
+        kept = (
+            f"samples from {mcap.t(min(s.t0_ns for s in signals.values()))} to"
+            f" {mcap.t(max(s.end_ns for s in signals.values()))} survived"
+            if signals
+            else "no samples survived"
+        )
+        warnings.insert(
+            truncation_note,
+            f"{name}: the file ends or is damaged at byte {mcap.truncated_at} of {mcap.size}"
+            " and has no usable summary (truncated?); every complete record before it was"
+            f" read: {kept}",
+        )
+    if not signals:
+        raise InputError(f"{name}: no samples survived in any mapped topic ({'; '.join(warnings)})")
+    metadata: dict[str, str] = {}
+    for m in mcap.metadata:
+        prefix = "" if m.name == RUN_METADATA else f"{m.name}."
+        for k, v in m.metadata.items():
+            metadata.setdefault(prefix + k, v)
+    attachments = {}
+    media = {}
+    for a in mcap.attachments:
+        attachments.setdefault(a.name, bytes(a.data))
+        media.setdefault(a.name, a.media_type)
+    return Log(
+        signals=signals,
+        metadata=metadata,
+        attachments=attachments,
+        warnings=warnings,
+        source=name,
+        sha256=mcap.sha256,
+        attachment_media_types=media,
+    )
+
+
+def read_per_sample(
+    path: str | os.PathLike, channel_map: ChannelMap, *, check_crc: bool = True
+) -> Log:
+    """Read a per-sample MCAP log through a channel map.
+
+    Parameters
+    ----------
+    path : path-like
+    channel_map : ChannelMap
+    check_crc : bool
+        Check chunk CRCs (default; a chunk that fails is skipped with a warning naming
+        its time range).
+
+    Returns
+    -------
+    Log
+        One signal per map entry, on the uniform grid fitted to its stamps, with
+        :attr:`~forcetune.logs.Signal.timing` and gaps; warnings for everything
+        irregular.
+
+    Raises
+    ------
+    InputError
+        Missing topic or field (listing what the file holds), non-numeric field,
+        encoding without a decoder, not an MCAP file, ...
+    """
+    with open_mcap(path, check_crc=check_crc) as mcap:
+        return _read(mcap, channel_map)
+
+
+__all__ = ["ENCODINGS", "RECORD_TIMES", "read_per_sample"]

@@ -1,0 +1,91 @@
+"""One entry point for every command that reads a log: :func:`open_log`.
+
+Dispatch:
+
+- ``.csv``: :func:`forcetune.logs.csv_log.read_csv_log` (a channel map is required);
+- an MCAP file in forcetune's block layout (``/rig/<signal>`` channels of
+  ``forcetune.SignalBlock``): :func:`forcetune.logs.mcap_reader.read_log` (a channel map
+  is not needed and not used);
+- any other MCAP file (per-sample messages from another logger):
+  :func:`forcetune.logs.per_sample.read_per_sample` with the channel map, or a refusal
+  that says how to write one (``forcetune info LOG --suggest-map map.toml``).
+
+Every path returns the same :class:`~forcetune.logs.Log`.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from forcetune.errors import InputError
+from forcetune.logs import mcap_reader, per_sample
+from forcetune.logs.channel_map import ChannelMap, as_channel_map
+from forcetune.logs.container import open_mcap
+from forcetune.logs.csv_log import read_csv_log
+from forcetune.logs.log import Log
+
+
+def is_csv(path: str | os.PathLike) -> bool:
+    """Whether ``path`` is read as CSV (by its suffix)."""
+    return Path(path).suffix.lower() in (".csv", ".tsv", ".txt")
+
+
+def open_log(
+    path: str | os.PathLike,
+    channel_map: ChannelMap | str | os.PathLike | None = None,
+    *,
+    check_crc: bool = True,
+) -> Log:
+    """Read any log forcetune understands.
+
+    Parameters
+    ----------
+    path : path-like
+        ``.mcap`` (forcetune's block layout, or per-sample messages in ``json``,
+        ``protobuf`` or ``cdr``) or ``.csv``.
+    channel_map : ChannelMap or path-like, optional
+        Required for per-sample MCAP and CSV logs
+        (:mod:`forcetune.logs.channel_map`).
+    check_crc : bool
+        Check chunk CRCs (default).
+
+    Returns
+    -------
+    Log
+
+    Raises
+    ------
+    InputError
+        One line naming the file and the problem (no map where one is needed, missing
+        topic or field, not numeric, not MCAP, empty, ...).
+    """
+    cmap = as_channel_map(channel_map)
+    name = str(path)
+    if is_csv(path):
+        if cmap is None:
+            raise InputError(
+                f"{name}: a CSV log needs a channel map naming its time and signal columns"
+                f" (--map FILE; `forcetune info {name} --suggest-map map.toml` writes a starter map)"
+            )
+        return read_csv_log(path, cmap)
+    with open_mcap(path, check_crc=check_crc) as mcap:
+        channels = list(mcap.channels.values())
+        block = any(mcap_reader._is_block_channel(c, mcap.schemas) for c in channels)
+        if block or (cmap is None and not channels):
+            log = mcap_reader._read(mcap, None)
+            if cmap is not None:
+                log.warnings.append(
+                    f"{name}: in forcetune's own layout; the channel map {cmap.source} is not used"
+                )
+            return log
+        if cmap is None:
+            topics = ", ".join(
+                f"{c.topic} ({c.message_encoding or 'no encoding'})" for c in channels
+            )
+            raise InputError(
+                f"{name}: per-sample messages from another logger ({topics}); reading them"
+                f" needs a channel map (--map FILE; `forcetune info {name} --suggest-map"
+                " map.toml` lists the fields and writes a starter map)"
+            )
+        return per_sample._read(mcap, cmap)
