@@ -7,8 +7,14 @@ from pathlib import Path
 import typer
 
 from forcetune.cli.common import handle_errors, print_json, print_table
-from forcetune.logs import read_log
+from forcetune.errors import InputError
+from forcetune.fileio import write_text
+from forcetune.logs import open_log
 from forcetune.logs.describe import describe
+from forcetune.logs.suggest import starter_map, survey
+
+#: Value of --suggest-map given without a file: print the map.
+_STDOUT = "-"
 
 
 def _size(n: int | None) -> str:
@@ -25,13 +31,74 @@ def _opt(v) -> str:
     return "" if v is None else f"{v:.6g}" if isinstance(v, float) else str(v)
 
 
+def _suggest(log: Path, target: str, json_out: bool, force: bool) -> None:
+    s = survey(log)
+    text = starter_map(s)
+    if json_out:
+        print_json(s | {"map": text, "map_file": None if target == _STDOUT else target})
+    if target != _STDOUT:
+        write_text(target, text, force=force)
+    if json_out:
+        return
+    for t in s["topics"]:
+        head = t["topic"] or s["file"]
+        typer.echo(
+            f"{head}  {t['encoding']}  schema {t['schema'] or '-'}  {t['messages']} messages"
+            f"  {_opt(t['rate_hz'])} Hz"
+            + (f"  stamps: {', '.join(t['stamps'])}" if t["stamps"] else "")
+        )
+        print_table(
+            [
+                [
+                    f["field"],
+                    f["samples"],
+                    _opt(f["rate_hz"]),
+                    _opt(f["min"]),
+                    _opt(f["max"]),
+                    f["signal"] or "",
+                ]
+                for f in t["fields"]
+            ],
+            header=["field", "samples", "rate_hz", "min", "max", "guess"],
+        )
+        typer.echo("")
+    if target == _STDOUT:
+        typer.echo(text, nl=False)
+    else:
+        typer.echo(f"starter map written to {target}")
+
+
 @handle_errors
 def info(
-    log: Path = typer.Argument(..., help="Log file (.mcap)."),
+    log: Path = typer.Argument(..., help="Log file (.mcap or .csv)."),
+    map_file: Path | None = typer.Argument(
+        None, metavar="[FILE]", help="With --suggest-map: where to write the starter map."
+    ),
     json_out: bool = typer.Option(False, "--json", help="Print a machine-readable summary."),
+    channel_map: Path | None = typer.Option(
+        None, "--map", help="Channel map (TOML) for a per-sample MCAP or CSV log."
+    ),
+    suggest_map: bool = typer.Option(
+        False,
+        "--suggest-map",
+        help="List every numeric field with rate and range, and write a starter channel map"
+        " to FILE (`info LOG --suggest-map FILE`; printed when no FILE is given).",
+    ),
+    force: bool = typer.Option(False, "--force", help="Replace an existing --suggest-map FILE."),
 ) -> None:
-    """Show a log's channels, rates, units, durations, metadata, attachments, events and gaps."""
-    d = describe(read_log(log))
+    """Show a log's channels, rates, units, durations, metadata, attachments, events, gaps,
+    time stamp quality and warnings.
+
+    Signals are used together only if they share one sample rate (within 1 ppm) and their
+    sampling instants coincide (within 0.1 sample); the "time bases" section shows which
+    signals can be combined.
+    """
+    if suggest_map:
+        _suggest(log, str(map_file) if map_file else _STDOUT, json_out, force)
+        return
+    if map_file is not None:
+        raise InputError(f"unexpected argument {map_file} (a FILE goes with --suggest-map)")
+    d = describe(open_log(log, channel_map))
     if json_out:
         print_json(d)
         return
@@ -109,6 +176,42 @@ def info(
             ],
             header=["signal", "kind", "t_s", "duration_s", "samples", "index"],
         )
+    timed = [c for c in d["channels"] if c["timing"]]
+    if timed:
+        typer.echo("\ntime stamps (per-sample signals; jitter in sample periods)")
+        print_table(
+            [
+                [
+                    c["signal"],
+                    c["timing"]["source"],
+                    f"{c['timing']['rate_hz']:.9g}",
+                    f"{c['timing']['jitter_rms_samples']:.3g}",
+                    f"{c['timing']['jitter_max_samples']:.3g}",
+                    c["timing"]["duplicates"],
+                    c["timing"]["collisions"],
+                    c["timing"]["non_monotonic"],
+                    c["missing_samples"],
+                    c["nonfinite_values"],
+                ]
+                for c in timed
+            ],
+            header=[
+                "signal",
+                "source",
+                "rate_hz",
+                "jitter_rms",
+                "jitter_max",
+                "duplicates",
+                "collisions",
+                "backwards",
+                "missing",
+                "nonfinite",
+            ],
+        )
+    bases = d["time_bases"]
+    typer.echo(f"\ntime bases: {len(bases)} ({d['alignment_rule']})")
+    for b in bases:
+        typer.echo(f"  {', '.join(b['signals'])}: {b['sample_rate_hz']:.9g} Hz")
     typer.echo(f"\nwarnings: {len(d['warnings'])}")
     for w in d["warnings"]:
         typer.echo(f"  {w}")

@@ -76,6 +76,9 @@ def describe(log: Log) -> dict[str, Any]:
                 "start_s": rel(s.t0_ns),
                 "end_s": rel(s.end_ns),
                 "nan_samples": int(np.count_nonzero(np.isnan(s.values))),
+                "missing_samples": sum(g.samples for g in s.gaps if g.kind == "gap"),
+                "nonfinite_values": sum(g.samples for g in s.gaps if g.kind == "nonfinite"),
+                "timing": s.timing.to_dict() if s.timing is not None else None,
                 "gaps": sig_gaps,
             }
         )
@@ -100,5 +103,35 @@ def describe(log: Log) -> dict[str, Any]:
         ],
         "events": [e.to_dict() | {"t_s": rel(e.time_ns)} for e in log.events],
         "gaps": gaps,
+        "time_bases": time_bases(log),
+        "alignment_rule": ALIGNMENT_RULE,
         "warnings": list(log.warnings),
     }
+
+
+#: How signals are combined (Log.aligned), for ``forcetune info``.
+ALIGNMENT_RULE = (
+    "signals are used together only if they share one sample rate (within 1 ppm) and their"
+    " sampling instants coincide (within 0.1 sample); otherwise they are refused, never"
+    " resampled"
+)
+
+
+def time_bases(log: Log) -> list[dict[str, Any]]:
+    """Groups of signals on one time base (same rate within 1 ppm, instants within 0.1
+    sample): the signals of a group can be used together (:meth:`Log.aligned`)."""
+    groups: list[dict[str, Any]] = []
+    for name in [n for n in SIGNALS if n in log.signals] + sorted(
+        n for n in log.signals if n not in SIGNALS
+    ):
+        s = log.signals[name]
+        for g in groups:
+            fs = g["sample_rate_hz"]
+            if abs(s.sample_rate_hz - fs) <= 1e-6 * fs:
+                k = (s.t0_ns - g["t0_ns"]) * fs * 1e-9
+                if abs(k - round(k)) <= 0.1:
+                    g["signals"].append(name)
+                    break
+        else:
+            groups.append({"signals": [name], "sample_rate_hz": s.sample_rate_hz, "t0_ns": s.t0_ns})
+    return groups

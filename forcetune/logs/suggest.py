@@ -1,0 +1,276 @@
+"""``forcetune info LOG --suggest-map``: every numeric field of a foreign log, and a
+starter channel map.
+
+:func:`survey` lists, for an MCAP file, every numeric field of every topic (decoded in
+bulk over the whole file, with the same decoders the reader uses) with its message rate
+and value range, and the time stamp fields found; for a CSV file, every numeric column.
+:func:`starter_map` turns that into a channel map: a field whose name is an obvious
+canonical signal (``force`` -> ``f``, ``x_p``, ``piston_position`` -> ``x_p``, ...) is
+mapped, each other numeric field is listed in a comment, and every scale is 1.0 with a
+note to check the raw unit.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+
+import numpy as np
+
+from forcetune.logs.channel_map import FORMAT, STAMP_FIELDS, FieldPath, format_path
+from forcetune.logs.fields import Want, get_path, numeric_leaves
+
+#: Field/column names that obviously are a canonical signal (last path segment, lower case).
+ALIASES = {
+    "x_cmd": ("x_cmd", "xcmd", "command", "position_command", "pos_cmd", "setpoint", "x_ref"),
+    "x_p": ("x_p", "xp", "piston", "piston_position", "actuator_position", "stroke", "lvdt"),
+    "f": ("f", "force", "load", "load_cell", "loadcell"),
+    "x_st": ("x_st", "xst", "structure", "structure_position", "specimen_position"),
+    "f_des": ("f_des", "fdes", "force_desired", "force_cmd", "force_setpoint", "force_ref"),
+    "u": ("u", "valve", "valve_cmd", "servovalve", "servo_valve"),
+    "dp": ("dp", "delta_p", "differential_pressure", "pressure_diff"),
+}
+_TIME_NAMES = ("t", "time", "time_s", "timestamp", "t_s", "seconds")
+
+
+def _guess(name: str) -> str | None:
+    key = re.sub(r"\[\d+\]", "", name.split(".")[-1]).lower()
+    for sig, names in ALIASES.items():
+        if key in names:
+            return sig
+    return None
+
+
+def _stats(values: np.ndarray, times_ns: np.ndarray | None) -> dict:
+    v = values[np.isfinite(values)]
+    rate = None
+    if times_ns is not None and times_ns.size > 1:
+        span = (int(times_ns.max()) - int(times_ns.min())) * 1e-9
+        rate = (times_ns.size - 1) / span if span > 0 else None
+    return {
+        "samples": int(values.size),
+        "rate_hz": rate,
+        "min": float(v.min()) if v.size else None,
+        "max": float(v.max()) if v.size else None,
+    }
+
+
+def _mcap_fields(mcap, channel, buf, table, rows) -> tuple[list[str], list[str]]:
+    """Numeric field paths and stamp paths of a channel, from its schema or first message."""
+    enc = channel.message_encoding
+    schema = mcap.schemas.get(channel.schema_id)
+    first = bytes(buf[table.data_start[rows[0]] : table.data_stop[rows[0]]])
+    stamps: list[str] = []
+    if enc == "json":
+        doc = json.loads(first)
+        paths = [format_path(p) for p, _ in numeric_leaves(doc)]
+    elif enc == "protobuf":
+        from forcetune.logs.protobuf_fields import ProtobufFields, numeric_paths
+
+        dec = ProtobufFields(schema.name, schema.data, [])
+        msg = dec._message_class()()
+        msg.ParseFromString(first)
+        paths = []
+        for p, _, repeated in numeric_paths(dec.types, schema.name):
+            if not repeated:
+                paths.append(p)  # proto3: also the fields the first message leaves at 0
+                continue
+            try:
+                n = len(get_path(msg, tuple(p.split(".")), getattr))
+            except (KeyError, AttributeError, TypeError):
+                continue
+            paths.extend(f"{p}[{i}]" for i in range(n))
+    elif enc == "cdr":
+        from forcetune.logs.cdr_fields import parse_msgdefs, walk_layout
+
+        defs = parse_msgdefs(schema.name, bytes(schema.data).decode())
+        leaves, _, _ = walk_layout(defs, schema.name, first)
+        paths = [format_path(p) for p in leaves]
+    else:
+        return [], []
+    for p in list(paths):
+        for a, b in STAMP_FIELDS:
+            if p.endswith("." + a) and p[: -len(a)] + b in paths:
+                stamps.append(p[: -len(a) - 1])
+    return paths, stamps
+
+
+def survey(path: str | os.PathLike, *, check_crc: bool = True) -> dict:
+    """Every numeric field of every topic (MCAP) or column (CSV), with rate and range.
+
+    Returns
+    -------
+    dict
+        ``file``, ``kind`` (``mcap`` or ``csv``), ``topics`` (``topic``, ``encoding``,
+        ``schema``, ``messages``, ``rate_hz``, ``stamps`` (time stamp fields),
+        ``fields``: list of ``field``, ``samples``, ``rate_hz``, ``min``, ``max``,
+        ``signal`` (a guessed canonical name or None)).
+
+    Raises
+    ------
+    InputError
+    """
+    from forcetune.logs.reader import is_csv
+
+    if is_csv(path):
+        return _survey_csv(path)
+    from forcetune.logs.container import open_mcap
+    from forcetune.logs.per_sample import make_decoder
+
+    topics: dict[int, dict] = {}
+    with open_mcap(path, check_crc=check_crc) as mcap:
+        state: dict[int, list] = {}
+        for table, buf in mcap.tables():
+            for cid in np.unique(table.channel_id).tolist():
+                ch = mcap.channels.get(cid)
+                if ch is None:
+                    continue
+                rows = np.flatnonzero(table.channel_id == cid)
+                if cid not in state:
+                    try:
+                        paths, stamps = _mcap_fields(mcap, ch, buf, table, rows)
+                    except Exception:  # undecodable first message, unknown encoding
+                        paths, stamps = [], []
+                    wants = [Want(FieldPath.parse(p)) for p in paths]
+                    dec = make_decoder(mcap, ch, wants) if wants else None
+                    sch = mcap.schemas.get(ch.schema_id)
+                    state[cid] = [dec, wants, stamps, [], []]
+                    topics[cid] = {
+                        "topic": ch.topic,
+                        "encoding": ch.message_encoding,
+                        "schema": sch.name if sch else None,
+                        "stamps": stamps,
+                    }
+                dec, wants, _, parts, times = state[cid]
+                times.append(table.log_time[rows].astype(np.int64))
+                if dec is not None:
+                    parts.append(dec.decode(buf, table.data_start[rows], table.data_stop[rows]))
+        for cid, (_, wants, _, parts, times) in state.items():
+            t = np.concatenate(times)
+            info = topics[cid]
+            info.update(_stats(np.zeros(t.size), t))
+            info["messages"] = info.pop("samples")
+            del info["min"], info["max"]
+            fields = []
+            for w in wants:
+                vals = np.concatenate([d.values[w][d.present[w]] for d in parts])
+                st = _stats(vals, t)
+                fields.append({"field": w.path.text, **st, "signal": _guess(w.path.text)})
+            info["fields"] = fields
+        return {"file": str(path), "kind": "mcap", "topics": list(topics.values())}
+
+
+def _survey_csv(path) -> dict:
+    from forcetune.logs.csv_log import read_table
+
+    header, rows, _, delim = read_table(path)
+    cols = []
+    tcol = next((h for h in header if h.lower() in _TIME_NAMES), header[0] if header else None)
+    times = None
+    for j, h in enumerate(header):
+        try:
+            v = np.array([float(r[j]) if j < len(r) and r[j].strip() else np.nan for r in rows])
+        except ValueError:
+            continue
+        if h == tcol:
+            times = np.rint(v * 1e9).astype(np.int64) if np.all(np.isfinite(v)) else None
+        cols.append((h, v))
+    fields = [
+        {"field": h, **_stats(v, times), "signal": None if h == tcol else _guess(h)}
+        for h, v in cols
+    ]
+    return {
+        "file": str(path),
+        "kind": "csv",
+        "delimiter": delim,
+        "time_column": tcol,
+        "topics": [
+            {
+                "topic": None,
+                "encoding": "csv",
+                "schema": None,
+                "messages": len(rows),
+                "rate_hz": fields[0]["rate_hz"] if fields else None,
+                "stamps": [],
+                "fields": fields,
+            }
+        ],
+    }
+
+
+def _fmt(v) -> str:
+    return "?" if v is None else f"{v:.6g}"
+
+
+def starter_map(s: dict) -> str:
+    """A channel map (TOML text) to start from, from :func:`survey`."""
+    csv = s["kind"] == "csv"
+    out = [
+        f"# Starter channel map for {s['file']}, written by forcetune info --suggest-map.",
+        "# Check every entry: the topic/field (or column), and the scale and offset that",
+        "# turn the raw numbers into SI (m, N, V, Pa): SI = raw * scale + offset.",
+        f'format = "{FORMAT}"',
+        "",
+        "[time]",
+    ]
+    stamps = [f"{t['topic']}: {p}" for t in s["topics"] for p in t["stamps"]]
+    if csv:
+        out.append(f'source = "{s["time_column"]}"')
+        out.append('unit = "s"  # s, ms, us or ns')
+        out += [
+            "",
+            "[csv]",
+            f'delimiter = "{s["delimiter"]}"' if s["delimiter"] != "\t" else 'delimiter = "\\t"',
+        ]
+    elif stamps:
+        first = s["topics"][[bool(t["stamps"]) for t in s["topics"]].index(True)]["stamps"][0]
+        out.append(f'source = "{first}"  # a stamp set when the sample was taken')
+        out.append('# other choices: "log_time" (when the logger received it), "publish_time"')
+    else:
+        out.append(
+            'source = "log_time"  # no header stamp found; "publish_time" is the other choice'
+        )
+    used: set[str] = set()
+    unmapped = []
+    for t in s["topics"]:
+        for f in t["fields"]:
+            sig = f["signal"]
+            if csv and f["field"] == s["time_column"]:
+                continue
+            if (
+                sig
+                and sig not in used
+                and not any(f["field"].startswith(p + ".") for p in t["stamps"])
+            ):
+                used.add(sig)
+                out += ["", f"[signals.{sig}]"]
+                if csv:
+                    out.append(f'column = "{f["field"]}"')
+                else:
+                    out.append(f'topic = "{t["topic"]}"')
+                    out.append(f'field = "{f["field"]}"')
+                out.append(
+                    f"scale = 1.0  # raw range {_fmt(f['min'])} .. {_fmt(f['max'])}"
+                    f" at {_fmt(f['rate_hz'])} Hz: check the raw unit"
+                )
+            elif not any(f["field"].startswith(p + ".") for p in t["stamps"]):
+                unmapped.append((t, f))
+    if unmapped:
+        out += ["", "# Other numeric fields (map them as [signals.<name>] if needed):"]
+        for t, f in unmapped:
+            where = f"column {f['field']!r}" if csv else f"{t['topic']} {f['field']}"
+            out.append(
+                f"#   {where}: {_fmt(f['min'])} .. {_fmt(f['max'])}, {_fmt(f['rate_hz'])} Hz"
+            )
+    if not used:
+        out += [
+            "",
+            "# No field name looked like a canonical signal; an entry looks like:",
+            "# [signals.f]",
+            '# topic = "/daq/sample"',
+            '# field = "load.force"',
+            "# scale = 1000.0",
+            '# unit = "N"',
+        ]
+    return "\n".join(out) + "\n"
