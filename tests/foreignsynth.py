@@ -133,8 +133,13 @@ PROTO = {
 }
 
 
-def rig_log(duration_s: float = 2.0, fs: float = 2000.0, *, t0_ns: int = 1_700_000_000_000_000_000,
-            seed: int = 1) -> Log:
+def rig_log(
+    duration_s: float = 2.0,
+    fs: float = 2000.0,
+    *,
+    t0_ns: int = 1_700_000_000_000_000_000,
+    seed: int = 1,
+) -> Log:
     """Six channels, values already quantised to what the raw encodings can carry exactly
     (so a round trip is exact: float32 valve, integer dp counts)."""
     rng = np.random.default_rng(seed)
@@ -181,8 +186,9 @@ def _times(log, stamps, log_times):
     return st, lt
 
 
-def write_json(path, log: Log, *, stamps=None, log_times=None, chunk_size: int = 1 << 20,
-               schema: bool = True) -> Path:
+def write_json(
+    path, log: Log, *, stamps=None, log_times=None, chunk_size: int = 1 << 20, schema: bool = True
+) -> Path:
     """Per-sample JSON messages through ``mcap.writer.Writer``."""
     from mcap.writer import Writer
 
@@ -195,7 +201,11 @@ def write_json(path, log: Log, *, stamps=None, log_times=None, chunk_size: int =
     with open(path, "wb") as fh:
         w = Writer(fh, chunk_size=chunk_size)
         w.start(profile="", library="test-json-logger")
-        sid = w.register_schema("daq.RigSample", "jsonschema", json.dumps(JSON_SCHEMA).encode()) if schema else 0
+        sid = (
+            w.register_schema("daq.RigSample", "jsonschema", json.dumps(JSON_SCHEMA).encode())
+            if schema
+            else 0
+        )
         cid = w.register_channel(TOPIC, "json", sid)
         dumps = json.JSONEncoder(separators=(",", ":")).encode
         for i, (s, t) in enumerate(zip(st.tolist(), lt.tolist(), strict=True)):
@@ -224,14 +234,28 @@ def proto_class():
     f = descriptor_pb2.FileDescriptorProto(syntax="proto3", **PROTO)
     F = descriptor_pb2.FieldDescriptorProto
     hdr = f.message_type.add(name="Header")
-    hdr.field.add(name="stamp", number=1, type=F.TYPE_MESSAGE, type_name=".google.protobuf.Timestamp", label=F.LABEL_OPTIONAL)
+    hdr.field.add(
+        name="stamp",
+        number=1,
+        type=F.TYPE_MESSAGE,
+        type_name=".google.protobuf.Timestamp",
+        label=F.LABEL_OPTIONAL,
+    )
     hdr.field.add(name="frame_id", number=2, type=F.TYPE_STRING, label=F.LABEL_OPTIONAL)
     load = f.message_type.add(name="Load")
     load.field.add(name="force", number=1, type=F.TYPE_DOUBLE, label=F.LABEL_OPTIONAL)
     m = f.message_type.add(name="RigSample")
-    m.field.add(name="header", number=1, type=F.TYPE_MESSAGE, type_name=".daq.Header", label=F.LABEL_OPTIONAL)
+    m.field.add(
+        name="header",
+        number=1,
+        type=F.TYPE_MESSAGE,
+        type_name=".daq.Header",
+        label=F.LABEL_OPTIONAL,
+    )
     m.field.add(name="position", number=2, type=F.TYPE_DOUBLE, label=F.LABEL_REPEATED)
-    m.field.add(name="load", number=3, type=F.TYPE_MESSAGE, type_name=".daq.Load", label=F.LABEL_OPTIONAL)
+    m.field.add(
+        name="load", number=3, type=F.TYPE_MESSAGE, type_name=".daq.Load", label=F.LABEL_OPTIONAL
+    )
     m.field.add(name="valve", number=4, type=F.TYPE_FLOAT, label=F.LABEL_OPTIONAL)
     m.field.add(name="dp_raw", number=5, type=F.TYPE_INT32, label=F.LABEL_OPTIONAL)
     m.field.add(name="status", number=6, type=F.TYPE_STRING, label=F.LABEL_OPTIONAL)
@@ -239,7 +263,9 @@ def proto_class():
     return GetMessageClass(pool.FindMessageTypeByName("daq.RigSample"))
 
 
-def write_protobuf(path, log: Log, *, stamps=None, log_times=None, chunk_size: int = 1 << 20) -> Path:
+def write_protobuf(
+    path, log: Log, *, stamps=None, log_times=None, chunk_size: int = 1 << 20
+) -> Path:
     """Per-sample protobuf messages through ``mcap_protobuf.writer.Writer``."""
     from mcap_protobuf.writer import Writer
 
@@ -266,8 +292,16 @@ def write_protobuf(path, log: Log, *, stamps=None, log_times=None, chunk_size: i
     return Path(path)
 
 
-def write_ros2(path, log: Log, *, stamps=None, log_times=None, chunk_size: int = 1 << 20,
-               spare=None, frame_ids=None) -> Path:
+def write_ros2(
+    path,
+    log: Log,
+    *,
+    stamps=None,
+    log_times=None,
+    chunk_size: int = 1 << 20,
+    spare=None,
+    frame_ids=None,
+) -> Path:
     """Per-sample ROS 2 CDR messages through ``mcap_ros2.writer.Writer``.
 
     ``spare`` (a list of lists) fills the variable-length ``float64[] spare`` field;

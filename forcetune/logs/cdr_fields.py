@@ -105,6 +105,8 @@ def walk_layout(defs: dict, root: str, payload: bytes):
         reader._align(4)
         at = reader.offset
         n = reader.uint32()
+        if n > len(payload) - reader.offset:  # cannot be: not this layout, or damaged
+            raise ValueError(f"a length prefix of {n} at byte {at} runs past the message")
         prefixes.append((at, n))
         return n
 
@@ -132,7 +134,8 @@ def walk_layout(defs: dict, root: str, payload: bytes):
                 if t.is_array:
                     n = t.array_size if t.is_fixed_size_array() else length()
                 for _ in range(n):
-                    reader.offset += length()
+                    k = length()  # (not `offset += length()`: that adds to the old offset)
+                    reader.offset += k
                 continue
             if t.type == "bool":
                 n = 1
