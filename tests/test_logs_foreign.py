@@ -53,7 +53,8 @@ def test_round_trip_official_writers(enc, files, rig):
     assert_exact(rig, back)
     assert back.warnings == []
     assert back.signals["f"].topic == fs.TOPIC
-    fs_, t0, v = back.aligned(["x_p", "f"])  # one message per sample: one time base
+    rate, t0, v = back.aligned(["x_p", "f"])  # one message per sample: one time base
+    assert abs(rate - 2000.0) < 1e-9 and t0 == rig.signals["f"].t0_ns
     assert v.shape == (2, rig.signals["f"].n)
 
 
