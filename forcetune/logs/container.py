@@ -354,6 +354,22 @@ class Container:
             times.append(int(loose.log_time.min()))
         return min(times) if times else 0
 
+    def truncation_warning(self, signals) -> str:
+        """The warning for a file without a usable summary: where it stops being
+        readable and the time range of the ``signals`` that survived."""
+        signals = list(signals)
+        kept = (
+            f"samples from {self.t(min(s.t0_ns for s in signals))} to"
+            f" {self.t(max(s.end_ns for s in signals))} survived"
+            if signals
+            else "no samples survived"
+        )
+        return (
+            f"{self.name}: the file ends or is damaged at byte {self.truncated_at} of {self.size}"
+            " and has no usable summary (truncated?); every complete record before it was"
+            f" read: {kept}"
+        )
+
     def t(self, ns: int) -> str:
         """``t=<s> s`` from :attr:`origin_ns`, for messages."""
         return f"t={(ns - self.origin_ns) * 1e-9:.3f} s"

@@ -234,18 +234,7 @@ def _read(mcap: Container, wanted: set[str] | None) -> Log:
 
     signals = _signals(mcap, sinks)
     if mcap.truncated_at is not None:
-        kept = (
-            f"samples from {mcap.t(min(s.t0_ns for s in signals.values()))} to"
-            f" {mcap.t(max(s.end_ns for s in signals.values()))} survived"
-            if signals
-            else "no samples survived"
-        )
-        warnings.insert(
-            truncation_note,
-            f"{name}: the file ends or is damaged at byte {mcap.truncated_at} of {mcap.size}"
-            " and has no usable summary (truncated?); every complete record before it was"
-            f" read: {kept}",
-        )
+        warnings.insert(truncation_note, mcap.truncation_warning(signals.values()))
     if not signals:
         raise InputError(
             f"{name}: no samples survived in any signal channel ({'; '.join(warnings)})"
