@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -96,3 +98,65 @@ def test_limit_events_during_the_measured_periods_are_refused():
     assert result.events
     with pytest.raises(InputError, match="event during the measured periods"):
         identify([result.log])
+
+
+def test_identify_reads_a_foreign_csv_through_a_channel_map(tmp_path, cli):
+    """`identify --map` on a controller-style CSV export gives the native log's model."""
+    rig = load_rig("paper-case2")
+    ms = _excitation()
+    log = simulator.simulate(rig, ms, seed=3).log
+    native = write_log(log, tmp_path / "run.mcap")
+    (tmp_path / "exc.json").write_text(ms.to_json())
+    fs, _, v = log.aligned(["x_cmd", "x_p", "x_st", "f"])
+    t = np.arange(v.shape[1]) / fs
+    # The export is in mm and kN, like data/rig-controller.csv; 12 significant digits keep
+    # the numbers far below the sensor noise (1 um, 1 N).
+    np.savetxt(
+        tmp_path / "run.csv",
+        np.column_stack([t, v[0] * 1e3, v[1] * 1e3, v[2] * 1e3, v[3] * 1e-3]),
+        fmt="%.12g",
+        delimiter=";",
+        header="time_s;cmd_mm;piston_mm;struct_mm;force_kN",
+        comments="",
+    )
+    cmap = tmp_path / "map.toml"
+    cmap.write_text(
+        Path(__file__)
+        .resolve()
+        .parents[1]
+        .joinpath("data/rig-controller-map.toml")
+        .read_text()
+        .replace("rate_hz = 1000.0", f"rate_hz = {fs}")
+    )
+    r1 = cli("identify", native, "--out", tmp_path / "m1.json", "--json")
+    r2 = cli(
+        "identify",
+        tmp_path / "run.csv",
+        "--map",
+        cmap,
+        "--excitation",
+        tmp_path / "exc.json",
+        "--out",
+        tmp_path / "m2.json",
+        "--json",
+    )
+    assert r1.code == 0, r1.err
+    assert r2.code == 0, r2.err
+    a, b = r1.json(), r2.json()
+    for sec, key in (
+        ("inner_loop", "tau_s"),
+        ("structure", "m_st"),
+        ("structure", "k_st"),
+        ("structure", "zeta"),
+        ("compliance", "k_lc"),
+    ):
+        assert b[sec][key] == pytest.approx(a[sec][key], rel=1e-6), key
+    r3 = cli(
+        "identify",
+        tmp_path / "run.csv",
+        "--excitation",
+        tmp_path / "exc.json",
+        "--out",
+        tmp_path / "m3.json",
+    )
+    assert r3.code == 2 and "map" in r3.err

@@ -30,6 +30,9 @@ def identify(
     excitation: Path = typer.Option(
         None, "--excitation", help="Excitation definition (JSON) instead of the log's attachment."
     ),
+    channel_map: Path = typer.Option(
+        None, "--map", help="Channel map (TOML) for logs of other loggers (per-sample MCAP, CSV)."
+    ),
     band: tuple[float, float] | None = typer.Option(
         None, "--band", help="Band of the fits F_LO F_HI, Hz (default: all excited lines)."
     ),
@@ -49,7 +52,7 @@ def identify(
     ms = load_excitation(excitation) if excitation else None
     band_hz = None if band is None or band[0] is None else (band[0], band[1])
     result = run_identify(
-        read_logs(logs),
+        read_logs(logs, channel_map),
         excitation=ms,
         band_hz=band_hz,
         dynamic=not no_dynamic,

@@ -25,7 +25,7 @@ from forcetune import __version__
 from forcetune.errors import InputError
 from forcetune.excitation import Multisine
 from forcetune.fileio import check_new
-from forcetune.logs import Log, read_log
+from forcetune.logs import Log, open_log
 from forcetune.sysid.checks import events_in, find_clipping
 from forcetune.sysid.compliance import fit_compliance
 from forcetune.sysid.frf import (
@@ -499,8 +499,17 @@ def _consistency(st_fit: RelationFit, warnings: list[str]) -> None:
             )
 
 
-def read_logs(paths: Sequence[str | os.PathLike]) -> list[Log]:
-    """Read logs with :func:`forcetune.logs.read_log`.
+def read_logs(
+    paths: Sequence[str | os.PathLike], channel_map: str | os.PathLike | None = None
+) -> list[Log]:
+    """Read logs with :func:`forcetune.logs.open_log` (any layout forcetune understands).
+
+    Parameters
+    ----------
+    paths : sequence of path-like
+        MCAP or CSV logs.
+    channel_map : path-like, optional
+        Channel map for logs of other loggers (per-sample MCAP, CSV).
 
     Raises
     ------
@@ -511,5 +520,5 @@ def read_logs(paths: Sequence[str | os.PathLike]) -> list[Log]:
     for p in paths:
         if not Path(p).exists():
             raise InputError(f"log {p} does not exist")
-        out.append(read_log(p))
+        out.append(open_log(p, channel_map))
     return out
