@@ -5,7 +5,7 @@ from __future__ import annotations
 import typer
 
 from forcetune import __version__
-from forcetune.cli import excite, identify, info, rigs, simulate, tune
+from forcetune.cli import excite, identify, info, rigs, simulate, tune, verify
 
 app = typer.Typer(
     name="forcetune",
@@ -41,3 +41,4 @@ app.command("info")(info.info)
 app.command("rigs")(rigs.rigs)
 app.command("simulate")(simulate.simulate)
 app.command("tune")(tune.tune)
+app.command("verify")(verify.verify)

@@ -21,6 +21,7 @@ from forcetune.excitation.limits import (
     RigLimits,
     check_limits,
     enforce_limits,
+    response_extremes,
     signal_extremes,
 )
 from forcetune.excitation.multisine import (
@@ -55,6 +56,7 @@ __all__ = [
     "plot_excitation",
     "random_phases",
     "relative_amplitudes",
+    "response_extremes",
     "schroeder_phases",
     "signal_extremes",
     "write_excitation",

@@ -8,7 +8,7 @@ fades.  Velocity and acceleration are the exact time derivatives of that reconst
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 
@@ -146,6 +146,38 @@ def signal_extremes(ms: Multisine) -> dict[str, float]:
         for name, x in series.items():
             extremes[name] = max(extremes[name], float(np.max(np.abs(x))))
     return extremes
+
+
+def response_extremes(ms: Multisine, response: np.ndarray) -> dict[str, float]:
+    """:func:`signal_extremes` of a linear system's steady response to an excitation.
+
+    The response to the multisine is the multisine with each line scaled by
+    ``|response|`` and shifted by ``angle(response)``; its fades are the excitation's
+    (the system's own transient on top of them is not included).
+
+    Parameters
+    ----------
+    ms : Multisine
+    response : ndarray of complex, shape (K,)
+        Frequency response of the system at the excited lines (output unit per signal
+        unit).
+
+    Returns
+    -------
+    dict
+        ``value``, ``rate`` and ``rate2`` of the response, output unit (per s, per s^2).
+    """
+    h = np.asarray(response, dtype=complex)
+    if h.shape != ms.amplitudes.shape:
+        raise ValueError("one response value per excited line is needed")
+    derived = replace(
+        ms,
+        amplitudes=ms.amplitudes * np.abs(h),
+        phases=ms.phases + np.angle(h),
+        kind="position",
+        limits={},
+    )
+    return signal_extremes(derived)
 
 
 def check_limits(ms: Multisine, limits: RigLimits) -> list[LimitCheck]:

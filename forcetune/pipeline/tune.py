@@ -59,7 +59,7 @@ from forcetune.compensator.tuning import OBJECTIVES, DelaySearch, choose_interna
 from forcetune.compensator.uncertainty import RigEnsemble, rig_ensemble
 from forcetune.compensator.zpoly import bilinear_constant
 from forcetune.errors import InputError, Refused
-from forcetune.excitation import Multisine, load_excitation, signal_extremes
+from forcetune.excitation import Multisine, load_excitation, response_extremes
 from forcetune.fileio import check_new, write_outputs
 from forcetune.rig import Rig, load_rig
 from forcetune.sysid.model import IdentifiedModel, load_model
@@ -445,7 +445,7 @@ def stroke_check(
     command are built line by line from the predicted ``x_p / f_des`` and
     ``x_cmd / f_des`` (the inner loop from the identified model at the excitation's
     lines) and their peaks taken on the 16x oversampled reconstruction with the fades
-    (:func:`~forcetune.excitation.signal_extremes`).  For a ``peak_force`` it is the stroke
+    (:func:`~forcetune.excitation.response_extremes`).  For a ``peak_force`` it is the stroke
     of a steady sine of that amplitude at the measured line that needs the most (on a
     lightly damped structure, the resonance): a broadband force of the same peak spreads
     its power over the band and needs much less, which ``excitation`` checks exactly.
@@ -460,16 +460,10 @@ def stroke_check(
             )
         fe = excitation.frequencies_hz
         il = (model.inner_loop_dynamic or model.inner_loop).response(fe)
-        peaks = []
-        for x in _command_ratios(design, model, fe, il):
-            derived = dataclasses.replace(
-                excitation,
-                amplitudes=excitation.amplitudes * np.abs(x),
-                phases=excitation.phases + np.angle(x),
-                kind="position",
-                limits={},
-            )
-            peaks.append(signal_extremes(derived)["value"])
+        peaks = [
+            response_extremes(excitation, x)["value"]
+            for x in _command_ratios(design, model, fe, il)
+        ]
         source = f"force excitation {excitation.id} (peak {excitation.peak_intersample:.4g} N)"
         return StrokeCheck(source, peaks[0], peaks[1], max(peaks), limit_m)
     if peak_force is not None:

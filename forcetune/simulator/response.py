@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from forcetune.compensator import Coefficients
 from forcetune.rig import Rig, load_rig
 from forcetune.simulator.inner_loop import lifted_loop
 
@@ -40,3 +41,53 @@ def position_frf(rig: Rig | str, f_hz: np.ndarray, output: str = "x_p") -> np.nd
 def inner_loop_frf(rig: Rig | str, f_hz: np.ndarray) -> np.ndarray:
     """The inner loop ``x_p / x_cmd`` (measured channel, structure attached) at ``f_hz``."""
     return position_frf(rig, f_hz, "meas_x_p")
+
+
+def force_frf(
+    rig: Rig | str,
+    coefficients: Coefficients,
+    f_hz: np.ndarray,
+    outputs: tuple[str, ...] = ("f",),
+) -> dict[str, np.ndarray]:
+    """Responses to ``f_des`` of a linear force-mode run, noise and ADC aside.
+
+    The outer loop ``x_cmd = G_r f_des + G_y x_st`` runs on the measured ``x_st`` (after
+    its conditioning filter) at the outer rate, as in
+    :func:`forcetune.simulator.linear.run_force`; with ``H_c`` the response of a channel
+    to ``x_cmd`` (:func:`position_frf`)::
+
+        x_cmd / f_des = G_r / (1 - G_y H_meas_x_st),    c / f_des = H_c x_cmd / f_des.
+
+    Parameters
+    ----------
+    rig : Rig or str
+    coefficients : Coefficients
+        The compensator; its rate must be the rig's outer rate.
+    f_hz : ndarray
+        Frequencies, Hz, below half the outer rate.
+    outputs : tuple of str
+        Channels: ``x_cmd`` (m/N), ``x_p``, ``x_st`` (m/N), ``f`` (N/N), ``u`` (V/N), ...
+        (any name :func:`position_frf` takes).
+
+    Returns
+    -------
+    dict of str to ndarray of complex, each the shape of ``f_hz``
+    """
+    rig = rig if isinstance(rig, Rig) else load_rig(rig)
+    fs = rig.controller.outer_rate_hz
+    if abs(coefficients.sample_rate_hz - fs) > 1e-9 * fs:
+        raise ValueError("the coefficients must run at the rig's outer rate")
+    f_hz = np.asarray(f_hz, dtype=float)
+    if np.any(f_hz < 0) or np.any(f_hz >= fs / 2):
+        raise ValueError("frequencies must lie between 0 and half the outer rate")
+    lifted = lifted_loop(rig)
+    flat = f_hz.ravel()
+    h_st = lifted.frequency_response(flat, "meas_x_st", fs)
+    g_r = coefficients.g_r.frequency_response(flat, fs)
+    g_y = coefficients.g_y.frequency_response(flat, fs)
+    x_cmd = g_r / (1.0 - g_y * h_st)
+    out = {}
+    for name in outputs:
+        h = x_cmd if name == "x_cmd" else lifted.frequency_response(flat, name, fs) * x_cmd
+        out[name] = h.reshape(f_hz.shape)
+    return out

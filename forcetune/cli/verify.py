@@ -1,0 +1,208 @@
+"""``forcetune verify``: closed-loop force-control check of a coefficient file on the simulator."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import typer
+
+from forcetune.cli.common import handle_errors, print_json, print_table
+from forcetune.compensator.prediction import Spec
+from forcetune.pipeline.verify import (
+    DEFAULT_PERIOD_S,
+    DEFAULT_PERIODS,
+    DEFAULT_TRANSIENT_PERIODS,
+    RANDOM_PERIOD_S,
+    VerifyResult,
+)
+from forcetune.pipeline.verify import verify as run_verify
+from forcetune.verify.perturb import DEFAULT_RANGES
+
+
+def _num(v: float | None, fmt: str, scale: float = 1.0) -> str:
+    return "-" if v is None or not math.isfinite(v) else format(v * scale, fmt)
+
+
+def _table(result: VerifyResult) -> None:
+    s = result.summary()
+    comp, base = s, s["baseline"]
+    sp = result.spec
+    tau_ms = 1e3 * result.designed_delay_s
+    rows = [
+        ["|f/f_des| min", _num(comp["magnitude_min"], ".4f"), _num(base["magnitude_min"], ".4f"),
+         f">= {1 - sp.magnitude:.4g}"],
+        ["  at (Hz)", _num(comp["magnitude_min_hz"], "g"), _num(base["magnitude_min_hz"], "g"), ""],
+        ["|f/f_des| max", _num(comp["magnitude_max"], ".4f"), _num(base["magnitude_max"], ".4f"),
+         f"<= {1 + sp.magnitude:.4g}"],
+        ["  at (Hz)", _num(comp["magnitude_max_hz"], "g"), _num(base["magnitude_max_hz"], "g"), ""],
+        ["phase error max (deg)", _num(comp["phase_error_max_deg"], ".2f"),
+         _num(base["phase_error_max_deg"], ".2f"), f"<= {sp.phase_deg:g} (vs {tau_ms:.3f} ms)"],
+        ["of spec used", _num(comp["spec_ratio"], ".3g"), _num(base["spec_ratio"], ".3g"), "<= 1"],
+        ["J1 delay (ms)", _num(comp["delay_ms"], ".3f"), _num(base["delay_ms"], ".3f"), ""],
+        ["J2 RMS error (%)", _num(comp["nrms_error"], ".2f", 100), _num(base["nrms_error"], ".2f", 100),
+         ""],
+        ["J3 peak error (%)", _num(comp["peak_error"], ".2f", 100),
+         _num(base["peak_error"], ".2f", 100), ""],
+        ["J2 after J1 delay (%)", _num(comp["nrms_error_aligned"], ".2f", 100),
+         _num(base["nrms_error_aligned"], ".2f", 100), ""],
+        ["J3 after J1 delay (%)", _num(comp["peak_error_aligned"], ".2f", 100),
+         _num(base["peak_error_aligned"], ".2f", 100), ""],
+        ["limit events", str(comp["limit_events"]), str(base["limit_events"]), "0"],
+        ["result", "PASS" if comp["pass"] else "FAIL", "PASS" if base["pass"] else "FAIL", ""],
+    ]  # fmt: skip
+    print_table(rows, header=["", "compensated", "C2 = 1", "spec"])
+
+
+@handle_errors
+def verify(
+    coeffs: Path = typer.Argument(..., help="Coefficient file (forcetune.coefficients/1)."),
+    rig: str = typer.Option(
+        ..., "--rig", help="Rig to simulate: bundled name (see `forcetune rigs`) or rig file."
+    ),
+    band: tuple[float, float] = typer.Option(
+        None,
+        "--band",
+        help="Band F_LO F_HI, Hz (default the band the coefficients were designed over).",
+    ),
+    magnitude_tol: float = typer.Option(
+        0.02, "--magnitude-tol", help="Allowed | |f/f_des| - 1 | (fraction: 0.02 = +-2 %)."
+    ),
+    phase_tol: float = typer.Option(
+        3.0, "--phase-tol", help="Allowed phase error against the designed delay, degrees."
+    ),
+    peak_force: float = typer.Option(
+        None,
+        "--peak-force",
+        help="Peak force of the tests, N (default: the largest using half of every rig limit).",
+    ),
+    perturb: int = typer.Option(
+        0, "--perturb", min=0, help="Repeat the check on N rigs drawn around the nominal one."
+    ),
+    perturb_range: list[str] = typer.Option(
+        None,
+        "--perturb-range",
+        help="NAME=FRACTION, repeatable; names "
+        + ", ".join(f"{k} ({v:g})" for k, v in DEFAULT_RANGES.items())
+        + " (defaults in brackets).",
+    ),
+    perturb_pass: float = typer.Option(
+        None,
+        "--perturb-pass",
+        help="Fraction of the perturbed rigs that must pass (default: reported, not judged).",
+    ),
+    seed: int = typer.Option(0, "--seed", help="Seed of excitations, sensor noise and rigs."),
+    noise: bool = typer.Option(
+        True, "--noise/--no-noise", help="White sensor noise (the ADCs quantise either way)."
+    ),
+    nonlinear: bool = typer.Option(
+        False, "--nonlinear", help="Also verify on the nonlinear simulator."
+    ),
+    period: float = typer.Option(
+        DEFAULT_PERIOD_S, "--period", help="Multisine period, s (line spacing 1/period)."
+    ),
+    periods: int = typer.Option(DEFAULT_PERIODS, "--periods", help="Measured periods."),
+    transient_periods: int = typer.Option(
+        DEFAULT_TRANSIENT_PERIODS, "--transient-periods", help="Periods before the measured ones."
+    ),
+    random_period: float = typer.Option(
+        RANDOM_PERIOD_S,
+        "--random-period",
+        help="Length of the random-force record, s (0: no random-force test).",
+    ),
+    out: Path = typer.Option(
+        None, "--out", "-o", help="Directory for verify.json and the four force-run logs."
+    ),
+    force: bool = typer.Option(False, "--force", help="Replace existing files in --out."),
+    json_out: bool = typer.Option(False, "--json", help="Print a machine-readable summary."),
+) -> None:
+    """Check a compensator on the simulated rig: f/f_des against a spec, next to C2 = 1.
+
+    Exit status 0 when the compensated tests meet the spec, 1 when they do not, 2 for bad
+    input.
+    """
+    result = run_verify(
+        coeffs,
+        rig,
+        band_hz=band,
+        spec=Spec(magnitude_tol, phase_tol),
+        peak_force=peak_force,
+        seed=seed,
+        noise=noise,
+        nonlinear=nonlinear,
+        perturb=perturb,
+        perturb_ranges=perturb_range,
+        perturb_pass=perturb_pass,
+        period_s=period,
+        periods=periods,
+        transient_periods=transient_periods,
+        random_period_s=random_period,
+        out_dir=out,
+        force=force,
+    )
+    if json_out:
+        print_json(result.summary())
+    else:
+        _report(result)
+    if not result.passed:
+        raise typer.Exit(1)
+
+
+def _report(result: VerifyResult) -> None:
+    ms = result.compensated.multisine.excitation
+    lo, hi = result.band_hz
+    typer.echo(
+        f"verify {result.coefficients_file['file']} on {result.rig.name} (linear simulator,"
+        f" noise {'on' if result.noise else 'off'}, seed {result.seed}) over {lo:g}-{hi:g} Hz:"
+        f" spec +-{100 * result.spec.magnitude:g} % / +-{result.spec.phase_deg:g} deg against"
+        f" the designed delay {1e3 * result.designed_delay_s:.4f} ms ({result.delay_source})"
+    )
+    typer.echo(
+        f"force multisine: {ms.lines.size} lines, {ms.transient_periods} + {ms.periods} periods"
+        f" of {ms.period_s:g} s, {result.plan.describe()}"
+    )
+    rnd = result.compensated.random
+    if rnd is not None:
+        typer.echo(
+            f"random force: {rnd.excitation.period_s:g} s of band-limited noise after"
+            f" {rnd.excitation.transient_periods} transient copy, {result.random_plan.describe()}"
+        )
+    _table(result)
+    ex = result.exact
+    typer.echo(
+        f"simulator's exact linear f/f_des, compensated: {ex['compensated']['magnitude_min']:.4f}"
+        f"-{ex['compensated']['magnitude_max']:.4f} at the lines,"
+        f" {ex['between_lines']['magnitude_min']:.4f}-{ex['between_lines']['magnitude_max']:.4f}"
+        f" between them; C2 = 1 down to {ex['baseline']['magnitude_min']:.4f} at"
+        f" {ex['baseline']['magnitude_min_hz']:g} Hz"
+    )
+    if result.nonlinear is not None:
+        nl = {k: c.summary() for k, c in result.nonlinear.items()}
+        for label, d in (("compensated", nl["compensated"]), ("C2 = 1", nl["baseline"])):
+            typer.echo(
+                f"nonlinear simulator, {label}: |f/f_des| {_num(d['magnitude_min'], '.4f')}-"
+                f"{_num(d['magnitude_max'], '.4f')}, phase error"
+                f" {_num(d['phase_error_max_deg'], '.2f')} deg, J1 {_num(d['delay_ms'], '.3f')} ms,"
+                f" J2 {_num(d['nrms_error'], '.2f', 100)} %, {d['limit_events']} limit events:"
+                f" {'PASS' if d['pass'] else 'FAIL'}"
+            )
+    e = result.ensemble
+    if e is not None:
+        d = e.to_dict()
+        varied = ", ".join(f"{k} +-{100 * v:g} %" for k, v in d["ranges"].items() if v > 0)
+        pct, ph = d["percentiles"], d["phase_percentiles_deg"]
+        rule = "" if e.pass_rule is None else f" (rule: {100 * e.pass_rule:g} %)"
+        typer.echo(
+            f"perturbed rigs ({varied}; seed {d['seed']}): {d['passed']} of {d['n']} pass"
+            f"{rule}; worst magnitude error median {_num(pct['50'], '.2f', 100)} %,"
+            f" 95th percentile {_num(pct['95'], '.2f', 100)} %; worst phase error median"
+            f" {_num(ph['50'], '.2f')} deg, 95th percentile {_num(ph['95'], '.2f')} deg"
+        )
+    for w in result.warnings:
+        typer.echo(f"warning: {w}")
+    for f in result.files:
+        typer.echo(f"wrote {f}")
+    if result.passed:
+        typer.echo("PASS")
+    else:
+        typer.echo("FAIL: " + "; ".join(result.reasons()))

@@ -1,0 +1,289 @@
+"""One force test on the simulator, measured: ``f/f_des`` against a spec, J1-J3, limit events.
+
+``f/f_des`` of a multisine run is measured exactly as identification measures FRFs:
+:func:`forcetune.pipeline.identify.analyse_log` locates the excitation in ``f_des``, cuts
+the measured periods and forms the periodic spectra, and ``f/f_des`` is their ratio
+(:meth:`forcetune.sysid.frf.PeriodicSpectra.frf`, with its standard deviation from the
+period-to-period scatter).  It is scored with
+:func:`forcetune.compensator.prediction.tracking_error` against the designed delay: the
+force should arrive intact, ``tau_d`` late.
+
+The verdict is on the measured values (simple acceptance); :func:`spec_use_bounds` says
+whether it would stand if every line moved by its expanded uncertainty (two standard
+deviations, in the spirit of ISO 14253-1's decision rules): a verdict within the noise
+is *inconclusive*, and says so, instead of pretending.
+
+A run is *failed*, whatever it measured, when the stroke interlock stopped it or a limit
+event (force, velocity, valve, spool, end stop, ADC range) occurred anywhere in it: a
+verification that leaves the rig's linear, safe range has not verified anything.  Its
+``f/f_des`` is still measured (when the run was not stopped) so that the numbers show.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from forcetune.compensator import Coefficients
+from forcetune.compensator.prediction import Spec, TrackingError, tracking_error
+from forcetune.errors import InputError
+from forcetune.excitation import Multisine
+from forcetune.logs import Event, Log
+from forcetune.pipeline.identify import analyse_log
+from forcetune.rig import Rig
+from forcetune.simulator import SimulationResult, simulate
+from forcetune.sysid.checks import events_in
+from forcetune.sysid.frf import locate_excitation
+from forcetune.sysid.model import FRF
+from forcetune.verify.tracking import TrackingIndices, tracking_indices
+
+
+@dataclass(frozen=True, eq=False)
+class ForceRun:
+    """A simulated force run and what was measured from its log.
+
+    Attributes
+    ----------
+    name : str
+        ``compensated_multisine``, ``baseline_random``, ...
+    excitation : Multisine
+    simulation : SimulationResult
+    frf : FRF, optional
+        ``f/f_des`` at the lines of the band (multisine runs).
+    tracking : TrackingError, optional
+        ``frf`` scored against the spec (multisine runs).
+    indices : TrackingIndices, optional
+        J1-J3 over the measured period (random runs).
+    failure : str, optional
+        Why the run fails whatever it measured (interlock, limit events, unusable log).
+    notes : tuple of str
+        Warnings of the analysis.
+    """
+
+    name: str
+    excitation: Multisine
+    simulation: SimulationResult
+    frf: FRF | None = None
+    tracking: TrackingError | None = None
+    indices: TrackingIndices | None = None
+    failure: str | None = None
+    notes: tuple[str, ...] = ()
+
+    @property
+    def log(self) -> Log:
+        """The run's log."""
+        return self.simulation.log
+
+    @property
+    def limit_events(self) -> list[Event]:
+        """Limit events of the whole run."""
+        return events_in(self.log.events, -(2**62), 2**62)
+
+    @property
+    def noise_max(self) -> float:
+        """Largest standard deviation of ``|f/f_des|`` over the lines, relative (NaN if none)."""
+        if self.frf is None:
+            return float("nan")
+        return float(np.max(self.frf.std / np.abs(self.frf.h)))
+
+
+#: Coverage factor of the expanded uncertainty of the verdict.
+COVERAGE = 2.0
+
+
+def spec_use_bounds(
+    frf: FRF, designed_delay_s: float, spec: Spec, coverage: float = COVERAGE
+) -> tuple[float, float]:
+    """Fraction of the spec used with every line moved towards, then away from, the spec.
+
+    A complex FRF estimate with standard deviation ``s`` (circular noise) has about
+    ``s / sqrt(2)`` of it along ``h`` (magnitude) and ``s / (sqrt(2) |h|)`` radians across
+    it (phase).  The worst case over the lines is taken with each line's magnitude and
+    phase errors reduced, then increased, by ``coverage`` of those.
+
+    Returns
+    -------
+    (float, float)
+        Lower and upper bound of the spec fraction used; the measured value lies between.
+    """
+    h = frf.h
+    w = 2 * np.pi * frf.f_hz
+    mag = np.abs(np.abs(h) - 1.0)
+    phase = np.degrees(np.abs(np.angle(h * np.exp(1j * w * designed_delay_s))))
+    s_mag = coverage * frf.std / np.sqrt(2.0)
+    s_phase = np.degrees(coverage * frf.std / (np.sqrt(2.0) * np.abs(h)))
+
+    def use(sign: float) -> float:
+        m = np.maximum(mag + sign * s_mag, 0.0) / spec.magnitude
+        p = np.maximum(phase + sign * s_phase, 0.0) / spec.phase_deg
+        return float(np.max(np.maximum(m, p)))
+
+    return use(-1.0), use(1.0)
+
+
+def run_force_test(
+    rig: Rig,
+    excitation: Multisine,
+    coefficients: Coefficients,
+    *,
+    seed: int,
+    noise: bool = True,
+    nonlinear: bool = False,
+) -> SimulationResult:
+    """Play a force excitation on the simulated rig with a compensator in the loop."""
+    return simulate(
+        rig,
+        excitation,
+        mode="force",
+        coefficients=coefficients,
+        seed=seed,
+        noise=noise,
+        nonlinear=nonlinear,
+    )
+
+
+def _failure(sim: SimulationResult) -> str | None:
+    if sim.interlock is not None:
+        return sim.interlock.message
+    events = events_in(sim.events, -(2**62), 2**62)
+    if events:
+        kinds = sorted({e.kind for e in events})
+        return f"{len(events)} limit event(s) ({', '.join(kinds)}); first: {events[0].message}"
+    return None
+
+
+def measure_multisine(
+    name: str,
+    sim: SimulationResult,
+    excitation: Multisine,
+    band_hz: tuple[float, float],
+    designed_delay_s: float | None,
+    spec: Spec,
+) -> ForceRun:
+    """``f/f_des`` of a multisine run over ``band_hz``, scored against ``spec``.
+
+    Parameters
+    ----------
+    name : str
+    sim : SimulationResult
+    excitation : Multisine
+        The force multisine played.
+    band_hz : (float, float)
+    designed_delay_s : float or None
+        ``tau_d`` the phase is judged against; None: the minimax fit of the measured phase.
+    spec : Spec
+    """
+    failure = _failure(sim)
+    run = ForceRun(name, excitation, sim, failure=failure)
+    if sim.interlock is not None:
+        return run
+    # Limit events already fail the run; measure the rest of it as identification would.
+    log = dataclasses.replace(sim.log, events=[]) if failure else sim.log
+    try:
+        analysis = analyse_log(log, excitation, band_hz)
+    except InputError as exc:
+        return dataclasses.replace(run, failure=failure or str(exc))
+    frf = analysis.spectra.frf("f", "f_des", "N/N")
+    tracking = tracking_error(frf.f_hz, frf.h, designed_delay_s, spec)
+    notes = list(analysis.warnings)
+    f_transient = next(t for t in analysis.transients if t.channel == "f")
+    if f_transient.significant:
+        notes.append(
+            f"{name}: the first measured period of f differs from the others by"
+            f" {100 * f_transient.level:.2g} % ({f_transient.ratio:.3g}x noise): start-up"
+            " transient; more transient periods would remove it"
+        )
+    return dataclasses.replace(run, frf=frf, tracking=tracking, notes=tuple(notes))
+
+
+def measure_random(name: str, sim: SimulationResult, excitation: Multisine) -> ForceRun:
+    """J1-J3 of a random-force run over its measured period."""
+    failure = _failure(sim)
+    run = ForceRun(name, excitation, sim, failure=failure)
+    if sim.interlock is not None:
+        return run
+    fs, _, (f, f_des) = sim.log.aligned(["f", "f_des"])
+    start = locate_excitation(f_des, excitation, source=name).start
+    seg = slice(start + excitation.measured_start, start + excitation.measured_stop)
+    return dataclasses.replace(run, indices=tracking_indices(f[seg], f_des[seg], fs))
+
+
+@dataclass(frozen=True, eq=False)
+class ForceCheck:
+    """A compensator's force tests: the multisine against the spec, the random force's J1-J3.
+
+    Attributes
+    ----------
+    label : str
+        ``compensated`` or ``baseline``.
+    multisine : ForceRun
+    random : ForceRun, optional
+    """
+
+    label: str
+    multisine: ForceRun
+    random: ForceRun | None = None
+
+    @property
+    def runs(self) -> list[ForceRun]:
+        return [r for r in (self.multisine, self.random) if r is not None]
+
+    @property
+    def failures(self) -> list[str]:
+        """Reasons the check fails beyond the spec (interlock, limit events, no data)."""
+        out = [f"{r.name}: {r.failure}" for r in self.runs if r.failure]
+        if self.multisine.tracking is None and not self.multisine.failure:
+            out.append(f"{self.multisine.name}: f/f_des could not be measured")
+        return out
+
+    @property
+    def passed(self) -> bool:
+        """Spec met over the band and no run failed."""
+        t = self.multisine.tracking
+        return t is not None and t.spec_ratio <= 1.0 and not self.failures
+
+    @property
+    def spec_ratio_bounds(self) -> tuple[float, float]:
+        """:func:`spec_use_bounds` of the multisine (NaN when not measured)."""
+        run = self.multisine
+        if run.frf is None or run.tracking is None:
+            return (float("nan"), float("nan"))
+        return spec_use_bounds(run.frf, run.tracking.designed_delay_s, run.tracking.spec)
+
+    @property
+    def conclusive(self) -> bool:
+        """Whether the verdict stands with every line moved by its expanded uncertainty."""
+        if self.failures:
+            return True
+        lo, hi = self.spec_ratio_bounds
+        return bool(hi <= 1.0 or lo > 1.0)
+
+    def summary(self) -> dict[str, Any]:
+        """The keys of ``verify --json`` (and of its ``baseline``) for this compensator."""
+        t, ix = self.multisine.tracking, None if self.random is None else self.random.indices
+        nan = float("nan")
+        d: dict[str, Any] = {"pass": self.passed}
+        d["band_hz"] = list(t.band_hz) if t else None
+        d["lines"] = None if self.multisine.frf is None else int(self.multisine.frf.f_hz.size)
+        for key in ("magnitude_min", "magnitude_max", "phase_error_max_deg"):
+            d[key] = getattr(t, key) if t else nan
+        d["magnitude_min_hz"] = t.magnitude_min_hz if t else nan
+        d["magnitude_max_hz"] = t.magnitude_max_hz if t else nan
+        d["magnitude_error_max"] = (
+            max(abs(t.magnitude_min - 1), abs(t.magnitude_max - 1)) if t else nan
+        )
+        d["error_max"] = t.error_max if t else nan
+        d["spec_ratio"] = t.spec_ratio if t else nan
+        d["spec_ratio_bounds"] = list(self.spec_ratio_bounds)
+        d["conclusive"] = self.conclusive
+        d["designed_delay_s"] = t.designed_delay_s if t else nan
+        d["noise_std_max"] = self.multisine.noise_max
+        for key in ("nrms_error", "peak_error", "delay_ms", "nrms_error_aligned",
+                    "peak_error_aligned"):  # fmt: skip
+            d[key] = getattr(ix, key) if ix else nan
+        d["limit_events"] = sum(len(r.limit_events) for r in self.runs)
+        d["failures"] = self.failures
+        return d

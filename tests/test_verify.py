@@ -1,0 +1,346 @@
+"""forcetune verify: closed-loop force tests on the simulator, judged against a spec.
+
+The coefficient files come from ``tune``'s design on the paper rig's true structure and the
+simulator's own inner-loop FRF (what a noise-free identification would give): known good
+(within about 0.8 % of the simulator's exact linear response over 0.5-20 Hz) and detuned
+by a 10 % wrong internal delay (physics.md: 5 % already gives +23 % at 3 Hz in case 1).
+Tests run short force tests (4 s periods, 2 + 4 of them, an 8 s random record) to stay fast.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+
+import linear_rig as lr
+import numpy as np
+import pytest
+
+from forcetune.compensator import c2_one, load_coefficients
+from forcetune.compensator.prediction import Spec
+from forcetune.errors import InputError
+from forcetune.excitation import design_multisine
+from forcetune.logs import read_log
+from forcetune.pipeline.tune import design
+from forcetune.pipeline.verify import LOG_FILES, verify
+from forcetune.simulator import force_frf, simulate
+from forcetune.simulator.response import inner_loop_frf
+from forcetune.sysid.model import FRF
+from forcetune.verify.perturb import perturbed_rigs
+from forcetune.verify.plan import LimitUse, plan_force
+from forcetune.verify.tracking import tracking_indices
+
+SHORT = {"period_s": 4.0, "periods": 4, "transient_periods": 2, "random_period_s": 8.0}
+SHORT_CLI = ["--period", "4", "--periods", "4", "--transient-periods", "2", "--random-period", "8"]
+TOP_KEYS = ("pass", "band_hz", "magnitude_min", "magnitude_max", "phase_error_max_deg",
+            "nrms_error", "peak_error", "delay_ms")  # fmt: skip
+
+
+@functools.cache
+def tuned(case: int):
+    rig = lr.rig(case)
+    model = lr.identified_model(case, inner_loop_h=inner_loop_frf(rig, lr.LINES_HZ))
+    return model, design(model, rig=rig, mc_draws=0)
+
+
+@functools.cache
+def coefficients(case: int, detuned: bool = False):
+    model, good = tuned(case)
+    if not detuned:
+        return good.coefficients
+    wrong = 1.1 * good.design.internal_delay_s
+    return design(model, rig=lr.rig(case), mc_draws=0, internal_delay_s=wrong).coefficients
+
+
+@functools.cache
+def verified(case: int):
+    return verify(coefficients(case), lr.rig(case), **SHORT)
+
+
+@pytest.fixture
+def coeff_file(tmp_path):
+    def make(case: int, detuned: bool = False, name: str = "coeffs.json"):
+        return coefficients(case, detuned).save(tmp_path / name)
+
+    return make
+
+
+# -- the verdict -----------------------------------------------------------------------
+@pytest.mark.parametrize("case", [1, 2])
+def test_known_good_coefficients_pass(case):
+    v = verified(case)
+    assert v.passed and v.compensated.conclusive and v.reasons() == []
+    s = v.summary()
+    assert s["pass"] is True and s["band_hz"] == [0.5, 20.0]
+    assert s["spec"]["designed_delay_s"] == coefficients(case).delay["designed_delay_s"]
+    assert s["spec"]["designed_delay_source"] == "coefficient file"
+    # The spec (+-2 %, +-3 deg) holds on the measured lines ...
+    assert 0.98 <= s["magnitude_min"] <= s["magnitude_max"] <= 1.02
+    assert s["phase_error_max_deg"] <= 3.0
+    # ... and the measurement is the simulator's exact linear response plus noise: the
+    # largest deviation over 79 lines of complex Gaussian noise is ~2 of its standard
+    # deviation; 6 leaves room for the noisy std estimate (3 degrees of freedom) while a
+    # wrong line, scale or delay would be off by far more.
+    frf = v.compensated.multisine.frf
+    exact = force_frf(v.rig, coefficients(case), frf.f_hz)["f"]
+    assert np.max(np.abs(frf.h - exact)) < 6 * np.median(frf.std)
+    assert s["limit_events"] == 0 and s["baseline"]["limit_events"] == 0
+
+
+@pytest.mark.parametrize(("case", "spec", "worst"), [(1, None, 0.3), (2, Spec(0.01, 2.0), 0.012)])
+def test_detuned_coefficients_fail(case, spec, worst):
+    """A 10 % internal-delay error: +63 % at the resonance in case 1, +1.6 % in case 2 (ten
+    times less sensitive, physics.md), judged against each case's target spec."""
+    v = verify(coefficients(case, detuned=True), lr.rig(case), spec=spec, **SHORT)
+    assert not v.passed and v.compensated.conclusive
+    assert "outside the spec" in v.reasons()[0]
+    assert v.summary()["magnitude_error_max"] > worst
+    assert v.summary()["magnitude_max_hz"] == 3.0
+
+
+def test_a_tighter_spec_turns_a_pass_into_a_fail():
+    v = verify(coefficients(2), lr.rig(2), spec=Spec(0.002, 0.2), **SHORT)
+    assert not v.passed and v.summary()["spec"]["magnitude_tolerance"] == 0.002
+
+
+@pytest.mark.parametrize(("case", "anchor"), [(1, 0.2007), (2, 0.8074)])
+def test_c2_one_baseline_reproduces_the_anchors(case, anchor):
+    """physics.md: about 0.21 and 0.82 at 3 Hz; the simulator's discrete loop gives 0.201 and
+    0.807 (0.37 ms more delay)."""
+    v = verified(case)
+    assert v.exact["baseline"]["magnitude_min_hz"] == 3.0
+    assert v.exact["baseline"]["magnitude_min"] == pytest.approx(anchor, abs=1e-4)
+    base = v.baseline.multisine.frf
+    i = int(np.argmin(np.abs(base.f_hz - 3.0)))
+    # Measured: noise (std ~0.3 % here) and, in case 1, the structure's start-up transient
+    # (5.3 s time constant, 8 s lead-in) leave it within 1.5 % of the exact value.
+    assert abs(base.h[i]) == pytest.approx(anchor, rel=0.015)
+    b = v.summary()["baseline"]
+    assert b["pass"] is False and b["magnitude_min_hz"] == 3.0
+
+
+def test_time_domain_indices():
+    s = verified(2).summary()
+    tau_ms = 1e3 * s["spec"]["designed_delay_s"]
+    # J1 finds the designed delay (the inner loop is not exactly a delay: 0.1 ms slack).
+    assert s["delay_ms"] == pytest.approx(tau_ms, abs=0.1)
+    # Raw J2/J3 are dominated by that delay over a 20 Hz band: ~2 pi f_rms tau ~ 0.44.
+    assert 0.3 < s["nrms_error"] < 0.6 and 0.2 < s["peak_error"] < 0.8
+    # Once aligned, what is left is the load-cell noise (1 N on ~40 N RMS) and the <1 %
+    # tracking error; C2 = 1 misses its 20 % dip at 3 Hz.
+    assert s["nrms_error_aligned"] < 0.04
+    assert s["baseline"]["nrms_error_aligned"] > 1.5 * s["nrms_error_aligned"]
+
+
+# -- the test signals ------------------------------------------------------------------
+def test_planned_force_uses_half_of_the_binding_limit():
+    v = verified(1)
+    plan = v.plan.to_dict()
+    assert plan["planned"] and plan["limits"][plan["binding"]]["used"] == pytest.approx(0.5)
+    assert all(u["used"] <= 0.5 + 1e-9 for u in plan["limits"].values())
+    ms = v.compensated.multisine.excitation
+    assert ms.peak == pytest.approx(v.plan.peak_force, rel=1e-12)
+    # The plan's linear prediction holds on the run: measured stroke within 5 % (noise and
+    # the start-up transient) of the planned peak, which is the larger of x_p and x_cmd.
+    x_p = np.max(np.abs(v.compensated.multisine.log.signal("x_p").values))
+    assert x_p <= 1.05 * plan["limits"]["stroke"]["peak"]
+
+
+def test_plan_force_rules():
+    uses = [
+        LimitUse("stroke", 5e-5, 0.045, "m", "rig", "compensated"),
+        LimitUse("velocity", 2e-3, 1.0, "m/s", "rig", "baseline"),
+    ]
+    plan = plan_force(uses)
+    assert plan.binding is uses[1] and plan.peak_force == pytest.approx(250.0)
+    given = plan_force(uses, peak_force=400.0)  # over half, within the limits: allowed
+    assert not given.planned and given.binding is uses[1]
+    with pytest.raises(InputError, match="velocity on rig rig, C2 = 1"):
+        plan_force(uses, peak_force=600.0)
+    # A perturbed rig lowers the planned force, but does not forbid a given one.
+    perturbed = [*uses, LimitUse("stroke", 3e-4, 0.045, "m", "rig~1", "compensated")]
+    assert plan_force(perturbed).peak_force == pytest.approx(75.0)
+    assert plan_force(perturbed, peak_force=200.0).binding is perturbed[2]
+
+
+def test_tracking_indices_on_a_known_delay():
+    rng = np.random.default_rng(0)
+    fs, n = 1024.0, 8192
+    spec = np.zeros(n // 2 + 1, dtype=complex)
+    k = np.arange(4, 161)
+    spec[k] = rng.normal(size=k.size) + 1j * rng.normal(size=k.size)
+    f_des = np.fft.irfft(spec, n)
+    tau = 6.3e-3  # 6.45 samples: J1 must find the fraction
+    f = 0.9 * np.fft.irfft(spec * np.exp(-2j * np.pi * np.arange(spec.size) * tau * fs / n), n)
+    ix = tracking_indices(f, f_des, fs)
+    assert ix.delay_ms == pytest.approx(6.3, abs=1e-5)
+    assert ix.nrms_error_aligned == pytest.approx(0.1, rel=1e-6)  # the 10 % gain error
+    # (the peak of the shifted samples differs from the unshifted by a sub-sample shift)
+    assert ix.peak_error_aligned == pytest.approx(0.1, rel=1e-3)
+    assert ix.nrms_error > 0.4
+    with pytest.raises(InputError):
+        tracking_indices(f[:-1], f_des, fs)
+
+
+@pytest.mark.parametrize(("case", "channels"), [(1, ("f",)), (2, ("f", "x_p", "x_cmd", "u"))])
+def test_force_frf_is_what_a_noise_free_run_measures(case, channels):
+    rig = lr.rig(case)
+    c = coefficients(case)
+    ms = design_multisine(
+        kind="force", peak=50.0, period_s=4.0, periods=1, transient_periods=6,
+        phase_method="schroeder",
+    )  # fmt: skip
+    sim = simulate(rig, ms, mode="force", coefficients=c, noise=False)
+    a, b = ms.measured_start, ms.measured_stop
+    exact = force_frf(rig, c, ms.frequencies_hz, channels)
+    d = np.fft.rfft(sim.log.signal("f_des").values[a:b])[ms.lines]
+    for ch in channels:
+        y = np.fft.rfft(sim.log.signal(ch).values[a:b])[ms.lines]
+        # 16-bit ADCs (0.31 N, 1.5 um steps) and what is left of the start-up transient
+        # after 24 s (case 1: the force hardly sees the structure's 5.3 s decay; x_p would).
+        assert np.max(np.abs(y / d / exact[ch] - 1)) < 0.01, ch
+
+
+# -- perturbed rigs ----------------------------------------------------------------------
+def test_perturbation_is_reproducible_and_judged_by_its_rule():
+    kw = dict(SHORT, perturb=2, seed=3, perturb_pass=1.0)
+    a = verify(coefficients(1), lr.rig(1), **kw)
+    b = verify(coefficients(1), lr.rig(1), **kw)
+    da, db = a.summary()["perturb"], b.summary()["perturb"]
+    assert da["n"] == 2 and da == db
+    assert [r["factors"] for r in da["rigs"]] == [r["factors"] for r in db["rigs"]]
+    assert da["percentiles"]["50"] <= da["percentiles"]["95"]
+    assert np.max(da["worst_magnitude_error"]) == pytest.approx(da["percentiles"]["95"], rel=0.1)
+    # Each perturbed rig was simulated: its measured worst error is that of its own exact
+    # linear response (not the nominal one's), to within the noise (std ~0.25 % per line).
+    nominal = a.exact["compensated"]
+    runs = zip(a.ensemble.rigs, a.ensemble.runs, da["worst_magnitude_error"], strict=True)
+    for pr, run, worst in runs:
+        h = force_frf(pr.rig, coefficients(1), run.frf.f_hz)["f"]
+        exact_worst = np.max(np.abs(np.abs(h) - 1))
+        assert worst == pytest.approx(exact_worst, abs=4 * np.median(run.frf.std))
+        assert exact_worst != pytest.approx(
+            max(1 - nominal["magnitude_min"], nominal["magnitude_max"] - 1), rel=0.01
+        )
+    if da["pass_fraction"] < 1.0:
+        assert not a.passed and any("perturbed rigs" in r for r in a.reasons())
+    c = verify(coefficients(1), lr.rig(1), **{**kw, "seed": 4})
+    assert c.summary()["perturb"]["rigs"][0]["factors"] != da["rigs"][0]["factors"]
+
+
+def test_perturbation_ranges():
+    rig = lr.rig(2)
+    rigs = perturbed_rigs(rig, 50, seed=1, ranges=["c_st=0", "k_lc=0.05"])
+    f = np.array([[r.factors.get(k, 1.0) for k in ("m_st", "c_st", "k_lc")] for r in rigs])
+    assert np.all(np.abs(f[:, 0] - 1) <= 0.03) and np.ptp(f[:, 0]) > 0.03
+    assert np.all(f[:, 1] == 1.0) and "c_st" not in rigs[0].factors
+    assert np.all(np.abs(f[:, 2] - 1) <= 0.05) and np.ptp(f[:, 2]) > 0.05
+    assert rigs[0].rig.compliance.k_lc == pytest.approx(rig.compliance.k_lc * f[0, 2])
+    assert rigs[0].rig.structure.c_st == rig.structure.c_st
+    for bad in (["mass=0.1"], ["m_st=1.5"], ["m_st"], ["m_st=x"]):
+        with pytest.raises(InputError):
+            perturbed_rigs(rig, 1, ranges=bad)
+
+
+# -- other coefficient files and simulators ------------------------------------------------
+def test_a_file_without_designed_delay_is_judged_against_the_fitted_one():
+    v = verify(c2_one(lr.K_LC, 1024.0), lr.rig(2), **SHORT)
+    assert v.delay_source == "fitted" and not v.passed
+    assert any("records no designed delay" in w for w in v.warnings)
+    assert v.summary()["magnitude_min"] == pytest.approx(0.8074, rel=0.015)
+
+
+def test_nonlinear_simulator_too(tmp_path):
+    v = verify(coefficients(2), lr.rig(2), nonlinear=True, out_dir=tmp_path, **SHORT)
+    s = v.summary()
+    nl = s["nonlinear"]
+    assert set(TOP_KEYS) <= set(nl) and set(TOP_KEYS) <= set(nl["baseline"])
+    # Orifice flow and friction at half the valve's range: the compensated loop still
+    # tracks within a few percent, and C2 = 1 still shows its resonance dip.
+    assert 0.9 < nl["magnitude_min"] and nl["magnitude_max"] < 1.1
+    assert nl["baseline"]["magnitude_min"] < 0.85
+    assert v.passed == (v.compensated.passed and v.nonlinear["compensated"].passed)
+    logs = json.loads((tmp_path / "verify.json").read_text())["logs"]
+    assert (
+        len(logs) == 8
+        and read_log(tmp_path / logs["nonlinear_compensated_multisine"]).metadata["model"]
+        == "nonlinear"
+    )
+
+
+# -- command line ----------------------------------------------------------------------------
+def test_cli_json_keys_and_exit_codes(cli, coeff_file):
+    good = coeff_file(2)
+    r = cli("verify", good, "--rig", "paper-case2", "--json", *SHORT_CLI)
+    assert r.code == 0, r.err
+    d = r.json()
+    for key in TOP_KEYS:
+        assert key in d and key in d["baseline"], key
+    assert d["pass"] is True and d["baseline"]["pass"] is False
+    assert "frf" not in d and d["format"] == "forcetune.verify/1"
+    bad = coeff_file(2, detuned=True, name="detuned.json")
+    r = cli("verify", bad, "--rig", "paper-case2", "--magnitude-tol", "0.01", *SHORT_CLI)
+    assert r.code == 1 and "FAIL: f/f_des outside the spec" in r.out
+    assert "compensated" in r.out and "C2 = 1" in r.out and "J2 RMS error" in r.out
+
+
+def test_cli_writes_the_result_and_logs_atomically(cli, coeff_file, tmp_path):
+    good = coeff_file(1)
+    out = tmp_path / "verify"
+    r = cli("verify", good, "--rig", "paper-case1", "--out", out, *SHORT_CLI)
+    assert r.code == 0, r.err + r.out
+    d = json.loads((out / "verify.json").read_text())
+    assert d["format"] == "forcetune.verify/1" and d["logs"] == LOG_FILES
+    assert d["coefficients"]["file"] == "coeffs.json" and len(d["coefficients"]["sha256"]) == 64
+    assert d["rig"]["name"] == "paper-case1" and d["perturb"] is None
+    frf = FRF.from_dict(d["frf"]["compensated"])
+    assert frf.input == "f_des" and frf.output == "f" and frf.periods == 4
+    assert np.min(np.abs(frf.h)) == pytest.approx(d["magnitude_min"], rel=1e-12)
+    for name in LOG_FILES.values():
+        log = read_log(out / name)
+        assert log.mode == "force" and log.excitation() is not None
+    before = (out / "verify.json").read_bytes()
+    r = cli("verify", good, "--rig", "paper-case1", "--out", out, *SHORT_CLI)
+    assert r.code == 2 and "already exists" in r.err
+    assert (out / "verify.json").read_bytes() == before
+    assert sorted(p.name for p in out.iterdir()) == sorted(["verify.json", *LOG_FILES.values()])
+    r = cli("verify", good, "--rig", "paper-case1", "--out", out, "--force", "--seed", "1",
+            *SHORT_CLI)  # fmt: skip
+    assert r.code == 0 and (out / "verify.json").read_bytes() != before
+
+
+def test_cli_bad_input(cli, coeff_file, tmp_path):
+    good = coeff_file(2)
+    fast = [*SHORT_CLI, "--random-period", "0"]
+    cases = {
+        "unknown rig": (["--rig", "no-such-rig"], "unknown rig"),
+        "band": (["--rig", "paper-case2", "--band", "0.2", "20"], "outside the band of the model"),
+        "nyquist": (["--rig", "paper-case2", "--band", "1", "600"], "Nyquist"),
+        "range": (["--rig", "paper-case2", "--perturb", "1", "--perturb-range", "x=1"],
+                  "unknown perturbation parameter"),
+        "rule": (["--rig", "paper-case2", "--perturb-pass", "0.9"], "needs perturbed rigs"),
+        "peak": (["--rig", "paper-case2", "--peak-force", "1e4"], "beyond its limit"),
+        "spec": (["--rig", "paper-case2", "--magnitude-tol", "0"], "must be positive"),
+    }  # fmt: skip
+    for name, (args, msg) in cases.items():
+        r = cli("verify", good, *args, *fast)
+        assert r.code == 2, name
+        assert msg in r.err and len(r.err.strip().splitlines()) == 1, (name, r.err)
+    d = json.loads(good.read_text())
+    d["sample_rate_hz"] = 2048.0
+    (tmp_path / "rate.json").write_text(json.dumps(d))
+    r = cli("verify", tmp_path / "rate.json", "--rig", "paper-case2")
+    assert r.code == 2 and "runs at 2048 Hz but rig paper-case2" in r.err
+    (tmp_path / "junk.json").write_text("{not json")
+    r = cli("verify", tmp_path / "junk.json", "--rig", "paper-case2")
+    assert r.code == 2 and "not readable JSON" in r.err
+    r = cli("verify", tmp_path / "missing.json", "--rig", "paper-case2")
+    assert r.code == 2 and "does not exist" in r.err
+    assert load_coefficients(good).sample_rate_hz == 1024.0  # untouched
+
+
+def test_library_bad_input():
+    with pytest.raises(InputError, match="periods must be a whole number of at least 2"):
+        verify(coefficients(2), lr.rig(2), periods=1)
+    with pytest.raises(InputError, match="--perturb-pass must be a fraction"):
+        verify(coefficients(2), lr.rig(2), perturb=1, perturb_pass=1.5)
