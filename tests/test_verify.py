@@ -250,22 +250,28 @@ def test_a_file_without_designed_delay_is_judged_against_the_fitted_one():
     assert v.summary()["magnitude_min"] == pytest.approx(0.8074, rel=0.015)
 
 
-def test_nonlinear_simulator_too(tmp_path):
-    v = verify(coefficients(2), lr.rig(2), nonlinear=True, out_dir=tmp_path, **SHORT)
-    s = v.summary()
-    nl = s["nonlinear"]
+def test_nonlinear_simulator_too(cli, coeff_file, tmp_path):
+    out = tmp_path / "v"
+    r = cli("verify", coeff_file(2), "--rig", "paper-case2", "--nonlinear", "--out", out,
+            *SHORT_CLI)  # fmt: skip
+    assert r.code in (0, 1), r.err
+    assert "nonlinear simulator, compensated" in r.out and "nonlinear simulator, C2 = 1" in r.out
+    d = json.loads((out / "verify.json").read_text())
+    nl = d["nonlinear"]
     assert set(TOP_KEYS) <= set(nl) and set(TOP_KEYS) <= set(nl["baseline"])
     # Orifice flow and friction at half the valve's range: the compensated loop still
     # tracks within a few percent, and C2 = 1 still shows its resonance dip.
     assert 0.9 < nl["magnitude_min"] and nl["magnitude_max"] < 1.1
     assert nl["baseline"]["magnitude_min"] < 0.85
-    assert v.passed == (v.compensated.passed and v.nonlinear["compensated"].passed)
-    logs = json.loads((tmp_path / "verify.json").read_text())["logs"]
-    assert (
-        len(logs) == 8
-        and read_log(tmp_path / logs["nonlinear_compensated_multisine"]).metadata["model"]
-        == "nonlinear"
-    )
+    assert d["pass"] == (d["magnitude_max"] <= 1.02 and d["magnitude_min"] >= 0.98
+                         and nl["pass"])  # fmt: skip
+    assert (r.code == 0) == d["pass"]
+    logs = d["logs"]
+    assert len(logs) == 8
+    log = read_log(out / logs["nonlinear_compensated_multisine"])
+    assert log.metadata["model"] == "nonlinear"
+    assert set(d["frf"]) == {"compensated", "baseline", "nonlinear_compensated",
+                             "nonlinear_baseline"}  # fmt: skip
 
 
 # -- command line ----------------------------------------------------------------------------
@@ -277,10 +283,12 @@ def test_cli_json_keys_and_exit_codes(cli, coeff_file):
     for key in TOP_KEYS:
         assert key in d and key in d["baseline"], key
     assert d["pass"] is True and d["baseline"]["pass"] is False
-    assert "frf" not in d and d["format"] == "forcetune.verify/1"
+    assert "frf" not in d and d["format"] == "forcetune.verify/1" and d["logs"] is None
     bad = coeff_file(2, detuned=True, name="detuned.json")
-    r = cli("verify", bad, "--rig", "paper-case2", "--magnitude-tol", "0.01", *SHORT_CLI)
+    r = cli("verify", bad, "--rig", "paper-case2", "--magnitude-tol", "0.01", "--perturb", "1",
+            *SHORT_CLI)  # fmt: skip
     assert r.code == 1 and "FAIL: f/f_des outside the spec" in r.out
+    assert "perturbed rigs (m_st +-3 %, k_st +-3 %, c_st +-50 %, valve_bandwidth +-10 %" in r.out
     assert "compensated" in r.out and "C2 = 1" in r.out and "J2 RMS error" in r.out
 
 

@@ -325,7 +325,9 @@ class VerifyResult:
             for label, check in checks.items():
                 frf = check.multisine.frf
                 d["frf"][prefix + label] = None if frf is None else frf.to_dict()
-        d["logs"] = _log_names(self.nonlinear is not None)
+        written = {Path(f).name for f in self.files}
+        logs = {k: v for k, v in _log_names(self.nonlinear is not None).items() if v in written}
+        d["logs"] = logs or None
         d["warnings"] = list(self.warnings)
         d["toolkit_version"] = __version__
         d["created"] = (
@@ -674,7 +676,6 @@ def _write(result: VerifyResult, out_dir: Path, force: bool) -> list[Path]:
             staged[out_dir / name] = write_log(runs[key].log, Path(tmp) / name)
         final = [out_dir / RESULT_FILE, *staged]
         d = dataclasses.replace(result, files=final).to_dict()
-        d["logs"] = names
         text = (json.dumps(d, indent=2) + "\n").encode("utf-8")
         writers = {out_dir / RESULT_FILE: lambda fh: fh.write(text)}
         for dest, src in staged.items():
