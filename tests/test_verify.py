@@ -98,6 +98,33 @@ def test_detuned_coefficients_fail(case, spec, worst):
     assert v.summary()["magnitude_max_hz"] == 3.0
 
 
+def test_an_unstable_compensator_fails_even_when_a_short_test_tracks():
+    """The paper's Smith predictor (Fig. 12) on case 1: G_r holds the lightly damped
+    structure's poles and, discretised, a pair lands just outside the unit circle (radius
+    1.0006 at 3.9 Hz).  The force hardly shows it in a short test (the loop's zeros nearly
+    cancel it); the command and the stroke grow in a longer one (benchmarks/tune.py).  The
+    verdict does not depend on the test being long enough to see it."""
+    model, _ = tuned(1)
+    smith = design(model, rig=lr.rig(1), mc_draws=0, form="smith", force=True).coefficients
+    v = verify(smith, lr.rig(1), **SHORT)
+    assert not v.passed and v.reasons()[0].startswith("G_r itself is unstable")
+    assert v.exact["stable"] is False and v.exact["max_pole_radius"] > 1.0
+
+
+def test_an_unstable_loop_trips_the_interlock(cli, tmp_path):
+    """x_st fed back with gain 5: 5 k_lc / (k_lc + k_st) = 2.1 > 1 at low frequency."""
+    c = c2_one(lr.K_LC, 1024.0)
+    d = c.to_dict()
+    d["G_y"]["num"] = [5.0]
+    (tmp_path / "unstable.json").write_text(json.dumps(d))
+    r = cli("verify", tmp_path / "unstable.json", "--rig", "paper-case2", "--json", *SHORT_CLI)
+    assert r.code == 1, r.err
+    out = r.json()
+    assert out["pass"] is False and out["exact_linear"]["stable"] is False
+    assert "closed force loop on rig paper-case2 is unstable" in out["failures"][0]
+    assert any("stroke interlock" in f for f in out["failures"])
+
+
 def test_a_tighter_spec_turns_a_pass_into_a_fail():
     v = verify(coefficients(2), lr.rig(2), spec=Spec(0.002, 0.2), **SHORT)
     assert not v.passed and v.summary()["spec"]["magnitude_tolerance"] == 0.002
@@ -203,7 +230,7 @@ def test_force_frf_is_what_a_noise_free_run_measures(case, channels):
 
 # -- perturbed rigs ----------------------------------------------------------------------
 def test_perturbation_is_reproducible_and_judged_by_its_rule():
-    kw = dict(SHORT, perturb=2, seed=3, perturb_pass=1.0)
+    kw = dict(SHORT, perturb=2, seed=3, perturb_pass=1.0, random_period_s=0.0)
     a = verify(coefficients(1), lr.rig(1), **kw)
     b = verify(coefficients(1), lr.rig(1), **kw)
     da, db = a.summary()["perturb"], b.summary()["perturb"]
@@ -224,8 +251,11 @@ def test_perturbation_is_reproducible_and_judged_by_its_rule():
         )
     if da["pass_fraction"] < 1.0:
         assert not a.passed and any("perturbed rigs" in r for r in a.reasons())
-    c = verify(coefficients(1), lr.rig(1), **{**kw, "seed": 4})
-    assert c.summary()["perturb"]["rigs"][0]["factors"] != da["rigs"][0]["factors"]
+    # The rigs are drawn from the seed: another seed, other rigs.
+    assert [pr.factors for pr in a.ensemble.rigs] == [
+        pr.factors for pr in perturbed_rigs(lr.rig(1), 2, seed=3)
+    ]
+    assert perturbed_rigs(lr.rig(1), 1, seed=4)[0].factors != da["rigs"][0]["factors"]
 
 
 def test_perturbation_ranges():

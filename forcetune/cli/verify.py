@@ -28,7 +28,7 @@ def _table(result: VerifyResult) -> None:
     s = result.summary()
     comp, base = s, s["baseline"]
     sp = result.spec
-    tau_ms = 1e3 * result.designed_delay_s
+    tau_ms = _num(result.designed_delay_s, ".3f", 1e3)
     rows = [
         ["|f/f_des| min", _num(comp["magnitude_min"], ".4f"), _num(base["magnitude_min"], ".4f"),
          f">= {1 - sp.magnitude:.4g}"],
@@ -37,7 +37,7 @@ def _table(result: VerifyResult) -> None:
          f"<= {1 + sp.magnitude:.4g}"],
         ["  at (Hz)", _num(comp["magnitude_max_hz"], "g"), _num(base["magnitude_max_hz"], "g"), ""],
         ["phase error max (deg)", _num(comp["phase_error_max_deg"], ".2f"),
-         _num(base["phase_error_max_deg"], ".2f"), f"<= {sp.phase_deg:g} (vs {tau_ms:.3f} ms)"],
+         _num(base["phase_error_max_deg"], ".2f"), f"<= {sp.phase_deg:g} (vs {tau_ms} ms)"],
         ["of spec used", _num(comp["spec_ratio"], ".3g"), _num(base["spec_ratio"], ".3g"), "<= 1"],
         ["J1 delay (ms)", _num(comp["delay_ms"], ".3f"), _num(base["delay_ms"], ".3f"), ""],
         ["J2 RMS error (%)", _num(comp["nrms_error"], ".2f", 100), _num(base["nrms_error"], ".2f", 100),
@@ -155,7 +155,8 @@ def _report(result: VerifyResult) -> None:
         f"verify {result.coefficients_file['file']} on {result.rig.name} (linear simulator,"
         f" noise {'on' if result.noise else 'off'}, seed {result.seed}) over {lo:g}-{hi:g} Hz:"
         f" spec +-{100 * result.spec.magnitude:g} % / +-{result.spec.phase_deg:g} deg against"
-        f" the designed delay {1e3 * result.designed_delay_s:.4f} ms ({result.delay_source})"
+        f" the designed delay {_num(result.designed_delay_s, '.4f', 1e3)} ms"
+        f" ({result.delay_source})"
     )
     typer.echo(
         f"force multisine: {ms.lines.size} lines, {ms.transient_periods} + {ms.periods} periods"
@@ -169,6 +170,11 @@ def _report(result: VerifyResult) -> None:
         )
     _table(result)
     ex = result.exact
+    if not ex["stable"]:
+        typer.echo(
+            f"the rig's linear force loop with these coefficients is UNSTABLE (pole radius"
+            f" {ex['max_pole_radius']:.6g}): the exact response below is not what a run converges to"
+        )
     typer.echo(
         f"simulator's exact linear f/f_des, compensated: {ex['compensated']['magnitude_min']:.4f}"
         f"-{ex['compensated']['magnitude_max']:.4f} at the lines,"

@@ -49,10 +49,11 @@ from forcetune.excitation import Multisine
 from forcetune.fileio import check_new, jsonable, write_outputs
 from forcetune.logs import write_log
 from forcetune.rig import Rig, load_rig
-from forcetune.simulator import force_frf
+from forcetune.simulator import force_frf, force_loop_poles
 from forcetune.verify.check import (
     ForceCheck,
     ForceRun,
+    loop_instability,
     measure_multisine,
     measure_random,
     run_force_test,
@@ -179,10 +180,11 @@ class VerifyResult:
     rig : Rig
     spec : Spec
     band_hz : (float, float)
-    designed_delay_s : float
+    designed_delay_s : float or None
         ``tau_d`` the phase is judged against, s.
     delay_source : str
-        ``coefficient file`` or ``fitted`` (minimax fit of the measured phase).
+        ``coefficient file``, ``fitted`` (minimax fit of the measured phase) or ``none``
+        (no designed delay and no measurement to fit one to).
     compensated, baseline : ForceCheck
         Linear simulator.
     nonlinear : dict of str to ForceCheck, optional
@@ -205,7 +207,7 @@ class VerifyResult:
     rig: Rig
     spec: Spec
     band_hz: tuple[float, float]
-    designed_delay_s: float
+    designed_delay_s: float | None
     delay_source: str
     compensated: ForceCheck
     baseline: ForceCheck
@@ -374,11 +376,11 @@ def _exact(
     baseline: Coefficients,
     ms: Multisine,
     band: tuple[float, float],
-    tau_d: float,
+    tau_d: float | None,
     spec: Spec,
     measured: ForceRun,
 ) -> dict[str, Any]:
-    """The simulator's exact linear f/f_des at the lines and on a grid between them."""
+    """The simulator's exact linear f/f_des at the lines and between them, and its poles."""
     f = ms.frequencies_hz
     f = f[(f >= band[0] * (1 - 1e-12)) & (f <= band[1] * (1 + 1e-12))]
     out: dict[str, Any] = {}
@@ -391,6 +393,11 @@ def _exact(
             out["measured_deviation_max_sigma"] = float(
                 np.max(np.abs(measured.frf.h - h) / np.maximum(measured.frf.std, 1e-300))
             )
+    poles = force_loop_poles(rig, coefficients)
+    out["max_pole_radius"] = float(
+        max(np.max(np.abs(poles)), np.max(np.abs(coefficients.g_r.poles()), initial=0.0))
+    )
+    out["stable"] = out["max_pole_radius"] < 1.0
     step = ms.frequency_resolution_hz / DENSE
     dense = np.arange(band[0], band[1] + 0.5 * step, step)
     dense = dense[dense <= band[1] * (1 + 1e-12)]
@@ -558,7 +565,7 @@ def verify(
     else:
         random_plan, rnd = plan, None
 
-    def checks(nl: bool, offset: int) -> tuple[ForceCheck, ForceCheck, float]:
+    def checks(nl: bool, offset: int) -> tuple[ForceCheck, ForceCheck, float | None]:
         prefix = "nonlinear " if nl else ""
         sims = {
             (label, kind): run_force_test(
@@ -579,7 +586,9 @@ def verify(
             tau_file,
             spec,
         )
-        tau = comp.tracking.designed_delay_s if comp.tracking is not None else (tau_file or 0.0)
+        # C2 = 1 is judged against the same delay (its own fit if the compensated run
+        # could not be measured and the file records none).
+        tau = comp.tracking.designed_delay_s if comp.tracking is not None else tau_file
         base = measure_multisine(
             f"{prefix}baseline_multisine", sims["baseline", "multisine"], ms, band, tau, spec
         )
@@ -588,35 +597,36 @@ def verify(
             r = None
             if rnd is not None:
                 r = measure_random(f"{prefix}{label}_random", sims[label, "random"], rnd)
-            out.append(ForceCheck(label, m, r))
+            out.append(ForceCheck(label, m, r, instability[label]))
         return out[0], out[1], tau
 
+    instability = {label: loop_instability(rig, c) for label, c in pairs}
+
     compensated, base_check, tau_d = checks(False, 0)
-    if tau_file is None:
+    if tau_file is not None:
+        delay_source = "coefficient file"
+    elif tau_d is not None:
         delay_source = "fitted"
         warnings.append(
             f"{source} records no designed delay (delay.designed_delay_s): the phase is judged"
             f" against the delay fitted to the measured f/f_des ({1e3 * tau_d:.4g} ms)"
         )
     else:
-        delay_source = "coefficient file"
+        delay_source = "none"
     nl_checks = None
     if nonlinear:
         nl_comp, nl_base, _ = checks(True, 4)
         nl_checks = {"compensated": nl_comp, "baseline": nl_base}
     ensemble = None
     if ensemble_rigs:
-        runs = [
-            measure_multisine(
-                f"perturbed rig {pr.rig.name}",
-                run_force_test(pr.rig, ms, coeffs, seed=_seed(seed, 100 + i), noise=noise),
-                ms,
-                band,
-                tau_d,
-                spec,
-            )
-            for i, pr in enumerate(ensemble_rigs)
-        ]
+        runs = []
+        for i, pr in enumerate(ensemble_rigs):
+            sim = run_force_test(pr.rig, ms, coeffs, seed=_seed(seed, 100 + i), noise=noise)
+            run = measure_multisine(f"perturbed rig {pr.rig.name}", sim, ms, band, tau_d, spec)
+            unstable = loop_instability(pr.rig, coeffs)
+            if unstable:
+                run = dataclasses.replace(run, failure=unstable)
+            runs.append(run)
         ensemble = EnsembleCheck(ensemble_rigs, runs, seed, ranges, perturb_pass)
 
     exact = _exact(rig, coeffs, baseline, ms, band, tau_d, spec, compensated.multisine)

@@ -17,7 +17,12 @@ records, the run's metadata, the files needed to reproduce it and its limit even
 
 from forcetune.simulator.inner_loop import LiftedLoop, lifted_loop
 from forcetune.simulator.plant import PlantModel, plant_model
-from forcetune.simulator.response import force_frf, inner_loop_frf, position_frf
+from forcetune.simulator.response import (
+    force_frf,
+    force_loop_poles,
+    inner_loop_frf,
+    position_frf,
+)
 from forcetune.simulator.run import MODES, SimulationResult, simulate
 
 __all__ = [
@@ -26,6 +31,7 @@ __all__ = [
     "PlantModel",
     "SimulationResult",
     "force_frf",
+    "force_loop_poles",
     "inner_loop_frf",
     "lifted_loop",
     "plant_model",

@@ -91,3 +91,30 @@ def force_frf(
         h = x_cmd if name == "x_cmd" else lifted.frequency_response(flat, name, fs) * x_cmd
         out[name] = h.reshape(f_hz.shape)
     return out
+
+
+def force_loop_poles(rig: Rig | str, coefficients: Coefficients) -> np.ndarray:
+    """Poles (z-plane, outer rate) of the linear force-mode loop with ``coefficients``.
+
+    The lifted inner loop ``z[k+1] = A z[k] + b x_cmd[k]`` closed through ``G_y`` on the
+    measured ``x_st`` (:func:`force_frf`'s loop).  All inside the unit circle: the loop
+    is stable and :func:`force_frf` is what a long run converges to.
+
+    Returns
+    -------
+    ndarray of complex
+    """
+    from scipy.signal import tf2ss
+
+    rig = rig if isinstance(rig, Rig) else load_rig(rig)
+    lifted = lifted_loop(rig)
+    g_y = coefficients.g_y
+    n = max(g_y.num.size, g_y.den.size)
+    # In powers of z^-1 padded to one length, num/den are also the coefficients in z.
+    a_q, b_q, c_q, d_q = tf2ss(
+        np.pad(g_y.num, (0, n - g_y.num.size)), np.pad(g_y.den, (0, n - g_y.den.size))
+    )
+    a, b, c = lifted.a, lifted.b_r, lifted.output("meas_x_st")
+    top = np.hstack([a + np.outer(b, c) * float(d_q[0, 0]), np.outer(b, c_q.ravel())])
+    bottom = np.hstack([np.outer(b_q.ravel(), c), a_q])
+    return np.linalg.eigvals(np.vstack([top, bottom]) if a_q.size else top)

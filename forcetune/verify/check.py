@@ -34,7 +34,7 @@ from forcetune.excitation import Multisine
 from forcetune.logs import Event, Log
 from forcetune.pipeline.identify import analyse_log
 from forcetune.rig import Rig
-from forcetune.simulator import SimulationResult, simulate
+from forcetune.simulator import SimulationResult, force_loop_poles, simulate
 from forcetune.sysid.checks import events_in
 from forcetune.sysid.frf import locate_excitation
 from forcetune.sysid.model import FRF
@@ -122,6 +122,31 @@ def spec_use_bounds(
         return float(np.max(np.maximum(m, p)))
 
     return use(-1.0), use(1.0)
+
+
+def loop_instability(rig: Rig, coefficients: Coefficients) -> str | None:
+    """Why the rig's linear force loop with ``coefficients`` is unstable, or None.
+
+    Unstable means a pole of the closed outer loop (:func:`~forcetune.simulator.
+    force_loop_poles`) or of ``G_r`` (in series with it) on or outside the unit circle.
+    A slowly growing mode may not show in a short test; it fails the check all the same.
+    """
+    fs = rig.controller.outer_rate_hz
+    for what, poles in (
+        (
+            f"the closed force loop on rig {rig.name} is unstable",
+            force_loop_poles(rig, coefficients),
+        ),
+        ("G_r itself is unstable", coefficients.g_r.poles()),
+    ):
+        if poles.size and np.max(np.abs(poles)) >= 1.0:
+            p = poles[int(np.argmax(np.abs(poles)))]
+            hz = abs(np.angle(p)) * fs / (2 * np.pi)
+            return (
+                f"{what}: pole radius {abs(p):.6g} at {hz:.3g} Hz (a longer test grows"
+                " without bound)"
+            )
+    return None
 
 
 def run_force_test(
@@ -221,11 +246,15 @@ class ForceCheck:
         ``compensated`` or ``baseline``.
     multisine : ForceRun
     random : ForceRun, optional
+    instability : str, optional
+        Why the linear loop of this compensator and rig is unstable (see
+        :func:`loop_instability`); a short run may not show it.
     """
 
     label: str
     multisine: ForceRun
     random: ForceRun | None = None
+    instability: str | None = None
 
     @property
     def runs(self) -> list[ForceRun]:
@@ -233,8 +262,10 @@ class ForceCheck:
 
     @property
     def failures(self) -> list[str]:
-        """Reasons the check fails beyond the spec (interlock, limit events, no data)."""
-        out = [f"{r.name}: {r.failure}" for r in self.runs if r.failure]
+        """Reasons the check fails beyond the spec (instability, interlock, limit events,
+        no data)."""
+        out = [] if self.instability is None else [self.instability]
+        out += [f"{r.name}: {r.failure}" for r in self.runs if r.failure]
         if self.multisine.tracking is None and not self.multisine.failure:
             out.append(f"{self.multisine.name}: f/f_des could not be measured")
         return out

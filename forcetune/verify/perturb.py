@@ -200,7 +200,7 @@ class EnsembleCheck:
 
     @property
     def passed_each(self) -> np.ndarray:
-        """Whether each rig met the spec without a limit event."""
+        """Whether each rig met the spec, stable and without a limit event."""
         return np.array(
             [r.failure is None and r.tracking is not None and r.tracking.spec_ratio <= 1.0
              for r in self.runs],
