@@ -73,6 +73,10 @@ LOG_FILES = {
 }
 DEFAULT_BAND_HZ = (0.5, 20.0)
 DEFAULT_PERIOD_S = 8.0
+#: Measured periods.  On the paper rig, at the ~80 N that half its acceleration limit
+#: allows, f/f_des has a standard deviation of about 0.16 % per line with 8 periods (0.23 %
+#: with 4), so noise moves the worst of 157 lines by about 0.3 % (0.5 %): a third (half) of
+#: case 2's +-1 % target.
 DEFAULT_PERIODS = 8
 DEFAULT_TRANSIENT_PERIODS = 2
 RANDOM_PERIOD_S = 16.0
@@ -365,11 +369,6 @@ def _log_names(nonlinear: bool) -> dict[str, str]:
 
 
 # -- the stage ---------------------------------------------------------------------------
-def _seed(seed: int, k: int) -> int:
-    """Noise seed of run ``k`` (independent streams for one user seed)."""
-    return int(np.random.SeedSequence([seed, k]).generate_state(1)[0])
-
-
 def _exact(
     rig: Rig,
     coefficients: Coefficients,
@@ -488,13 +487,7 @@ def verify(
         outputs without ``force``.
     """
     t0 = time.perf_counter()
-    if isinstance(coefficients, Coefficients):
-        coeffs, source = coefficients, "coefficients"
-        coeff_file = {"file": None, "sha256": hashlib.sha256(coeffs.to_json().encode()).hexdigest()}
-    else:
-        path = Path(coefficients)
-        coeffs, source = load_coefficients(path), str(path)
-        coeff_file = {"file": path.name, "sha256": hashlib.sha256(path.read_bytes()).hexdigest()}
+    coeffs, source, coeff_file = _load_coefficients(coefficients)
     rig = load_rig(rig) if not isinstance(rig, Rig) else rig
     fs = rig.controller.outer_rate_hz
     if abs(coeffs.sample_rate_hz - fs) > 1e-9 * fs:
@@ -503,43 +496,19 @@ def verify(
             f" loop at {fs:g} Hz"
         )
     spec = spec or Spec()
-    for name, v, lo in (("periods", periods, 2), ("transient periods", transient_periods, 1)):
-        if int(v) != v or v < lo:
-            raise InputError(f"{name} must be a whole number of at least {lo}, got {v!r}")
-    if int(perturb) != perturb or perturb < 0:
-        raise InputError(f"--perturb must be a non-negative whole number, got {perturb!r}")
-    if perturb_pass is not None and not (0.0 < perturb_pass <= 1.0):
-        raise InputError(f"--perturb-pass must be a fraction in (0, 1], got {perturb_pass!r}")
-    if perturb_pass is not None and perturb == 0:
-        raise InputError("--perturb-pass needs perturbed rigs (--perturb N)")
-    if not (math.isfinite(random_period_s) and random_period_s >= 0):
-        raise InputError(f"random-force period must be non-negative, got {random_period_s!r} s")
+    _check_options(periods, transient_periods, perturb, perturb_pass, random_period_s)
     ranges = parse_ranges(perturb_ranges)
     band, warnings = verification_band(coeffs, band_hz, fs, source)
-    targets: list[Path] = []
     if out_dir is not None:
         names = [RESULT_FILE, *_log_names(nonlinear).values()]
         if random_period_s == 0:
             names = [n for n in names if "random" not in n]
-        targets = [Path(out_dir) / n for n in names]
-        check_new(targets, force)
-
+        check_new([Path(out_dir) / n for n in names], force)
     tau_file = designed_delay(coeffs)
-    k_lc = _model_k_lc(coeffs)
-    if k_lc is None:
-        k_lc = rig.compliance.k_lc
-        warnings.append(
-            f"{source} records no k_lc: the C2 = 1 baseline uses rig {rig.name}'s ({k_lc:g} N/m)"
-        )
-    baseline = c2_one(k_lc, fs, {"compliance": {"k_lc": k_lc}})
-    prov = coeffs.model.get("provenance") if isinstance(coeffs.model, dict) else None
-    designed_on = prov.get("rig") if isinstance(prov, dict) else None
-    if designed_on and designed_on != rig.name:
-        warnings.append(
-            f"{source} was designed from logs of rig {designed_on!r}; verifying on {rig.name}"
-        )
+    baseline = _baseline(coeffs, rig, source, warnings)
 
-    ms_unit = force_multisine(
+    # The force histories, scaled within the limits of every rig and compensator run.
+    ms = force_multisine(
         fs,
         band,
         period_s=period_s,
@@ -548,61 +517,22 @@ def verify(
         seed=seed,
         phase_method=phase_method,
     )
-    rnd_unit = (
-        random_force(fs, band, period_s=random_period_s, seed=seed) if random_period_s else None
-    )
     ensemble_rigs = perturbed_rigs(rig, int(perturb), seed, ranges) if perturb else []
-    pairs = [("compensated", coeffs), ("baseline", baseline)]
-    uses = [u for label, c in pairs for u in limit_uses(rig, c, ms_unit, label)]
+    pairs = {"compensated": coeffs, "baseline": baseline}
+    uses = [u for label, c in pairs.items() for u in limit_uses(rig, c, ms, label)]
     for pr in ensemble_rigs:
-        uses += limit_uses(pr.rig, coeffs, ms_unit, "compensated")
+        uses += limit_uses(pr.rig, coeffs, ms, "compensated")
     plan = plan_force(uses, peak_force, LIMIT_FRACTION, "the force multisine")
-    ms = scaled(ms_unit, plan.peak_force)
-    if rnd_unit is not None:
-        r_uses = [u for label, c in pairs for u in limit_uses(rig, c, rnd_unit, label)]
+    ms = scaled(ms, plan.peak_force)
+    random_plan, rnd = plan, None
+    if random_period_s:
+        rnd = random_force(fs, band, period_s=random_period_s, seed=seed)
+        r_uses = [u for label, c in pairs.items() for u in limit_uses(rig, c, rnd, label)]
         random_plan = plan_force(r_uses, peak_force, LIMIT_FRACTION, "the random force")
-        rnd = scaled(rnd_unit, random_plan.peak_force)
-    else:
-        random_plan, rnd = plan, None
+        rnd = scaled(rnd, random_plan.peak_force)
 
-    def checks(nl: bool, offset: int) -> tuple[ForceCheck, ForceCheck, float | None]:
-        prefix = "nonlinear " if nl else ""
-        sims = {
-            (label, kind): run_force_test(
-                rig, exc, c, seed=_seed(seed, offset + i), noise=noise, nonlinear=nl
-            )
-            for i, (label, c, kind, exc) in enumerate(
-                (label, c, kind, exc)
-                for label, c in pairs
-                for kind, exc in (("multisine", ms), ("random", rnd))
-                if exc is not None
-            )
-        }
-        comp = measure_multisine(
-            f"{prefix}compensated_multisine",
-            sims["compensated", "multisine"],
-            ms,
-            band,
-            tau_file,
-            spec,
-        )
-        # C2 = 1 is judged against the same delay (its own fit if the compensated run
-        # could not be measured and the file records none).
-        tau = comp.tracking.designed_delay_s if comp.tracking is not None else tau_file
-        base = measure_multisine(
-            f"{prefix}baseline_multisine", sims["baseline", "multisine"], ms, band, tau, spec
-        )
-        out = []
-        for label, m in (("compensated", comp), ("baseline", base)):
-            r = None
-            if rnd is not None:
-                r = measure_random(f"{prefix}{label}_random", sims[label, "random"], rnd)
-            out.append(ForceCheck(label, m, r, instability[label]))
-        return out[0], out[1], tau
-
-    instability = {label: loop_instability(rig, c) for label, c in pairs}
-
-    compensated, base_check, tau_d = checks(False, 0)
+    tests = _Tests(rig, pairs, ms, rnd, band, spec, seed, noise)
+    compensated, base_check, tau_d = tests.checks(nonlinear=False, tau_file=tau_file)
     if tau_file is not None:
         delay_source = "coefficient file"
     elif tau_d is not None:
@@ -615,40 +545,14 @@ def verify(
         delay_source = "none"
     nl_checks = None
     if nonlinear:
-        nl_comp, nl_base, _ = checks(True, 4)
+        nl_comp, nl_base, _ = tests.checks(nonlinear=True, tau_file=tau_d)
         nl_checks = {"compensated": nl_comp, "baseline": nl_base}
     ensemble = None
     if ensemble_rigs:
-        runs = []
-        for i, pr in enumerate(ensemble_rigs):
-            sim = run_force_test(pr.rig, ms, coeffs, seed=_seed(seed, 100 + i), noise=noise)
-            run = measure_multisine(f"perturbed rig {pr.rig.name}", sim, ms, band, tau_d, spec)
-            unstable = loop_instability(pr.rig, coeffs)
-            if unstable:
-                run = dataclasses.replace(run, failure=unstable)
-            runs.append(run)
+        runs = [tests.perturbed(pr.rig, i, tau_d) for i, pr in enumerate(ensemble_rigs)]
         ensemble = EnsembleCheck(ensemble_rigs, runs, seed, ranges, perturb_pass)
-
     exact = _exact(rig, coeffs, baseline, ms, band, tau_d, spec, compensated.multisine)
-    for check in [compensated, base_check, *(nl_checks or {}).values()]:
-        for r in check.runs:
-            warnings += list(r.notes)
-    if not compensated.conclusive:
-        lo, hi = compensated.spec_ratio_bounds
-        warnings.append(
-            "the verdict is within the measurement noise: with every line moved by two"
-            f" standard deviations the compensated run uses {lo:.2f} to {hi:.2f} of the spec"
-            f" (measured {compensated.multisine.tracking.spec_ratio:.2f}); a larger peak force"
-            " (--peak-force) or more periods (--periods) would settle it"
-        )
-    between, at_lines = exact["between_lines"], exact["compensated"]
-    if between["spec_ratio"] > 1.0 >= at_lines["spec_ratio"]:
-        warnings.append(
-            "between the measured lines the rig's exact linear response leaves the spec"
-            f" (|f/f_des| {between['magnitude_min']:.4f}-{between['magnitude_max']:.4f}, phase"
-            f" error {between['phase_error_max_deg']:.3g} deg): a longer period (--period)"
-            " would put lines there"
-        )
+    warnings += _notes(compensated, [base_check, *(nl_checks or {}).values()], exact)
 
     result = VerifyResult(
         coefficients=coeffs,
@@ -670,10 +574,153 @@ def verify(
         noise=noise,
         warnings=warnings,
     )
-    files: list[Path] = []
-    if out_dir is not None:
-        files = _write(result, Path(out_dir), force)
+    files = _write(result, Path(out_dir), force) if out_dir is not None else []
     return dataclasses.replace(result, files=files, wall_s=time.perf_counter() - t0)
+
+
+def _load_coefficients(
+    coefficients: Coefficients | str | os.PathLike,
+) -> tuple[Coefficients, str, dict[str, Any]]:
+    """The coefficients, their name for messages, and their file name and SHA-256."""
+    if isinstance(coefficients, Coefficients):
+        digest = hashlib.sha256(coefficients.to_json().encode()).hexdigest()
+        return coefficients, "coefficients", {"file": None, "sha256": digest}
+    path = Path(coefficients)
+    coeffs = load_coefficients(path)
+    digest = hashlib.sha256(path.read_bytes()).hexdigest()
+    return coeffs, str(path), {"file": path.name, "sha256": digest}
+
+
+def _check_options(
+    periods: int,
+    transient_periods: int,
+    perturb: int,
+    perturb_pass: float | None,
+    random_period_s: float,
+) -> None:
+    for name, v, lo in (("periods", periods, 2), ("transient periods", transient_periods, 1)):
+        if int(v) != v or v < lo:
+            raise InputError(f"{name} must be a whole number of at least {lo}, got {v!r}")
+    if int(perturb) != perturb or perturb < 0:
+        raise InputError(f"--perturb must be a non-negative whole number, got {perturb!r}")
+    if perturb_pass is not None and not (0.0 < perturb_pass <= 1.0):
+        raise InputError(f"--perturb-pass must be a fraction in (0, 1], got {perturb_pass!r}")
+    if perturb_pass is not None and perturb == 0:
+        raise InputError("--perturb-pass needs perturbed rigs (--perturb N)")
+    if not (math.isfinite(random_period_s) and random_period_s >= 0):
+        raise InputError(f"random-force period must be non-negative, got {random_period_s!r} s")
+
+
+def _baseline(coeffs: Coefficients, rig: Rig, source: str, warnings: list[str]) -> Coefficients:
+    """``C2 = 1`` with the k_lc the coefficients were designed with (else the rig's)."""
+    k_lc = _model_k_lc(coeffs)
+    if k_lc is None:
+        k_lc = rig.compliance.k_lc
+        warnings.append(
+            f"{source} records no k_lc: the C2 = 1 baseline uses rig {rig.name}'s ({k_lc:g} N/m)"
+        )
+    prov = coeffs.model.get("provenance") if isinstance(coeffs.model, dict) else None
+    designed_on = prov.get("rig") if isinstance(prov, dict) else None
+    if designed_on and designed_on != rig.name:
+        warnings.append(
+            f"{source} was designed from logs of rig {designed_on!r}; verifying on {rig.name}"
+        )
+    return c2_one(k_lc, rig.controller.outer_rate_hz, {"compliance": {"k_lc": k_lc}})
+
+
+@dataclass(frozen=True, eq=False)
+class _Tests:
+    """The runs of one verification: what is played, where, and their noise seeds.
+
+    Run ``k`` gets the noise seed ``SeedSequence([seed, k])``: nominal linear runs 0-3,
+    nonlinear 4-7, perturbed rig ``i`` 100 + i.
+    """
+
+    rig: Rig
+    pairs: dict[str, Coefficients]
+    multisine: Multisine
+    random: Multisine | None
+    band: tuple[float, float]
+    spec: Spec
+    seed: int
+    noise: bool
+
+    def _seed(self, k: int) -> int:
+        return int(np.random.SeedSequence([self.seed, k]).generate_state(1)[0])
+
+    def checks(
+        self, nonlinear: bool, tau_file: float | None
+    ) -> tuple[ForceCheck, ForceCheck, float | None]:
+        """Compensated and ``C2 = 1`` checks on the nominal rig, and the delay judged against."""
+        prefix = "nonlinear " if nonlinear else ""
+        k = 4 if nonlinear else 0
+        sims = {}
+        for label, c in self.pairs.items():
+            for kind, exc in (("multisine", self.multisine), ("random", self.random)):
+                if exc is not None:
+                    sims[label, kind] = run_force_test(
+                        self.rig, exc, c, seed=self._seed(k), noise=self.noise,
+                        nonlinear=nonlinear,
+                    )  # fmt: skip
+                    k += 1
+        comp = measure_multisine(
+            f"{prefix}compensated_multisine",
+            sims["compensated", "multisine"],
+            self.multisine,
+            self.band,
+            tau_file,
+            self.spec,
+        )
+        # C2 = 1 is judged against the same delay (its own fit if the compensated run
+        # could not be measured and the file records none).
+        tau = comp.tracking.designed_delay_s if comp.tracking is not None else tau_file
+        base = measure_multisine(
+            f"{prefix}baseline_multisine",
+            sims["baseline", "multisine"],
+            self.multisine,
+            self.band,
+            tau,
+            self.spec,
+        )
+        out = []
+        for label, m in (("compensated", comp), ("baseline", base)):
+            r = None
+            if self.random is not None:
+                r = measure_random(f"{prefix}{label}_random", sims[label, "random"], self.random)
+            out.append(ForceCheck(label, m, r, loop_instability(self.rig, self.pairs[label])))
+        return out[0], out[1], tau
+
+    def perturbed(self, rig: Rig, i: int, tau: float | None) -> ForceRun:
+        """The compensated multisine on perturbed rig ``i``."""
+        c = self.pairs["compensated"]
+        sim = run_force_test(rig, self.multisine, c, seed=self._seed(100 + i), noise=self.noise)
+        run = measure_multisine(
+            f"perturbed rig {rig.name}", sim, self.multisine, self.band, tau, self.spec
+        )
+        unstable = loop_instability(rig, c)
+        return dataclasses.replace(run, failure=unstable) if unstable else run
+
+
+def _notes(compensated: ForceCheck, others: list[ForceCheck], exact: dict) -> list[str]:
+    """Warnings: the runs' own, a verdict within the noise, the spec left between lines."""
+    out = [n for check in (compensated, *others) for r in check.runs for n in r.notes]
+    if not compensated.conclusive:
+        lo, hi = compensated.spec_ratio_bounds
+        out.append(
+            "the verdict is within the measurement noise: with every line moved by two"
+            f" standard deviations the compensated run uses {lo:.2f} to {hi:.2f} of the spec"
+            f" (measured {compensated.multisine.tracking.spec_ratio:.2f}); a larger peak force"
+            " (--peak-force) or more periods (--periods) would settle it"
+        )
+    between, at_lines = exact["between_lines"], exact["compensated"]
+    if between["spec_ratio"] > 1.0 >= at_lines["spec_ratio"]:
+        out.append(
+            "between the measured lines the rig's exact linear response leaves the spec"
+            f" (|f/f_des| {between['magnitude_min']:.4f}-{between['magnitude_max']:.4f}, phase"
+            f" error {between['phase_error_max_deg']:.3g} deg): a longer period (--period)"
+            " would put lines there"
+        )
+    return out
 
 
 def _write(result: VerifyResult, out_dir: Path, force: bool) -> list[Path]:
