@@ -118,8 +118,7 @@ def verify(
 ) -> None:
     """Check a compensator on the simulated rig: f/f_des against a spec, next to C2 = 1.
 
-    Exit status 0 when the compensated tests meet the spec, 1 when they do not, 2 for bad
-    input.
+    Exit status: 0 pass, 1 fail, 2 bad input.
     """
     result = run_verify(
         coeffs,
