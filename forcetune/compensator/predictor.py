@@ -443,3 +443,8 @@ def design_compensator(
 def with_delay(inner_loop: InnerLoopModel, tau_s: float) -> InnerLoopModel:
     """The same inner-loop model with another delay (the internal-delay search varies it)."""
     return dataclasses.replace(inner_loop, tau_s=float(tau_s))
+
+
+def with_gain(inner_loop: InnerLoopModel, gain: float) -> InnerLoopModel:
+    """The same inner-loop model with another gain (the internal-model search varies it)."""
+    return dataclasses.replace(inner_loop, gain=float(gain))

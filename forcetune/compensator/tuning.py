@@ -10,7 +10,11 @@ tracking* instead: for each candidate kind (``delay``, and ``delay-rational`` wh
 identification fitted one) the internal delay ``tau`` is searched in 1-D, scoring each
 ``tau`` with the worst-case complex tracking error of
 :mod:`forcetune.compensator.prediction` computed from the measured inner-loop FRF and the
-identified structure, and the best candidate wins.  Scores (``objective``):
+identified structure, and the best candidate wins.  The gain of the internal model is
+searched too (coordinate descent: delay, then gain, then delay again): the least-squares
+gain of a pure delay is pulled off 1 by the inner loop's ripple (by +0.3 % on the
+simulated case-1 rig), and that alone costs about 3 % of force near the resonance.
+Scores (``objective``):
 
 ``robust``
     The mean, over rigs drawn from the model's covariance
@@ -46,7 +50,12 @@ from forcetune.compensator.prediction import (
     force_ratio,
     tracking_error,
 )
-from forcetune.compensator.predictor import CompensatorDesign, design_compensator, with_delay
+from forcetune.compensator.predictor import (
+    CompensatorDesign,
+    design_compensator,
+    with_delay,
+    with_gain,
+)
 from forcetune.compensator.uncertainty import RigEnsemble
 from forcetune.errors import InputError
 from forcetune.sysid.model import InnerLoopModel, StructureModel
@@ -75,6 +84,11 @@ class DelaySearch:
     grid_s: np.ndarray
     grid_error: np.ndarray
     evaluations: int
+
+    @property
+    def x(self) -> float:
+        """The best value of the searched variable (a delay in s, or a gain)."""
+        return self.tau_s
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready form (without the grid)."""
@@ -116,8 +130,31 @@ def search_delay(
     tau_min : float
         Smallest delay allowed, s.
     """
-    half = max(span * tau0, 1e-3)
-    lo, hi = max(tau_min, tau0 - half), tau0 + half
+    return _search(objective, tau0, max(span * tau0, 1e-3), points, widen, xatol, tau_min)
+
+
+def search_gain(
+    objective: Callable[[float], float], gain0: float, half: float = 0.03, points: int = 13
+) -> DelaySearch:
+    """Minimise ``objective(gain)`` over ``gain0 +- half`` (grid, then bounded Brent).
+
+    The result's :attr:`DelaySearch.x` is the best gain.
+    """
+    return _search(objective, gain0, half, points, 2, 1e-7, 0.5)
+
+
+def _search(
+    objective: Callable[[float], float],
+    x0: float,
+    half: float,
+    points: int,
+    widen: int,
+    xatol: float,
+    x_min: float,
+) -> DelaySearch:
+    """Grid over ``x0 +- half`` (shifted outwards at an edge), then bounded Brent."""
+    tau_min = x_min
+    lo, hi = max(tau_min, x0 - half), x0 + half
     n_eval = 0
     xs: list[float] = []
     ys: list[float] = []
@@ -249,18 +286,25 @@ def choose_internal_model(
     best: tuple[float, InternalModelChoice] | None = None
     searches: dict[str, DelaySearch] = {}
     errors: dict[str, float] = {}
-    for cand in candidates:
 
-        def score_of(tau: float, cand: InnerLoopModel = cand) -> float:
-            d = design_compensator(structure, k_lc, with_delay(cand, tau), sample_rate_hz, **design)
+    def scorer(vary: Callable[[InnerLoopModel, float], InnerLoopModel], model: InnerLoopModel):
+        def fn(x: float) -> float:
+            d = design_compensator(structure, k_lc, vary(model, x), sample_rate_hz, **design)
             return score(d)[0]
 
-        search = search_delay(score_of, cand.tau_s)
+        return fn
+
+    for cand in candidates:
+        search = search_delay(scorer(with_delay, cand), cand.tau_s)
+        cand = with_delay(cand, search.tau_s)
+        gain = search_gain(scorer(with_gain, cand), cand.gain)
+        if gain.error < search.error:
+            cand = with_gain(cand, gain.x)
+            search = search_delay(scorer(with_delay, cand), cand.tau_s, span=0.05)
+            cand = with_delay(cand, search.tau_s)
         searches[cand.kind] = search
         errors[cand.kind] = search.error
-        d = design_compensator(
-            structure, k_lc, with_delay(cand, search.tau_s), sample_rate_hz, **design
-        )
+        d = design_compensator(structure, k_lc, cand, sample_rate_hz, **design)
         value, tracking = score(d)
         if best is None or value < best[0]:
             best = (value, InternalModelChoice(d, tracking))
