@@ -5,7 +5,7 @@ from __future__ import annotations
 import typer
 
 from forcetune import __version__
-from forcetune.cli import excite, identify, info, rigs, simulate, tune
+from forcetune.cli import excite, identify, info, report, rigs, simulate, tune
 
 app = typer.Typer(
     name="forcetune",
@@ -38,6 +38,7 @@ def _root(
 app.command("excite")(excite.excite)
 app.command("identify")(identify.identify)
 app.command("info")(info.info)
+app.command("report")(report.report)
 app.command("rigs")(rigs.rigs)
 app.command("simulate")(simulate.simulate)
 app.command("tune")(tune.tune)

@@ -13,6 +13,7 @@ import numpy as np
 from forcetune.errors import InputError
 from forcetune.excitation.multisine import Multisine
 from forcetune.fileio import write_outputs
+from forcetune.plotting import envelope, new_figure
 
 SIGNAL_FORMATS = ("csv", "npz", "mat")
 
@@ -78,18 +79,16 @@ def _png(ms: Multisine) -> Callable[[BinaryIO], None]:
 def plot_excitation(ms: Multisine):
     """Figure of the time signal and the amplitude spectrum of one measured period.
 
+    The time signal is drawn through its min/max envelope
+    (:func:`forcetune.plotting.envelope`), so a long file makes a lean vector figure.
+
     Returns
     -------
     matplotlib.figure.Figure
     """
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(9, 6.5), layout="constrained")
-    FigureCanvasAgg(fig)
-    ax_t, ax_f = fig.subplots(2, 1)
+    fig, (ax_t, ax_f) = new_figure((9, 6.5), 2, 1)
     t, x = ms.time(), ms.signal()
-    ax_t.plot(t, x, lw=0.5, color="C0")
+    ax_t.plot(*envelope(t, x), lw=0.5, color="C0")
     for edge in (ms.measured_start, ms.measured_stop):
         ax_t.axvline(edge / ms.sample_rate_hz, color="0.5", ls="--", lw=0.8)
     ax_t.set_xlabel("time (s)")
