@@ -8,6 +8,7 @@ under the final name, and an existing file is only replaced when the caller says
 from __future__ import annotations
 
 import contextlib
+import functools
 import os
 import tempfile
 from collections.abc import Callable, Iterable, Iterator
@@ -44,6 +45,28 @@ def check_new(paths: Iterable[str | os.PathLike], force: bool = False) -> None:
                 break
 
 
+@functools.cache
+def _file_mode() -> int:
+    """Permissions of a new regular file under the process umask (``0o666 & ~umask``).
+
+    Read once: ``os.umask`` can only be read by setting it, which is process-wide.
+    """
+    umask = os.umask(0)
+    os.umask(umask)
+    return 0o666 & ~umask
+
+
+def _temp_next_to(path: Path) -> tuple[int, str]:
+    """A temporary file next to ``path`` with ordinary file permissions.
+
+    ``mkstemp`` creates it ``0600``; the file that replaces ``path`` should get what any
+    new file gets (readable by the group and others under the usual umask).
+    """
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
+    os.fchmod(fd, _file_mode())
+    return fd, tmp
+
+
 @contextlib.contextmanager
 def atomic_write(path: str | os.PathLike, force: bool = False) -> Iterator[BinaryIO]:
     """Open a temporary file next to ``path`` and move it into place on success.
@@ -64,7 +87,7 @@ def atomic_write(path: str | os.PathLike, force: bool = False) -> Iterator[Binar
     path = Path(path)
     check_new([path], force)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
+    fd, tmp = _temp_next_to(path)
     try:
         with os.fdopen(fd, "wb") as fh:
             yield fh
@@ -121,7 +144,7 @@ def write_outputs(
     temps: list[tuple[str, Path]] = []
     try:
         for path, write in zip(paths, writers.values(), strict=True):
-            fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
+            fd, tmp = _temp_next_to(path)
             temps.append((tmp, path))
             with os.fdopen(fd, "wb") as fh:
                 write(fh)

@@ -69,10 +69,19 @@ def _result(log, tau_d: float) -> dict:
     return out, e
 
 
-def build_chain(d: Path, rig_name: str = RIG, grid: str = "full") -> Chain:
-    """Write the files of a short test into ``d``."""
+def build_chain(
+    d: Path,
+    rig_name: str = RIG,
+    grid: str = "full",
+    period_s: float = 2.0,
+    periods: int = 3,
+    random_s: float = 6.0,
+) -> Chain:
+    """Write the files of a test into ``d`` (default: short; the demo's size is 8 s
+    periods, 4 measured, and a minute of random force)."""
     rig = load_rig(rig_name)
-    ms = design_multisine(periods=3, transient_periods=1, grid=grid, **SHORT)
+    short = {**SHORT, "period_s": period_s}
+    ms = design_multisine(periods=periods, transient_periods=1, grid=grid, **short)
     position = write_log(simulate(rig, ms, seed=1).log, d / "position.mcap")
     result = identify([read_log(position)])
     model_path = result.model.save(d / "model.json")
@@ -80,8 +89,8 @@ def build_chain(d: Path, rig_name: str = RIG, grid: str = "full") -> Chain:
     coeffs_path = tuned.coefficients.save(d / "coeffs.json")
     tau_d = float(tuned.coefficients.delay["designed_delay_s"])
     baseline = c2_one(result.model.compliance.k_lc, 1024.0)
-    fms = design_multisine(kind="force", peak=60.0, periods=3, transient_periods=1, **SHORT)
-    rnd = random_force(6 * 1024, 15.0, seed=5)
+    fms = design_multisine(kind="force", peak=60.0, periods=periods, transient_periods=1, **short)
+    rnd = random_force(round(random_s * 1024), 15.0, seed=5)
     vdir = d / "verify"
     vdir.mkdir()
     logs, runs = {}, {}

@@ -78,7 +78,6 @@ footer { margin-top: 3rem; color: var(--muted); font-size: .8rem; border-top: 1p
 @page { size: A4; margin: 14mm 12mm; }
 @media print {
   body { max-width: none; padding: 0; font-size: 10pt; }
-  nav.toc { break-after: page; }
   section { break-before: page; }
   section#summary { break-before: auto; }
   figure, table, .verdict { break-inside: avoid; }
@@ -272,23 +271,7 @@ def _provenance(d: ReportData) -> str:
             )
     out.append("<h3>Files</h3>" + table(["role", "file", "SHA-256", "bytes"], files, (3,)))
     out.append("<h3>Logs</h3>" + _log_table(d.all_logs))
-    ch = [
-        [
-            esc(e.name),
-            esc(c["signal"]),
-            esc(c["topic"]),
-            esc(c["unit"]),
-            num(c["sample_rate_hz"]),
-            num(c["samples"], 12),
-            num(c["duration_s"]),
-            num(c["nan_samples"], 12),
-            num(len(c["gaps"]), 6),
-        ]
-        for e in d.all_logs
-        for c in e.summary.get("channels", [])
-    ]
-    header = ["log", "signal", "topic", "unit", "rate (Hz)", "samples", "duration (s)", "NaN"]
-    out.append("<h3>Channels</h3>" + table([*header, "gaps"], ch, (4, 5, 6, 7, 8)))
+    out.append("<h3>Channels</h3>" + _channel_table(d.all_logs))
     m = d.model
     if m is not None:
         prov = m.provenance or {}
@@ -402,6 +385,38 @@ def _log_table(entries) -> str:
     )
     rows = [[esc(name), *(cell(e) for e in entries)] for name, cell in fields]
     return table(["", *(e.name for e in entries)], rows)
+
+
+def _channel_table(entries) -> str:
+    """Channels of every log; those sharing a time base (rate, start, length) on one row."""
+    from forcetune.logs import layout
+
+    rows = []
+    for e in entries:
+        groups: dict[tuple, list[dict]] = {}
+        for c in e.summary.get("channels", []):
+            key = (c["sample_rate_hz"], c["samples"], round(c["start_s"], 9))
+            groups.setdefault(key, []).append(c)
+        for (rate, samples, start), chans in groups.items():
+            names = ", ".join(
+                f"{c['signal']} [{c['unit']}]"
+                + ("" if c["topic"] == layout.topic_for(c["signal"]) else f" from {c['topic']}")
+                for c in chans
+            )
+            rows.append(
+                [
+                    esc(e.name),
+                    esc(names),
+                    num(rate),
+                    num(samples, 12),
+                    num(start),
+                    num(chans[0]["duration_s"]),
+                    num(sum(c["nan_samples"] for c in chans), 12),
+                    num(sum(len(c["gaps"]) for c in chans), 6),
+                ]
+            )
+    header = ["log", "signals [unit]", "rate (Hz)", "samples", "start (s)", "duration (s)"]
+    return table([*header, "NaN", "gaps"], rows, (2, 3, 4, 5, 6, 7))
 
 
 def _rate(e) -> float | None:

@@ -1,0 +1,372 @@
+"""``forcetune report``: what the report computes and shows, its file, and bad input.
+
+The logs are short simulated runs of the paper rig (case 2) made by ``reportchain``; the
+browser side (rendering, no network request, printing) is ``test_report_browser.py``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+import pytest
+from reportchain import build_chain
+
+from forcetune.compensator import c2_one
+from forcetune.compensator.scores import tracking_scores
+from forcetune.errors import InputError
+from forcetune.logs import Event, Log, Signal, read_log, write_log
+from forcetune.pipeline.report import report
+from forcetune.plotting import envelope
+from forcetune.report import gather, load_verify
+from forcetune.report.html import scope_ids
+from forcetune.rig import load_rig
+from forcetune.simulator.response import inner_loop_frf, position_frf
+
+FULL_SECTIONS = [
+    "summary", "provenance", "excitation", "frf", "compensator", "force-tracking",
+    "time-histories", "scores", "events",
+]  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def chain(tmp_path_factory):
+    return build_chain(tmp_path_factory.mktemp("chain"))
+
+
+@pytest.fixture(scope="module")
+def full(chain, tmp_path_factory):
+    out = tmp_path_factory.mktemp("full") / "report.html"
+    r = report([chain.position], out=out, model=chain.model, coefficients=chain.coeffs,
+               verify=chain.verify)  # fmt: skip
+    return r, out.read_text(encoding="utf-8")
+
+
+def _one_line_error(r) -> str:
+    assert r.code == 2, (r.code, r.err)
+    assert "Traceback" not in r.err and r.err.strip().count("\n") == 0, r.err
+    return r.err
+
+
+# -- the full report ------------------------------------------------------------------
+def test_full_report_has_every_section_and_the_provenance(chain, full):
+    r, text = full
+    assert r.sections == FULL_SECTIONS
+    found = re.findall(r'<section id="([^"]+)"', text)
+    assert found == FULL_SECTIONS
+    # Provenance: every file's SHA-256, the rig, the excitation id, the toolkit version.
+    for log in [chain.position, *chain.force_logs.values()]:
+        assert read_log(log).sha256 in text
+    for f in (chain.model, chain.coeffs, chain.verify):
+        import hashlib
+
+        assert hashlib.sha256(f.read_bytes()).hexdigest() in text
+    md = read_log(chain.position).metadata
+    assert md["excitation_id"] in text and "paper-case2" in text
+    assert f"forcetune {md['toolkit_version']}" in text
+    # The verify verdict and the model parameters are in the summary.
+    assert 'Verify: <span class="pass">PASS</span>' in text
+    m = r.data.model
+    assert f"{m.structure.k_st:.5g}" in text and f"{1e3 * m.inner_loop.tau_s:.5g}" in text
+    assert r.data.model_origin == "file"
+    assert r.figures == len(re.findall(r"<figure ", text)) == len(re.findall(r"<svg", text))
+
+
+def test_report_file_is_self_contained(full):
+    _, text = full
+    assert "<script" not in text.lower()
+    assert "Content-Security-Policy" in text and "default-src 'none'" in text
+    # Nothing to fetch: every href/src is a fragment of the page itself (the SVG namespace
+    # URIs in xmlns attributes are names, never fetched).
+    refs = re.findall(r'\b(?:href|src)="([^"]*)"', text)
+    assert refs and all(r.startswith("#") for r in refs), [r for r in refs if r[:1] != "#"]
+    assert "@import" not in text and "url(http" not in text and "url(//" not in text
+    # Element ids are unique across the inline SVGs, and every reference resolves.
+    ids = re.findall(r'\bid="([^"]+)"', text)
+    assert not [k for k, n in Counter(ids).items() if n > 1]
+    targets = {r[1:] for r in refs} | set(re.findall(r"url\(#([^)]+)\)", text))
+    assert targets <= set(ids)
+    # Printable: one section per page, figures kept whole.
+    assert "section { break-before: page; }" in text
+    assert "figure, table, .verdict { break-inside: avoid; }" in text
+
+
+def test_force_tracking_curves_meet_the_physics(full):
+    """The compensated run meets the case-2 target (+-1 %, 2 deg); C2 = 1 drops to about
+    0.81 at 3 Hz (the simulated rig's anchor, README: 0.807); predictions from the model
+    agree with the measured curves."""
+    r, _ = full
+    ft = r.data.force
+    curves = {c.label: c for c in ft.curves}
+    assert set(curves) == {
+        "verify: compensated", "verify: C2 = 1", "predicted: compensated", "predicted: C2 = 1",
+    }  # fmt: skip
+    comp = curves["verify: compensated"].tracking
+    assert 0.99 < comp.magnitude_min and comp.magnitude_max < 1.01
+    assert comp.phase_error_max_deg < 2.0 and comp.spec_ratio <= 1.0
+    base = curves["verify: C2 = 1"].tracking
+    # 0.3 % noise per line (8 N lines, 1 N sensor noise, 3 periods): 1 % is 3 sigma.
+    assert base.magnitude_min == pytest.approx(0.807, abs=0.01)
+    assert base.magnitude_min_hz == pytest.approx(3.0)
+    pred = curves["predicted: C2 = 1"].tracking
+    assert pred.magnitude_min == pytest.approx(base.magnitude_min, abs=0.01)
+    assert ft.designed_delay_s == pytest.approx(load_verify(r.data.verify.source).designed_delay_s)
+
+
+def test_tracking_scores_from_the_logs_match_the_rig_physics(chain, full):
+    """J1-J3 computed by the report from the random-force logs against the simulator's own
+    closed loop: the force it predicts for that f_des (exact lifted model, sensor noise
+    aside) plus the load cell's noise (1 N RMS, 16-bit ADC over +-10 kN)."""
+    r, _ = full
+    rows = {s.run: s for s in r.data.scores}
+    for prefix in ("compensated", "baseline"):
+        log = read_log(chain.force_logs[f"{prefix}_random"])
+        fs, _, (f_des, _) = log.aligned(["f_des", "f"])
+        c = gather([log]).logs[0].coefficients  # what the run used (C2 = 1 with the model's k_lc)
+        n = f_des.size
+        bins = np.fft.rfftfreq(4 * n, 1 / fs)[:-1]  # below Nyquist
+        h = (
+            position_frf("paper-case2", bins, "meas_f")
+            * c.g_r.frequency_response(bins, fs)
+            / (1 - c.g_y.frequency_response(bins, fs) * position_frf("paper-case2", bins, "meas_x_st"))
+        )  # fmt: skip
+        y = np.fft.irfft(np.fft.rfft(f_des, 4 * n) * np.append(h, 0), 4 * n)[:n]
+        noise2 = 1.0**2 + (20000 / 2**16) ** 2 / 12
+        j2 = np.sqrt(np.mean((y - f_des) ** 2) + noise2) / np.sqrt(np.mean(f_des**2))
+        ideal = tracking_scores(f_des, y, fs)
+        row = rows[Path(chain.force_logs[f"{prefix}_random"]).name]
+        assert row.source == "log samples"
+        # J2: the noise's share is known to ~2 % of its 2 % contribution; 0.5 % is ample.
+        assert row.nrms_error == pytest.approx(j2, rel=5e-3)
+        # J1: sensor noise moves the correlation peak by far less than 0.05 ms.
+        assert row.delay_ms == pytest.approx(ideal.delay_ms, abs=0.05)
+        # J3: one noise sample (4 sigma = 4 N) can move the peak error.
+        assert abs(row.peak_error - ideal.peak_error) < 4.0 / np.max(np.abs(f_des))
+    # The compensated force arrives late by the designed delay (the inner loop is a delay
+    # only to within 0.74 deg over the band: 0.2 ms at 10 Hz).
+    j1 = rows["compensated-random.mcap"].delay_ms
+    assert j1 == pytest.approx(1e3 * r.data.verify.designed_delay_s, abs=0.3)
+    # The verify file's figures are shown as recorded.
+    v = r.data.verify.compensated
+    assert rows["verify (compensated)"].nrms_error == v.nrms_error
+
+
+def test_json_summary(cli, chain, tmp_path):
+    out = tmp_path / "r.html"
+    res = cli("report", chain.position, "--coeffs", chain.coeffs, "--out", out, "--json")
+    assert res.code == 0, res.err
+    s = res.json()
+    assert list(s) == [
+        "out", "pdf", "size_bytes", "sections", "figures", "logs", "verify_logs", "model",
+        "model_origin", "coefficients", "verify", "verify_pass", "events", "warnings", "wall_s",
+    ]  # fmt: skip
+    assert s["out"] == str(out) and s["size_bytes"] == out.stat().st_size and s["pdf"] is None
+    assert s["model_origin"] == "logs" and s["verify_pass"] is None
+    # A designed compensator and a model: its predicted tracking is shown.
+    assert "compensator" in s["sections"] and "force-tracking" in s["sections"]
+    assert "scores" not in s["sections"]  # no force run, no J1-J3
+
+
+# -- reports of less ------------------------------------------------------------------
+def test_position_log_alone_identifies_the_rig(chain):
+    log = read_log(chain.position)
+    d = gather([log])
+    assert d.model_origin == "logs" and d.force is None and not d.scores
+    rig = load_rig("paper-case2")
+    # A 3-period, 40-line run still gets m and k to 0.5 % (identification's own accuracy).
+    assert d.model.structure.m_st == pytest.approx(rig.structure.m_st, rel=5e-3)
+    assert d.model.structure.k_st == pytest.approx(rig.structure.k_st, rel=5e-3)
+    assert [x.excitation.id for x in d.excitations] == [log.metadata["excitation_id"]]
+    checks = {c.quantity: c for c in d.excitations[0].checks}
+    assert set(checks) == {"stroke", "velocity", "acceleration"} and checks["stroke"].ok
+    assert {c.quantity for c in d.logs[0].peaks} == {"stroke", "force", "valve"}
+
+
+def test_refused_identification_falls_back_to_measured_frfs(chain):
+    """A limit event inside the measured periods: identify refuses the log; the report
+    says why and still shows the FRFs measured from it."""
+    log = read_log(chain.position)
+    t0 = log.signal("x_p").t0_ns
+    log.events.append(Event(t0 + 4 * 10**9, "velocity", "test event", "x_p", 1.2, 1.0))
+    d = gather([log])
+    assert d.model is None
+    assert any("no model identified" in w.message and "velocity event" in w.message
+               for w in d.warnings)  # fmt: skip
+    frfs = {rel: frf for _, rel, frf in d.frfs}
+    assert set(frfs) == {"inner_loop", "structure", "compliance"}
+    il = frfs["inner_loop"]
+    # x_p noise 1 um on 2 mm of command over 40 lines: well under 0.5 % per line.
+    np.testing.assert_allclose(il.h, inner_loop_frf("paper-case2", il.f_hz), rtol=5e-3)
+    assert frfs["compliance"].h.real.mean() == pytest.approx(19440.0, rel=5e-3)
+
+
+def test_force_log_without_verify(chain):
+    """A compensated force run alone: the spec is forcetune's default, tau_d comes from the
+    coefficients attached to the log, J1-J3 from its samples."""
+    log = read_log(chain.force_logs["compensated_multisine"])
+    d = gather([log])
+    assert d.model is None  # a force run is not identified by the report
+    (curve,) = d.force.curves
+    assert curve.compensation == "compensated" and curve.kind == "measured"
+    tau = d.logs[0].coefficients.delay["designed_delay_s"]
+    assert d.force.designed_delay_s == tau and "default spec" in d.force.spec_source
+    assert curve.tracking.spec_ratio < 1.0
+    (row,) = d.scores
+    assert row.window.startswith("3 measured periods")
+
+
+def test_odd_grid_reports_distortion_levels(tmp_path):
+    """Random-odd grid: the detection lines are analysed; on the linear simulator the
+    odd-line level stays within the noise (nothing detected)."""
+    from forcetune.excitation import design_multisine
+    from forcetune.simulator import simulate
+
+    ms = design_multisine(period_s=2.0, periods=3, grid="random-odd", phase_method="schroeder",
+                          fade_s=1.0)  # fmt: skip
+    log = simulate("paper-case2", ms, seed=2).log
+    d = gather([log], identify_model=False)
+    rows = {r["channel"]: r for r in d.distortion}
+    assert set(rows) == {"x_p", "f", "x_st"}
+    assert rows["x_p"]["odd_lines"] > 5 and rows["x_p"]["odd_db"] is None
+
+
+# -- figures and helpers ----------------------------------------------------------------
+def test_envelope_keeps_every_peak_and_gaps():
+    rng = np.random.default_rng(0)
+    x = rng.standard_normal(100_003)
+    x[5000:6000] = np.nan
+    t = np.arange(x.size) / 1024.0
+    to, xo = envelope(t, x, bins=1000)
+    assert xo.size <= 2000 and np.all(np.diff(to) >= 0)
+    assert np.nanmax(xo) == np.nanmax(x) and np.nanmin(xo) == np.nanmin(x)
+    # Each chunk's extremes are there: the envelope bounds the signal chunk by chunk.
+    assert np.isnan(xo).sum() >= 2 * 8  # whole NaN chunks stay NaN (the line breaks)
+    short = np.arange(20.0)
+    ts, xs = envelope(short, short, bins=10)  # 2 bins or fewer samples: unchanged
+    assert np.array_equal(ts, short) and np.array_equal(xs, short)
+
+
+def test_tracking_scores_of_a_delayed_sine():
+    """f = f_des delayed by tau: J2 = 2 sin(w tau / 2) / 1 exactly (RMS over whole cycles),
+    J3 the same for a sine, J1 = tau to a hundredth of a sample (parabolic peak)."""
+    fs, f0, tau = 1024.0, 4.0, 5.3e-3
+    t = np.arange(int(10 * fs)) / fs  # 40 whole cycles
+    f_des = 100 * np.sin(2 * np.pi * f0 * t)
+    f = 100 * np.sin(2 * np.pi * f0 * (t - tau))
+    s = tracking_scores(f_des, f, fs)
+    expected = 2 * np.sin(np.pi * f0 * tau)
+    assert s.nrms_error == pytest.approx(expected, rel=1e-6)
+    assert s.peak_error == pytest.approx(expected, rel=1e-3)  # sampled peak of the sine
+    # A sine's correlation peak is a cosine: the parabola through 3 samples is off by
+    # ~(w dt)^2/24 of a sample, far below 0.01 sample.
+    assert s.delay_s * fs == pytest.approx(tau * fs, abs=0.01)
+    assert s.correlation == pytest.approx(1.0, abs=1e-3)
+    with pytest.raises(InputError, match="zero throughout"):
+        tracking_scores(np.zeros(100), f[:100], fs)
+
+
+def test_svg_ids_are_scoped():
+    svg = ('<?xml version="1.0"?>\n<svg><defs><path id="m1"/><clipPath id="p2"/></defs>'
+           '<use xlink:href="#m1"/><g clip-path="url(#p2)" id="figure_1"/></svg>')  # fmt: skip
+    out = scope_ids(svg, "f3-")
+    assert out.startswith("<svg")
+    assert 'id="f3-m1"' in out and 'xlink:href="#f3-m1"' in out and "url(#f3-p2)" in out
+    assert 'id="figure_1"' not in out
+
+
+# -- bad input ----------------------------------------------------------------------------
+def test_log_without_usable_signals(cli, tmp_path):
+    sig = Signal("u", np.zeros(100), 1024.0, 0, "V")
+    path = write_log(Log({"u": sig}, metadata={"mode": "position"}), tmp_path / "u.mcap")
+    err = _one_line_error(cli("report", path, "--out", tmp_path / "r.html"))
+    assert "no signal the report can use" in err and "u.mcap" in err
+    assert not (tmp_path / "r.html").exists()
+
+
+def test_model_of_another_rig_is_refused(cli, chain, tmp_path):
+    d = json.loads(chain.model.read_text())
+    d["provenance"]["rig"] = "paper-case1"
+    other = tmp_path / "other-model.json"
+    other.write_text(json.dumps(d))
+    err = _one_line_error(cli("report", chain.position, "--model", other, "--out", tmp_path / "r.html"))  # fmt: skip
+    assert "other-model.json" in err and "'paper-case1'" in err and "'paper-case2'" in err
+    assert not (tmp_path / "r.html").exists()
+
+
+def test_coefficients_at_another_rate_are_refused(cli, chain, tmp_path):
+    c2_one(19440.0, 2048.0).save(tmp_path / "c2k.json")
+    err = _one_line_error(
+        cli("report", chain.position, "--coeffs", tmp_path / "c2k.json", "--out", tmp_path / "r.html")
+    )  # fmt: skip
+    assert "c2k.json" in err and "2048 Hz" in err and "1024 Hz" in err
+
+
+def test_verify_of_another_rig_and_malformed_verify_files(cli, chain, tmp_path):
+    d = json.loads(chain.verify.read_text())
+    d["rig"]["name"] = "lab-rig"
+    bad_rig = chain.verify.parent / "other-rig.json"
+    bad_rig.write_text(json.dumps(d))
+    try:
+        err = _one_line_error(cli("report", chain.position, "--verify", bad_rig, "--out", tmp_path / "a.html"))  # fmt: skip
+        assert "'lab-rig'" in err
+    finally:
+        bad_rig.unlink()
+    d = json.loads(chain.verify.read_text())
+    del d["baseline"]["peak_error"]
+    (tmp_path / "v.json").write_text(json.dumps(d))
+    err = _one_line_error(cli("report", "--verify", tmp_path / "v.json", "--out", tmp_path / "b.html"))  # fmt: skip
+    assert "baseline.peak_error" in err
+    (tmp_path / "w.json").write_text(json.dumps({"format": "forcetune.model/1"}))
+    err = _one_line_error(cli("report", "--verify", tmp_path / "w.json", "--out", tmp_path / "c.html"))  # fmt: skip
+    assert "not a forcetune.verify/1 file" in err
+
+
+def test_nothing_to_report_and_missing_files(cli, tmp_path):
+    assert "nothing to report" in _one_line_error(cli("report", "--out", tmp_path / "r.html"))
+    err = _one_line_error(cli("report", tmp_path / "none.mcap", "--out", tmp_path / "r.html"))
+    assert "none.mcap does not exist" in err
+
+
+def test_existing_output_is_kept_without_force(cli, chain, tmp_path):
+    out = tmp_path / "r.html"
+    out.write_text("the lab's own notes")
+    err = _one_line_error(cli("report", chain.position, "--out", out))
+    assert "already exists" in err and out.read_text() == "the lab's own notes"
+    res = cli("report", chain.position, "--out", out, "--force")
+    assert res.code == 0, res.err
+    assert out.read_text().startswith("<!DOCTYPE html>")
+    assert [p.name for p in tmp_path.iterdir()] == ["r.html"]  # no temporary left behind
+    # An ordinary file for the lab to share: the umask's permissions, not mkstemp's 0600.
+    umask = os.umask(0)
+    os.umask(umask)
+    assert out.stat().st_mode & 0o777 == 0o666 & ~umask
+
+
+def test_pdf_without_chromium_is_a_clear_error(cli, chain, tmp_path, monkeypatch):
+    monkeypatch.setenv("FORCETUNE_CHROMIUM", str(tmp_path / "no-such-browser"))
+    out = tmp_path / "r.html"
+    err = _one_line_error(cli("report", chain.position, "--out", out, "--pdf"))
+    assert "--pdf needs headless Chromium" in err
+    assert not out.exists()  # refused before any work
+
+
+def test_demo_sized_report_stays_under_5_mb(tmp_path):
+    """The issue's size target on a demo-sized test: 8 s periods (157 lines), 4 measured
+    periods, a minute of random force, position log + model + coefficients + verify with
+    its 4 force logs."""
+    c = build_chain(tmp_path, period_s=8.0, periods=4, random_s=60.0)
+    r = report([c.position], out=tmp_path / "r.html", model=c.model, coefficients=c.coeffs,
+               verify=c.verify)  # fmt: skip
+    assert r.sections == FULL_SECTIONS
+    assert r.size_bytes < 5e6
+    # Time histories are drawn through their envelope: the 60 s random log's figure is no
+    # bigger than a few hundred kB whatever its length.
+    text = r.path.read_text()
+    figures = re.findall(r'<figure id="fig-(time-\d+)".*?</figure>', text, flags=re.S)
+    assert len(figures) == 5
+    for m in re.finditer(r'<figure id="fig-(time-\d+)"(.*?)</figure>', text, flags=re.S):
+        assert len(m.group(2)) < 400_000, m.group(1)
