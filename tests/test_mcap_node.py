@@ -11,13 +11,13 @@ from __future__ import annotations
 
 import base64
 import json
-import shutil
 import subprocess
 from pathlib import Path
 
 import numpy as np
 import pytest
 from logsynth import synthetic_log
+from nodepkgs import ensure_packages
 
 from forcetune.logs import read_log, write_log
 
@@ -29,40 +29,9 @@ SCRIPT = HERE / "node" / "read_mcap.cjs"
 PACKAGES = {"@mcap/core": "2.2.2", "protobufjs": "8.8.1", "fzstd": "0.1.1"}
 
 
-def _installed() -> bool:
-    for name, version in PACKAGES.items():
-        meta = NODE_DIR / "node_modules" / name / "package.json"
-        if not meta.is_file() or json.loads(meta.read_text())["version"] != version:
-            return False
-    return True
-
-
 @pytest.fixture(scope="module")
 def node_reader():
-    node, npm = shutil.which("node"), shutil.which("npm")
-    if node is None or npm is None:
-        pytest.skip(
-            f"node/npm not installed (node: {node}, npm: {npm}); @mcap/core cross-check not run"
-        )
-    if not _installed():
-        NODE_DIR.mkdir(exist_ok=True)
-        proc = subprocess.run(
-            [
-                npm,
-                "install",
-                "--prefix",
-                str(NODE_DIR),
-                "--no-audit",
-                "--no-fund",
-                "--loglevel=error",
-            ]
-            + [f"{n}@{v}" for n, v in PACKAGES.items()],
-            capture_output=True,
-            text=True,
-            timeout=600,
-        )
-        assert proc.returncode == 0, f"npm install failed:\n{proc.stdout}\n{proc.stderr}"
-        assert _installed()
+    node = ensure_packages(NODE_DIR, PACKAGES, "@mcap/core cross-check")
 
     def run(path: Path) -> dict:
         proc = subprocess.run(

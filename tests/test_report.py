@@ -370,3 +370,18 @@ def test_demo_sized_report_stays_under_5_mb(tmp_path):
     assert len(figures) == 5
     for m in re.finditer(r'<figure id="fig-(time-\d+)"(.*?)</figure>', text, flags=re.S):
         assert len(m.group(2)) < 400_000, m.group(1)
+
+
+def test_foreign_csv_log_through_a_channel_map(cli, tmp_path):
+    """A controller's CSV export (no metadata, no attachments) read with --map: the
+    report shows what it can, provenance and time histories."""
+    data = Path(__file__).parents[1] / "data"
+    out = tmp_path / "csv.html"
+    res = cli("report", data / "rig-controller.csv", "--map", data / "rig-controller-map.toml",
+              "--out", out, "--json")  # fmt: skip
+    assert res.code == 0, res.err
+    assert res.json()["sections"] == ["summary", "provenance", "time-histories", "events"]
+    text = out.read_text()
+    assert "rig-controller.csv" in text and "x_cmd [m] from cmd_mm" in text  # its mapping
+    err = _one_line_error(cli("report", data / "rig-controller.csv", "--out", tmp_path / "x.html"))
+    assert "channel map" in err

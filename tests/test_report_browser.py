@@ -19,9 +19,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from nodepkgs import ensure_packages
 from reportchain import build_chain
 
 from forcetune.pipeline.report import report
+from forcetune.report.pdf import CHROMIUM_FLAGS
 
 HERE = Path(__file__).parent
 NODE_DIR = HERE / ".node" / "report-browser"
@@ -62,34 +64,15 @@ def chromium() -> str:
     return str(CHROMIUM)
 
 
-def _installed() -> bool:
-    for name, version in PACKAGES.items():
-        meta = NODE_DIR / "node_modules" / name / "package.json"
-        if not meta.is_file() or json.loads(meta.read_text())["version"] != version:
-            return False
-    return True
-
-
 @pytest.fixture(scope="module")
 def browser(chromium):
-    node, npm = shutil.which("node"), shutil.which("npm")
-    if node is None or npm is None:
-        pytest.skip(f"node/npm not installed (node: {node}, npm: {npm}); browser test not run")
-    if not _installed():
-        NODE_DIR.mkdir(parents=True, exist_ok=True)
-        proc = subprocess.run(
-            [npm, "install", "--prefix", str(NODE_DIR), "--no-audit", "--no-fund",
-             "--loglevel=error", *(f"{n}@{v}" for n, v in PACKAGES.items())],
-            capture_output=True,
-            text=True,
-            timeout=600,
-        )  # fmt: skip
-        assert proc.returncode == 0, f"npm install failed:\n{proc.stdout}\n{proc.stderr}"
-        assert _installed()
+    node = ensure_packages(NODE_DIR, PACKAGES, "browser test")
+    # Playwright passes --headless itself; the other flags are the report's PDF printer's.
+    flags = json.dumps([f for f in CHROMIUM_FLAGS if f != "--headless"])
 
     def run(html: Path, shot: Path) -> dict:
         proc = subprocess.run(
-            [node, str(SCRIPT), str(NODE_DIR), chromium, str(html), str(shot)],
+            [node, str(SCRIPT), str(NODE_DIR), chromium, str(html), str(shot), flags],
             capture_output=True,
             text=True,
             timeout=180,

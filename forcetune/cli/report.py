@@ -24,6 +24,9 @@ def report(
     verify: Path = typer.Option(
         None, "--verify", help="Verify result (forcetune.verify/1); its force logs are read too."
     ),
+    channel_map: Path = typer.Option(
+        None, "--map", help="Channel map (TOML) for logs of other loggers (per-sample MCAP, CSV)."
+    ),
     out: Path = typer.Option(Path("report.html"), "--out", "-o", help="HTML file to write."),
     pdf: bool = typer.Option(
         False, "--pdf", help="Also print it to PDF (next to --out) with headless Chromium."
@@ -34,7 +37,14 @@ def report(
     """Write the test report: provenance, excitation, FRFs and models, force tracking,
     time histories, J1-J3, limit events and warnings, in one offline HTML file."""
     result = run_report(
-        logs or [], out=out, model=model, coefficients=coeffs, verify=verify, pdf=pdf, force=force
+        logs or [],
+        out=out,
+        model=model,
+        coefficients=coeffs,
+        verify=verify,
+        channel_map=channel_map,
+        pdf=pdf,
+        force=force,
     )
     s = result.summary()
     if json_out:

@@ -104,6 +104,7 @@ def report(
     model: str | os.PathLike | None = None,
     coefficients: str | os.PathLike | None = None,
     verify: str | os.PathLike | None = None,
+    channel_map: str | os.PathLike | None = None,
     pdf: bool = False,
     force: bool = False,
 ) -> ReportResult:
@@ -112,12 +113,15 @@ def report(
     Parameters
     ----------
     logs : sequence of path-like
-        Test logs (MCAP), any mode.
+        Test logs (MCAP, or CSV with ``channel_map``), any mode.
     out : path-like
         HTML file to write.
     model, coefficients, verify : path-like, optional
         ``forcetune.model/1``, ``forcetune.coefficients/1`` and ``forcetune.verify/1``
         files; the verify file's force-run logs are read from next to it.
+    channel_map : path-like, optional
+        Channel map for logs of other loggers (per-sample MCAP, CSV); see
+        :func:`forcetune.logs.open_log`.
     pdf : bool
         Also write ``out`` with the suffix ``.pdf`` through headless Chromium.
     force : bool
@@ -141,7 +145,7 @@ def report(
         raise InputError(f"--out {out} ends in .pdf; give the HTML name (the PDF goes next to it)")
     check_new(targets, force)
     chromium = require_chromium() if pdf else None
-    read = read_logs(logs)
+    read = read_logs(logs, channel_map)
     m = load_model(model) if model is not None else None
     c = load_coefficients(coefficients) if coefficients is not None else None
     v = load_verify(verify) if verify is not None else None

@@ -26,9 +26,6 @@ Log paths are relative to the directory of ``verify.json``.  Besides those keys 
 
 from __future__ import annotations
 
-import dataclasses
-import hashlib
-import json
 import math
 import os
 from dataclasses import dataclass, field
@@ -36,6 +33,7 @@ from pathlib import Path
 from typing import Any
 
 from forcetune.errors import InputError
+from forcetune.fileio import read_json
 from forcetune.sysid.model import FRF
 
 FORMAT = "forcetune.verify/1"
@@ -109,8 +107,6 @@ class VerifyRecord:
     warnings : list of str
     source : str
         The file read.
-    sha256 : str or None
-        Its SHA-256.
     """
 
     passed: bool
@@ -128,7 +124,6 @@ class VerifyRecord:
     created: str | None = None
     warnings: list[str] = field(default_factory=list)
     source: str = "verify"
-    sha256: str | None = None
 
     @property
     def rig_name(self) -> str | None:
@@ -249,15 +244,5 @@ def load_verify(path: str | os.PathLike) -> VerifyRecord:
         If the file is missing, not JSON, or not a valid verify result.
     """
     path = Path(path)
-    try:
-        data = path.read_bytes()
-    except FileNotFoundError:
-        raise InputError(f"verify file {path} does not exist") from None
-    except OSError as exc:
-        raise InputError(f"verify file {path} is not readable ({exc.strerror})") from None
-    try:
-        d = json.loads(data.decode("utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise InputError(f"verify file {path} is not readable JSON ({exc})") from None
-    rec = VerifyRecord.from_dict(d, source=str(path), base_dir=path.parent)
-    return dataclasses.replace(rec, sha256=hashlib.sha256(data).hexdigest())
+    d = read_json(path, "verify file")
+    return VerifyRecord.from_dict(d, source=str(path), base_dir=path.parent)

@@ -2,27 +2,19 @@
 // the page makes, measure every section and figure, take a full-page screenshot, and print
 // what was found as JSON.
 //
-// usage: node report_browser.cjs NODE_DIR CHROMIUM REPORT.html SCREENSHOT.png
+// usage: node report_browser.cjs NODE_DIR CHROMIUM REPORT.html SCREENSHOT.png FLAGS_JSON
+// (FLAGS_JSON: the Chromium flags, a JSON list, from forcetune.report.pdf.CHROMIUM_FLAGS)
 "use strict";
 const path = require("path");
 
 async function main() {
-  const [nodeDir, executablePath, report, screenshot] = process.argv.slice(2);
+  const [nodeDir, executablePath, report, screenshot, flags] = process.argv.slice(2);
   const { chromium } = require(path.join(nodeDir, "node_modules", "playwright-core"));
   const browser = await chromium.launch({
     executablePath,
     headless: true,
     chromiumSandbox: false,
-    args: [
-      "--no-sandbox",
-      "--disable-gpu",
-      "--disable-quic",
-      "--no-first-run",
-      "--disable-background-networking",
-      "--disable-component-update",
-      "--disable-sync",
-      "--disable-dev-shm-usage",
-    ],
+    args: JSON.parse(flags),
   });
   const requests = [];
   const failed = [];
