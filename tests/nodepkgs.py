@@ -44,3 +44,12 @@ def ensure_packages(node_dir: Path, packages: dict[str, str], what: str) -> str:
         assert proc.returncode == 0, f"npm install failed:\n{proc.stdout}\n{proc.stderr}"
         assert installed(node_dir, packages)
     return node
+
+
+def run_json(node: str, script: Path, *args: str, timeout: float = 120) -> dict:
+    """Run a node script and parse the JSON it prints (the test fails on a non-zero exit)."""
+    proc = subprocess.run(
+        [node, str(script), *map(str, args)], capture_output=True, text=True, timeout=timeout
+    )
+    assert proc.returncode == 0, proc.stderr
+    return json.loads(proc.stdout)

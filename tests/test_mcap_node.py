@@ -10,14 +10,12 @@ npm is not installed.
 from __future__ import annotations
 
 import base64
-import json
-import subprocess
 from pathlib import Path
 
 import numpy as np
 import pytest
 from logsynth import synthetic_log
-from nodepkgs import ensure_packages
+from nodepkgs import ensure_packages, run_json
 
 from forcetune.logs import read_log, write_log
 
@@ -34,14 +32,7 @@ def node_reader():
     node = ensure_packages(NODE_DIR, PACKAGES, "@mcap/core cross-check")
 
     def run(path: Path) -> dict:
-        proc = subprocess.run(
-            [node, str(SCRIPT), str(NODE_DIR), str(path)],
-            capture_output=True,
-            text=True,
-            timeout=120,
-        )
-        assert proc.returncode == 0, proc.stderr
-        return json.loads(proc.stdout)
+        return run_json(node, SCRIPT, NODE_DIR, path)
 
     return run
 

@@ -23,7 +23,7 @@ from forcetune.logs import Event, Log, Signal, read_log, write_log
 from forcetune.pipeline.report import report
 from forcetune.plotting import envelope
 from forcetune.report import gather, load_verify
-from forcetune.report.html import scope_ids
+from forcetune.report.html import render, scope_ids
 from forcetune.rig import load_rig
 from forcetune.simulator.response import inner_loop_frf, position_frf
 
@@ -196,6 +196,8 @@ def test_refused_identification_falls_back_to_measured_frfs(chain):
     assert d.model is None
     assert any("no model identified" in w.message and "velocity event" in w.message
                for w in d.warnings)  # fmt: skip
+    text, info = render(d)
+    assert "frf" in info["sections"] and "test event" in text  # the event is listed
     frfs = {rel: frf for _, rel, frf in d.frfs}
     assert set(frfs) == {"inner_loop", "structure", "compliance"}
     il = frfs["inner_loop"]
@@ -385,3 +387,36 @@ def test_foreign_csv_log_through_a_channel_map(cli, tmp_path):
     assert "rig-controller.csv" in text and "x_cmd [m] from cmd_mm" in text  # its mapping
     err = _one_line_error(cli("report", data / "rig-controller.csv", "--out", tmp_path / "x.html"))
     assert "channel map" in err
+
+
+def test_verify_logs_that_are_missing_are_a_warning(chain, tmp_path):
+    """A verify file copied without its logs: the report still shows its figures and says
+    which time histories are missing."""
+    moved = tmp_path / "verify.json"
+    moved.write_bytes(chain.verify.read_bytes())
+    r = report([chain.position], out=tmp_path / "r.html", verify=moved)
+    assert r.data.verify_logs == [] and r.data.verify.passed is True
+    missing = [w.message for w in r.data.warnings if w.source == "verify"]
+    assert sum("not found" in m for m in missing) == 4
+    assert "force-tracking" in r.sections and "scores" in r.sections
+
+
+def test_limit_events_are_listed_and_flag_the_frf():
+    """C2 = 1 at 200 N on the resonant case drives the piston past its velocity limit (the
+    structure's 3 Hz resonance needs more flow than the valve has): the events are listed,
+    the FRF of those periods is flagged, the valve peak is shown over its limit."""
+    from forcetune.excitation import design_multisine
+    from forcetune.simulator import simulate
+
+    ms = design_multisine(kind="force", peak=200.0, period_s=2.0, periods=3,
+                          phase_method="schroeder", fade_s=1.0)  # fmt: skip
+    log = simulate("paper-case1", ms, mode="force", seed=0).log
+    assert log.events
+    d = gather([log])
+    notes = [w.message for w in d.warnings]
+    assert any("during the measured periods" in m and "velocity" in m for m in notes)
+    peaks = {c.quantity: c for c in d.logs[0].peaks}
+    assert not peaks["valve"].ok and peaks["stroke"].ok
+    text, _ = render(d)
+    assert f"{len(log.events)} event(s)" in text
+    assert all(e.message in text for e in log.events[:3])

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from nodepkgs import ensure_packages
+from nodepkgs import ensure_packages, run_json
 from reportchain import build_chain
 
 from forcetune.pipeline.report import report
@@ -71,14 +71,7 @@ def browser(chromium):
     flags = json.dumps([f for f in CHROMIUM_FLAGS if f != "--headless"])
 
     def run(html: Path, shot: Path) -> dict:
-        proc = subprocess.run(
-            [node, str(SCRIPT), str(NODE_DIR), chromium, str(html), str(shot), flags],
-            capture_output=True,
-            text=True,
-            timeout=180,
-        )
-        assert proc.returncode == 0, proc.stderr
-        return json.loads(proc.stdout)
+        return run_json(node, SCRIPT, NODE_DIR, chromium, html, shot, flags, timeout=180)
 
     return run
 

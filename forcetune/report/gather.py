@@ -22,6 +22,7 @@ import hashlib
 import json
 import math
 import os
+from collections import Counter
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -39,6 +40,7 @@ from forcetune.logs import COEFFICIENTS_ATTACHMENT, RIG_ATTACHMENT, SIGNALS, Log
 from forcetune.logs.describe import describe
 from forcetune.report.verify_record import VerifyRecord
 from forcetune.rig import Rig, parse_rig
+from forcetune.sysid.checks import events_in
 from forcetune.sysid.frf import (
     ExcitationMatch,
     PeriodicSpectra,
@@ -426,7 +428,7 @@ def _periodic(entry: LogReport, usable: list[str]) -> None:
         return
     names = [ms.signal_name] + [n for n in usable if n != ms.signal_name]
     try:
-        fs, _, values = log.aligned(names)
+        fs, t0, values = log.aligned(names)
         if _rate_differs(fs, ms.sample_rate_hz):
             raise InputError(
                 f"signals are sampled at {fs:g} Hz but excitation {ms.id} at"
@@ -440,6 +442,17 @@ def _periodic(entry: LogReport, usable: list[str]) -> None:
         return
     entry.spectra = ps
     entry.window = (ps.start, ps.start + ps.periods * ms.period_samples)
+    dt_ns = 1e9 / fs
+    hits = events_in(
+        log.events, t0 + round(entry.window[0] * dt_ns), t0 + round(entry.window[1] * dt_ns)
+    )
+    if hits:
+        kinds = Counter(e.kind for e in hits)
+        entry.notes.append(
+            f"{len(hits)} limit event(s) during the measured periods"
+            f" ({', '.join(f'{k} {n}' for k, n in kinds.items())}): the rig left its linear"
+            " range, so the FRFs of this log are only its best linear approximation"
+        )
     if ms.kind == "force" and {"f", "f_des"} <= set(names):
         entry.force_frf = ps.frf("f", "f_des", "N/N")
     if any(b.size for b in ps.detection_bins.values()):

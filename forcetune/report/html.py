@@ -17,6 +17,7 @@ import html
 import io
 import math
 import re
+from collections import Counter
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -220,11 +221,13 @@ def _summary(d: ReportData) -> str:
             ),
             ("k_lc", pm(m.compliance.k_lc, m.compliance.k_lc_std) + " N/m"),
         ]
-    for s in d.scores:
-        if s.compensation != C2_ONE and s.source == "verify file":
+    # J1-J3 of the compensated runs: the verify file's if given, else each force log's.
+    from_verify = [s for s in d.scores if s.source == "verify file"]
+    for s in from_verify or d.scores:
+        if s.compensation != C2_ONE:
             rows.append(
                 (
-                    "J1 / J2 / J3 (compensated)",
+                    f"J1 / J2 / J3 ({s.run})",
                     f"{num(s.delay_ms)} ms / {num(s.nrms_error)} / {num(s.peak_error)}",
                 )
             )
@@ -908,6 +911,14 @@ def _events(d: ReportData) -> str:
         for x in e.summary.get("events", [])
     ]
     out.append("<h3>Limit events</h3>")
+    for e in d.all_logs:
+        if e.log.events:
+            kinds = Counter(x.kind for x in e.log.events)
+            out.append(
+                f"<p>{esc(e.name)}: {len(e.log.events)} event(s): "
+                + esc(", ".join(f"{k} {n}" for k, n in kinds.most_common()))
+                + "</p>"
+            )
     out.append(
         table(["log", "t (s)", "kind", "signal", "value", "limit", "message"], ev, (1, 4, 5))
         if ev
