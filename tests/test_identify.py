@@ -194,10 +194,10 @@ def fake_reader(monkeypatch, tmp_path, log2):
     path = tmp_path / "run.mcap"
     path.write_bytes(b"stand-in")
 
-    def read_log(p):
+    def open_log(p, channel_map=None):
         return dataclasses.replace(log2, source=str(p))
 
-    monkeypatch.setattr(forcetune.pipeline.identify, "read_log", read_log)
+    monkeypatch.setattr(forcetune.pipeline.identify, "open_log", open_log)
     return path
 
 

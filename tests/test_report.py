@@ -23,7 +23,8 @@ from forcetune.logs import Event, Log, Signal, read_log, write_log
 from forcetune.pipeline.report import report
 from forcetune.plotting import envelope
 from forcetune.report import gather, load_verify
-from forcetune.report.html import render, scope_ids
+from forcetune.report.html import render
+from forcetune.report.markup import scope_ids
 from forcetune.rig import load_rig
 from forcetune.simulator.response import inner_loop_frf, position_frf
 

@@ -6,8 +6,9 @@
 - :mod:`~forcetune.report.figures`: the report's own figures (force tracking, time
   histories, perturbation spread); the excitation and FRF figures are those of
   :mod:`forcetune.excitation` and :mod:`forcetune.sysid.plot`;
-- :mod:`~forcetune.report.html`: the HTML page, figures inlined as SVG, no script, no
-  external fetch;
+- :mod:`~forcetune.report.sections`: each section's HTML from the gathered data;
+- :mod:`~forcetune.report.markup`: escaping, number formats, tables, inline SVG figures;
+- :mod:`~forcetune.report.html`: the page (CSS, print CSS, no script, no external fetch);
 - :mod:`~forcetune.report.verify_record`: reading ``forcetune.verify/1`` files;
 - :mod:`~forcetune.report.pdf`: print to PDF through headless Chromium.
 
