@@ -20,7 +20,6 @@ from scipy.signal import butter, sosfiltfilt
 from forcetune import __version__
 from forcetune.compensator import c2_one
 from forcetune.compensator.prediction import Spec, tracking_error
-from forcetune.compensator.scores import tracking_scores
 from forcetune.excitation import design_multisine
 from forcetune.logs import read_log, write_log
 from forcetune.pipeline.identify import identify
@@ -28,6 +27,7 @@ from forcetune.pipeline.tune import design
 from forcetune.report.gather import analyse_log
 from forcetune.rig import load_rig
 from forcetune.simulator import simulate
+from forcetune.verify.tracking import tracking_indices
 
 SHORT = dict(period_s=2.0, band_hz=(0.5, 20.0), phase_method="schroeder", fade_s=1.0)
 SPEC = Spec(0.02, 3.0)
@@ -106,7 +106,7 @@ def build_chain(
         res, e = _result(runs[(prefix, "multisine")], tau_d)
         frf[prefix] = e.force_frf.to_dict()
         fs, _, (f_des, f) = runs[(prefix, "random")].aligned(["f_des", "f"])
-        j = tracking_scores(f_des, f, fs)
+        j = tracking_indices(f, f_des, fs, periodic=False)
         summary[prefix] = {
             **res,
             "nrms_error": j.nrms_error,

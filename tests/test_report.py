@@ -17,7 +17,6 @@ import pytest
 from reportchain import build_chain
 
 from forcetune.compensator import c2_one
-from forcetune.compensator.scores import tracking_scores
 from forcetune.errors import InputError
 from forcetune.logs import Event, Log, Signal, read_log, write_log
 from forcetune.pipeline.report import report
@@ -27,6 +26,7 @@ from forcetune.report.html import render
 from forcetune.report.markup import scope_ids
 from forcetune.rig import load_rig
 from forcetune.simulator.response import inner_loop_frf, position_frf
+from forcetune.verify.tracking import tracking_indices
 
 FULL_SECTIONS = [
     "summary", "provenance", "excitation", "frf", "compensator", "force-tracking",
@@ -138,7 +138,7 @@ def test_tracking_scores_from_the_logs_match_the_rig_physics(chain, full):
         y = np.fft.irfft(np.fft.rfft(f_des, 4 * n) * np.append(h, 0), 4 * n)[:n]
         noise2 = 1.0**2 + (20000 / 2**16) ** 2 / 12
         j2 = np.sqrt(np.mean((y - f_des) ** 2) + noise2) / np.sqrt(np.mean(f_des**2))
-        ideal = tracking_scores(f_des, y, fs)
+        ideal = tracking_indices(y, f_des, fs, periodic=False)
         row = rows[Path(chain.force_logs[f"{prefix}_random"]).name]
         assert row.source == "log samples"
         # J2: the noise's share is known to ~2 % of its 2 % contribution; 0.5 % is ample.
@@ -253,14 +253,14 @@ def test_envelope_keeps_every_peak_and_gaps():
     assert np.array_equal(ts, short) and np.array_equal(xs, short)
 
 
-def test_tracking_scores_of_a_delayed_sine():
+def test_tracking_indices_of_a_delayed_sine():
     """f = f_des delayed by tau: J2 = 2 sin(w tau / 2) / 1 exactly (RMS over whole cycles),
     J3 the same for a sine, J1 = tau to a hundredth of a sample (parabolic peak)."""
     fs, f0, tau = 1024.0, 4.0, 5.3e-3
     t = np.arange(int(10 * fs)) / fs  # 40 whole cycles
     f_des = 100 * np.sin(2 * np.pi * f0 * t)
     f = 100 * np.sin(2 * np.pi * f0 * (t - tau))
-    s = tracking_scores(f_des, f, fs)
+    s = tracking_indices(f, f_des, fs, periodic=False)
     expected = 2 * np.sin(np.pi * f0 * tau)
     assert s.nrms_error == pytest.approx(expected, rel=1e-6)
     assert s.peak_error == pytest.approx(expected, rel=1e-3)  # sampled peak of the sine
@@ -269,7 +269,7 @@ def test_tracking_scores_of_a_delayed_sine():
     assert s.delay_s * fs == pytest.approx(tau * fs, abs=0.01)
     assert s.correlation == pytest.approx(1.0, abs=1e-3)
     with pytest.raises(InputError, match="zero throughout"):
-        tracking_scores(np.zeros(100), f[:100], fs)
+        tracking_indices(f[:100], np.zeros(100), fs, periodic=False)
 
 
 def test_svg_ids_are_scoped():

@@ -9,7 +9,7 @@ command line is fitted with :func:`forcetune.pipeline.identify.identify`, the
 force-tracking ratio ``f/f_des`` of a force-control run is the same periodic FRF, its
 score is :func:`forcetune.compensator.prediction.tracking_error` and the predicted curves
 are :func:`forcetune.compensator.prediction.force_ratio`; J1-J3 come from
-:mod:`forcetune.compensator.scores`.
+:mod:`forcetune.verify.tracking`.
 
 Which inputs belong together is checked here too: a model, coefficient or verify file
 of another rig or sample rate than a log is refused (:func:`check_belongs`).
@@ -33,7 +33,6 @@ import numpy as np
 from forcetune import __version__
 from forcetune.compensator import Coefficients, c2_one
 from forcetune.compensator.prediction import Spec, TrackingError, force_ratio, tracking_error
-from forcetune.compensator.scores import TrackingScores, tracking_scores
 from forcetune.errors import InputError
 from forcetune.excitation import LimitCheck, Multisine, check_limits
 from forcetune.logs import COEFFICIENTS_ATTACHMENT, RIG_ATTACHMENT, SIGNALS, Log
@@ -49,6 +48,7 @@ from forcetune.sysid.frf import (
     periodic_spectra,
 )
 from forcetune.sysid.model import FRF, IdentifiedModel
+from forcetune.verify.tracking import TrackingIndices, tracking_indices
 
 #: Signals a report can show; a log holding none of them is refused.
 USABLE_SIGNALS = ("x_cmd", "x_p", "f", "x_st", "f_des")
@@ -131,7 +131,7 @@ class LogReport:
         Samples ``[start, stop)`` of the measured periods, on the log's common time base.
     force_frf : FRF or None
         ``f / f_des`` at the excited lines of a force multisine run.
-    scores : TrackingScores or None
+    scores : TrackingIndices or None
         J1-J3 of a force-control run.
     score_window : str
         Which samples the scores use.
@@ -154,7 +154,7 @@ class LogReport:
     spectra: PeriodicSpectra | None = None
     window: tuple[int, int] | None = None
     force_frf: FRF | None = None
-    scores: TrackingScores | None = None
+    scores: TrackingIndices | None = None
     score_window: str = ""
     distortion: list[dict[str, Any]] = field(default_factory=list)
     peaks: list[LimitCheck] = field(default_factory=list)
@@ -465,14 +465,16 @@ def _scores(entry: LogReport) -> None:
     log = entry.log
     try:
         fs, _, (f_des, f) = log.aligned(["f_des", "f"])
-        if entry.window is not None and entry.excitation is not None:
+        periodic = entry.window is not None and entry.excitation is not None
+        if periodic:
             a, b = entry.window
             ms = entry.excitation
             entry.score_window = f"{ms.periods} measured periods ({(b - a) / fs:.4g} s)"
             f_des, f = f_des[a:b], f[a:b]
+            periodic = bool(np.all(np.isfinite(f_des)) and np.all(np.isfinite(f)))
         else:
             entry.score_window = f"whole log ({f.size / fs:.4g} s)"
-        entry.scores = tracking_scores(f_des, f, fs, source=entry.name)
+        entry.scores = tracking_indices(f, f_des, fs, periodic=periodic, source=entry.name)
     except InputError as exc:
         entry.notes.append(f"no tracking scores: {exc}")
 
