@@ -1,7 +1,8 @@
 """The whole chain on the paper rig: excite -> simulate -> identify -> tune -> verify.
 
-For ``paper-case1`` and ``paper-case2`` (physics.md section 3), through the pipeline
-functions and the files they write, exactly as a user would run the commands:
+For ``paper-case1`` and ``paper-case2`` (physics.md section 3), through
+:func:`forcetune.pipeline.demo.demo` (the pipeline functions and the files they write,
+exactly as a user would run the commands):
 
 1. ``excite``: the default position multisine (0.5-20 Hz, 8 s period, 1 + 4 periods,
    2 mm peak) checked against the rig's limits;
@@ -31,19 +32,17 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import tempfile
-import time
 from pathlib import Path
 
 from forcetune.compensator.prediction import Spec
-from forcetune.pipeline.excite import excite
-from forcetune.pipeline.identify import identify, read_logs
-from forcetune.pipeline.simulate import simulate_to_log
-from forcetune.pipeline.tune import design, tune
+from forcetune.pipeline.demo import TARGETS as DEMO_TARGETS
+from forcetune.pipeline.demo import demo
+from forcetune.pipeline.tune import design
 from forcetune.pipeline.verify import verify
 from forcetune.rig import load_rig
 from forcetune.sysid.model import load_model
 
-TARGETS = {1: Spec(0.02, 3.0), 2: Spec(0.01, 2.0)}
+TARGETS: dict[int, Spec] = {1: DEMO_TARGETS["paper-case1"], 2: DEMO_TARGETS["paper-case2"]}
 PAPER = {1: "0.80-1.10", 2: "~1 ('almost ideally one')"}
 #: |f/f_des| of C2 = 1 at 3 Hz: physics.md's continuous model and the simulator's.
 ANCHORS = {1: (0.21, 0.201), 2: (0.82, 0.807)}
@@ -62,24 +61,15 @@ def chain(case: int, seed: int, perturb: int, diagnose: bool, work: Path) -> flo
     name = f"paper-case{case}"
     rig = load_rig(name)
     spec = TARGETS[case]
-    t0 = time.perf_counter()
-    ex = excite(work / f"{name}-position", rig=rig, formats=(), seed=seed)
-    run = simulate_to_log(
-        work / f"{name}-position.mcap", rig=rig, excitation=ex.excitation, seed=seed + 1
-    )
-    model_path = work / f"{name}-model.json"
-    identify(read_logs([run.path]), out=model_path)
-    t_prep = time.perf_counter() - t0
-
-    t0 = time.perf_counter()
-    tuned = tune(model_path, work / f"{name}-coeffs.json", rig=name, spec=spec, seed=seed)
-    t_tune = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    v = verify(
-        work / f"{name}-coeffs.json", name, spec=spec, seed=seed, perturb=perturb,
-        out_dir=work / f"{name}-verify",
-    )  # fmt: skip
-    t_verify = time.perf_counter() - t0
+    result = demo(rig, work / name, seed=seed, spec=spec, write_report=False)
+    if perturb:
+        v = verify(result.files["coefficients"], rig, spec=spec, seed=seed + 2, perturb=perturb)
+    else:
+        v = result.verified
+    tuned = result.tuned
+    t_prep = sum(result.step_s[k] for k in ("excite", "simulate", "identify"))
+    t_tune, t_verify = result.step_s["tune"], result.step_s["verify"]
+    model_path = result.files["model"]
     s = v.summary()
     ex_lin = s["exact_linear"]
     m = load_model(model_path)

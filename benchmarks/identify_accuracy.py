@@ -32,6 +32,7 @@ from scipy.signal import csd, welch
 
 from forcetune.excitation import design_multisine
 from forcetune.pipeline.identify import identify
+from forcetune.simulator.response import true_parameters
 
 PARAMS = ("tau_s", "m_st", "c_st", "k_st", "zeta", "k_lc")
 #: Targets of issue 5 (fraction of the truth), by case; tau has none of its own.
@@ -54,35 +55,9 @@ def reference_excitation(periods: int = 4):
 
 
 def truth(rig, ms) -> dict[str, float]:
-    """The rig file's parameters, and the pure delay that best fits the true inner loop.
-
-    The loop is not a pure delay, so ``tau`` has no value in the rig file: its truth is
-    the same definition applied to the simulator's noise-free inner-loop FRF, the
-    least-squares ``K exp(-s tau)`` over the excited lines (uniform weights: the
-    excitation is flat).
-    """
-    from scipy.optimize import least_squares
-
-    from forcetune.simulator.response import inner_loop_frf
-
-    st = rig.structure
-    f = ms.frequencies_hz
-    il = inner_loop_frf(rig, f)
-    w = 2 * np.pi * f
-
-    def res(p):
-        r = p[0] * np.exp(-1j * w * p[1]) - il
-        return np.concatenate([r.real, r.imag])
-
-    tau = float(least_squares(res, [1.0, 6e-3], x_scale=[1.0, 1e-3]).x[1])
-    return {
-        "tau_s": tau,
-        "m_st": st.m_st,
-        "c_st": st.c_st,
-        "k_st": st.k_st,
-        "zeta": st.c_st / (2 * np.sqrt(st.k_st * st.m_st)),
-        "k_lc": rig.compliance.k_lc,
-    }
+    """The rig file's parameters, and the pure delay that best fits the true inner loop
+    (:func:`forcetune.simulator.response.true_parameters` at the excited lines)."""
+    return true_parameters(rig, ms.frequencies_hz)
 
 
 def ours(log) -> tuple[dict[str, float], dict[str, float], object]:

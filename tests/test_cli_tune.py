@@ -75,7 +75,7 @@ def test_default_run_writes_three_files_and_the_json_contract(case1_run):
     assert s["predicted"]["c2_one"]["magnitude_min"] == pytest.approx(0.21, abs=0.005)
     assert s["monte_carlo"]["draws"] == 200
     assert s["stroke"] is None
-    assert len(s["response"]["f_hz"]) == s["lines"] == 157
+    assert s["lines"] == 157 and len(s["response"]["f_hz"]) == s["points"] > 157
 
 
 def test_coefficient_file_is_exactly_the_contract(case1_run, models):

@@ -170,7 +170,7 @@ def test_bad_options(kw, match):
 
 def test_narrower_band_uses_fewer_lines():
     r = design(lr.identified_model(2), band_hz=(1.0, 10.0), mc_draws=0)
-    assert r.f_hz[0] == 1.0 and r.f_hz[-1] == 10.0 and r.f_hz.size == 73
+    assert r.f_hz[0] == 1.0 and r.f_hz[-1] == 10.0 and r.lines == 73
     assert r.design.predictor_corner_hz == 20.0
 
 
@@ -227,3 +227,17 @@ def test_complex_objective_and_spec_options():
         Spec(0.0, 1.0)
     with pytest.raises(InputError, match="unknown objective"):
         design(model, mc_draws=0, objective="best")
+
+
+def test_prediction_covers_the_resonances_between_the_lines():
+    """Case 1's resonances are narrower (half-power bandwidth 2 zeta f = 0.06 Hz) than the
+    0.125 Hz line spacing: the prediction adds points there, at a sixth of a bandwidth."""
+    model = lr.identified_model(1)
+    r = design(model, mc_draws=0)
+    st, k_lc = model.structure, model.compliance.k_lc
+    bw = st.c_st / (2 * np.pi * st.m_st)
+    for k in (st.k_st, st.k_st + k_lc):
+        f_r = np.sqrt(k / st.m_st) / (2 * np.pi)
+        near = r.f_hz[np.abs(r.f_hz - f_r) < bw]
+        assert near.size >= 12 and np.max(np.diff(near)) <= bw / 6 + 1e-12
+    assert r.f_hz.size > r.lines == 157

@@ -54,10 +54,11 @@ def measured(case: int):
 def test_simulated_force_tracking_matches_the_prediction(case):
     r = tuned(case)
     f, h = measured(case)
-    assert np.allclose(f, r.f_hz)
+    at_lines = np.isin(r.f_hz, f)  # the prediction also holds points between the lines
+    assert r.lines == f.size and np.allclose(f, r.f_hz[at_lines])
     # Load-cell ADC: 16 bits over +-10 kN is a 0.31 N step; over a 8192-sample period its
     # error on a 2.5 N line is ~1e-4 relative.  Residual transient: < 2e-4 (case 1).
-    assert np.max(np.abs(h / r.chosen.ratio - 1)) < 2e-3
+    assert np.max(np.abs(h / r.chosen.ratio[at_lines] - 1)) < 2e-3
 
 
 @pytest.mark.parametrize(("case", "mag", "phase"), [(1, 0.02, 3.0), (2, 0.01, 2.0)])

@@ -5,7 +5,7 @@ from __future__ import annotations
 import typer
 
 from forcetune import __version__
-from forcetune.cli import excite, identify, info, report, rigs, simulate, tune, verify
+from forcetune.cli import demo, excite, identify, info, report, rigs, simulate, tune, verify
 
 app = typer.Typer(
     name="forcetune",
@@ -35,6 +35,7 @@ def _root(
     """forcetune command line."""
 
 
+app.command("demo")(demo.demo)
 app.command("excite")(excite.excite)
 app.command("identify")(identify.identify)
 app.command("info")(info.info)

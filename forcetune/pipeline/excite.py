@@ -19,6 +19,8 @@ from forcetune.excitation import (
     enforce_limits,
     write_excitation,
 )
+from forcetune.excitation.export import output_paths
+from forcetune.fileio import check_new
 from forcetune.rig import Rig
 
 #: Sample rate when neither a rate nor a rig is given, Hz.
@@ -106,6 +108,8 @@ def excite(
     ExciteResult
     """
     t0 = time.perf_counter()
+    # Refuse unknown formats and existing files before the (seconds-long) phase search.
+    check_new(output_paths(out, formats, plot).values(), force)
     if design.get("sample_rate_hz") is None:
         design["sample_rate_hz"] = rig.controller.outer_rate_hz if rig else DEFAULT_SAMPLE_RATE_HZ
     if rig is not None:

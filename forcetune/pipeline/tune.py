@@ -217,9 +217,11 @@ class TuneResult:
     baseline : Coefficients
         The ``C2 = 1`` coefficient file content.
     f_hz : ndarray, shape (L,)
-        Lines of the band, Hz.
+        Frequencies of the prediction, Hz: the measured lines of the band plus points
+        between them around the structure's resonances.
     inner_loop_measured : ndarray of complex, shape (L,)
-        The inner-loop FRF the prediction used.
+        The inner-loop FRF the prediction used (measured at the lines, interpolated
+        between them).
     predictions : dict of str to Prediction
         ``chosen``, ``ls_delay``, ``c2_one`` and (for the predictive form) ``smith``.
     searches : dict of str to DelaySearch
@@ -240,6 +242,8 @@ class TuneResult:
         What the internal-model search minimised.
     rig : str or None
         Name of the rig whose limits and rate were used.
+    lines : int
+        Measured lines of the band.
     warnings : list of str
     files : list of Path
     wall_s : float
@@ -261,6 +265,7 @@ class TuneResult:
     ls_delay_s: float
     objective: str = "spec"
     rig: str | None = None
+    lines: int = 0
     warnings: list[str] = field(default_factory=list)
     files: list[Path] = field(default_factory=list)
     wall_s: float = 0.0
@@ -298,7 +303,8 @@ class TuneResult:
             "rig": self.rig,
             "sample_rate_hz": d.sample_rate_hz,
             "band_hz": [float(self.f_hz[0]), float(self.f_hz[-1])],
-            "lines": int(self.f_hz.size),
+            "lines": self.lines,
+            "points": int(self.f_hz.size),
             "inner_loop_kind": d.inner_loop.kind,
             "internal_delay_s": d.internal_delay_s,
             "ls_delay_s": self.ls_delay_s,
@@ -365,6 +371,50 @@ def _band_lines(
         raise InputError(f"band {f_lo:g}-{f_hi:g} Hz holds {f.size} measured lines; need 3")
     order = np.argsort(f)
     return f[order], il[order], notes
+
+
+#: Half-width of the dense grid around each resonance, in half-power bandwidths, and its
+#: step in bandwidths.
+RESONANCE_SPAN = 8.0
+RESONANCE_STEP = 1.0 / 6.0
+
+
+def _between_lines(
+    model: IdentifiedModel, f: np.ndarray, il: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Add frequencies between the measured lines where the force response is sharp.
+
+    A lightly damped structure's resonances (``sqrt(k_st/m_st)``, where ``|1 + k_lc S|``
+    amplifies every model error, and ``sqrt((k_st + k_lc)/m_st)``, where the structure on
+    its spring loads the inner loop) are narrower than the line spacing of a usual period
+    (half-power bandwidth 0.06 Hz on case 1 against 0.125 Hz lines), so the worst tracking
+    error falls between the lines.  There the inner loop is the identified model times the
+    measured-over-model ratio, interpolated (cubic in frequency; the ratio is smooth once
+    the model carries the resonance).
+
+    Returns
+    -------
+    f_hz, inner_loop : ndarray
+        The measured lines plus the added frequencies, sorted.
+    """
+    from scipy.interpolate import CubicSpline
+
+    st, k_lc = model.structure, model.compliance.k_lc
+    il_model = model.inner_loop_dynamic or model.inner_loop
+    extra = []
+    for k in (st.k_st, st.k_st + k_lc):
+        f_r = math.sqrt(k / st.m_st) / (2 * math.pi)
+        bw = max(st.c_st / (2 * math.pi * st.m_st), 1e-3)  # 2 zeta f_r, Hz
+        grid = f_r + bw * np.arange(-RESONANCE_SPAN, RESONANCE_SPAN + 1e-9, RESONANCE_STEP)
+        extra.append(grid[(grid > f[0]) & (grid < f[-1])])
+    added = np.setdiff1d(np.concatenate(extra), f)
+    if added.size == 0 or f.size < 4:
+        return f, il
+    ratio = il / il_model.response(f)
+    interp = CubicSpline(f, np.column_stack([ratio.real, ratio.imag]))(added)
+    il_added = il_model.response(added) * (interp[:, 0] + 1j * interp[:, 1])
+    order = np.argsort(np.concatenate([f, added]))
+    return np.concatenate([f, added])[order], np.concatenate([il, il_added])[order]
 
 
 def monte_carlo(
@@ -656,6 +706,9 @@ def design(
     spec = spec or Spec()
     f, il_meas, notes = _band_lines(model, band_hz, fs, source)
     warnings += notes
+    lines = int(f.size)
+    if model.frf.get("inner_loop") is not None:  # measured: predict between its lines too
+        f, il_meas = _between_lines(model, f, il_meas)
     corner = 2.0 * float(f[-1]) if predictor_corner_hz is None else float(predictor_corner_hz)
     corner = min(corner, 0.45 * fs)
     opts: dict[str, Any] = {
@@ -787,6 +840,7 @@ def design(
         coefficients=coeffs,
         baseline=baseline,
         f_hz=f,
+        lines=lines,
         inner_loop_measured=il_meas,
         predictions=predictions,
         searches=searches,

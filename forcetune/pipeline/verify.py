@@ -74,10 +74,11 @@ LOG_FILES = {
 DEFAULT_BAND_HZ = (0.5, 20.0)
 DEFAULT_PERIOD_S = 8.0
 #: Measured periods.  On the paper rig, at the ~80 N that half its acceleration limit
-#: allows, f/f_des has a standard deviation of about 0.16 % per line with 8 periods (0.23 %
-#: with 4), so noise moves the worst of 157 lines by about 0.3 % (0.5 %): a third (half) of
-#: case 2's +-1 % target.
-DEFAULT_PERIODS = 8
+#: allows, the largest standard deviation of |f/f_des| over the 157 lines is about 0.15 %
+#: with 16 periods (0.25 % with 8), so noise moves the worst line by about 0.4 % (0.7 %)
+#: against case 2's +-1 % target, of which the inner loop's own ripple already uses 0.75 %
+#: (measured with benchmarks/chain.py over seeds).
+DEFAULT_PERIODS = 16
 DEFAULT_TRANSIENT_PERIODS = 2
 RANDOM_PERIOD_S = 16.0
 #: Points of the exact linear response per line spacing, between the measured lines.

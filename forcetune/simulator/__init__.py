@@ -22,6 +22,7 @@ from forcetune.simulator.response import (
     force_loop_poles,
     inner_loop_frf,
     position_frf,
+    true_parameters,
 )
 from forcetune.simulator.run import MODES, SimulationResult, simulate
 
@@ -37,4 +38,5 @@ __all__ = [
     "plant_model",
     "position_frf",
     "simulate",
+    "true_parameters",
 ]

@@ -118,3 +118,49 @@ def force_loop_poles(rig: Rig | str, coefficients: Coefficients) -> np.ndarray:
     top = np.hstack([a + np.outer(b, c) * float(d_q[0, 0]), np.outer(b, c_q.ravel())])
     bottom = np.hstack([np.outer(b_q.ravel(), c), a_q])
     return np.linalg.eigvals(np.vstack([top, bottom]) if a_q.size else top)
+
+
+def true_parameters(rig: Rig | str, f_hz: np.ndarray) -> dict[str, float]:
+    """What identification should find on this rig: its parameters, and the inner-loop delay.
+
+    The structure and compliance come from the rig file.  The inner loop is not a pure
+    delay, so ``tau_s`` has no value in the rig file: it is the same definition
+    identification uses applied to the simulator's noise-free inner-loop FRF, the
+    least-squares ``K exp(-s tau)`` over ``f_hz`` (uniform weights, as for a flat
+    excitation).
+
+    Parameters
+    ----------
+    rig : Rig or str
+    f_hz : ndarray
+        Excited lines, Hz.
+
+    Returns
+    -------
+    dict
+        ``tau_s`` (s), ``gain``, ``m_st`` (kg), ``c_st`` (N s/m), ``k_st`` (N/m),
+        ``f_n_hz``, ``zeta``, ``k_lc`` (N/m).
+    """
+    from scipy.optimize import least_squares
+
+    rig = rig if isinstance(rig, Rig) else load_rig(rig)
+    f = np.asarray(f_hz, dtype=float)
+    il = inner_loop_frf(rig, f)
+    w = 2 * np.pi * f
+
+    def residual(p: np.ndarray) -> np.ndarray:
+        r = p[0] * np.exp(-1j * w * p[1]) - il
+        return np.concatenate([r.real, r.imag])
+
+    gain, tau = least_squares(residual, [1.0, 6e-3], x_scale=[1.0, 1e-3]).x
+    st = rig.structure
+    return {
+        "tau_s": float(tau),
+        "gain": float(gain),
+        "m_st": st.m_st,
+        "c_st": st.c_st,
+        "k_st": st.k_st,
+        "f_n_hz": float(np.sqrt(st.k_st / st.m_st) / (2 * np.pi)),
+        "zeta": float(st.c_st / (2 * np.sqrt(st.k_st * st.m_st))),
+        "k_lc": rig.compliance.k_lc,
+    }

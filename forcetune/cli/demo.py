@@ -1,0 +1,153 @@
+"""``forcetune demo``: the whole method on a bundled rig, with progress and a summary."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import typer
+
+from forcetune.cli.common import handle_errors, print_json, print_table
+from forcetune.compensator.prediction import Spec
+from forcetune.pipeline.demo import STEPS
+from forcetune.pipeline.demo import demo as run_demo
+
+
+def _progress_display(enabled: bool):
+    """A rich progress display with one line per step (or a no-op when disabled)."""
+    if not enabled:
+        return None, None
+    from rich.console import Console
+    from rich.progress import BarColumn, Progress, SpinnerColumn, TextColumn, TimeElapsedColumn
+
+    progress = Progress(
+        SpinnerColumn(finished_text="[green]done[/]"),
+        TextColumn("{task.description:<55}"),
+        BarColumn(bar_width=20),
+        TimeElapsedColumn(),
+        console=Console(stderr=True),
+        transient=False,
+    )
+    tasks = {name: progress.add_task(f"{name}: {text}", total=1, start=False)
+             for name, text in STEPS.items()}  # fmt: skip
+
+    def update(step: str, event: str) -> None:
+        if event == "start":
+            progress.start_task(tasks[step])
+        else:
+            progress.update(tasks[step], completed=1)
+
+    return progress, update
+
+
+def _fmt(value: float, unit: str) -> str:
+    if unit == "s":
+        return f"{1e3 * value:.4f} ms"
+    return f"{value:.6g} {unit}".rstrip()
+
+
+@handle_errors
+def demo(
+    rig: str = typer.Option("paper-case1", "--rig", help="Bundled rig name or rig file."),
+    out: Path = typer.Option(
+        Path("forcetune-demo"), "--out", "-o", help="Directory for the artefacts."
+    ),
+    seed: int = typer.Option(0, "--seed", help="Seed of the excitations and sensor noise."),
+    magnitude_tol: float = typer.Option(
+        None,
+        "--magnitude-tol",
+        help="Allowed | |f/f_des| - 1 | (default: the rig's target, else 0.02).",
+    ),
+    phase_tol: float = typer.Option(
+        None,
+        "--phase-tol",
+        help="Allowed phase error vs the designed delay, deg (default: the rig's target, else 3).",
+    ),
+    no_report: bool = typer.Option(False, "--no-report", help="Skip the HTML report."),
+    force: bool = typer.Option(False, "--force", help="Replace the artefacts of an earlier demo."),
+    json_out: bool = typer.Option(False, "--json", help="Print a machine-readable summary."),
+) -> None:
+    """The whole chain on the simulator: excite, simulate, identify, tune, verify, report.
+
+    Exit status: 0 when force control passes its spec, 1 when it does not, 2 bad input.
+    """
+    spec = None
+    if magnitude_tol is not None or phase_tol is not None:
+        spec = Spec(magnitude_tol if magnitude_tol is not None else 0.02,
+                    phase_tol if phase_tol is not None else 3.0)  # fmt: skip
+    progress, update = _progress_display(not json_out and sys.stderr.isatty())
+    if progress is None and not json_out:
+
+        def update(step: str, event: str) -> None:
+            if event == "start":
+                typer.echo(f"{step}: {STEPS[step]} ...", err=True)
+
+    if progress is not None:
+        progress.start()
+    try:
+        result = run_demo(
+            rig, out, seed=seed, spec=spec, write_report=not no_report, force=force,
+            progress=update,
+        )  # fmt: skip
+    finally:
+        if progress is not None:
+            progress.stop()
+    summary = result.summary()
+    if json_out:
+        print_json(summary)
+        raise typer.Exit(0 if result.passed else 1)
+    rows = [
+        [name, _fmt(p["true"], p["unit"]), _fmt(p["identified"], p["unit"]),
+         f"{_fmt(p['std'], p['unit'])}", f"{100 * p['error']:+.3f} %"]
+        for name, p in result.parameters().items()
+    ]  # fmt: skip
+    typer.echo(f"\nRig {result.rig.name}: identified against the truth")
+    print_table(rows, header=["parameter", "true", "identified", "std", "error"])
+    ft = summary["force_tracking"]
+    c, b = ft["compensated"], ft["baseline"]
+    band = summary["band_hz"]
+    typer.echo(
+        f"\nForce tracking f/f_des over {band[0]:g}-{band[1]:g} Hz (spec +-{100 * result.spec.magnitude:g} %,"
+        f" +-{result.spec.phase_deg:g} deg of the designed delay {1e3 * ft['designed_delay_s']:.3f} ms)"
+    )
+    print_table(
+        [
+            [
+                "compensated (tuned)",
+                f"{c['magnitude_min']:.4f} - {c['magnitude_max']:.4f}",
+                f"{c['phase_error_max_deg']:.2f}",
+                f"{100 * c['nrms_error']:.1f} %",
+                f"{100 * c['nrms_error_aligned']:.1f} %",
+                f"{c['delay_ms']:.3f}",
+                "PASS" if c["pass"] else "FAIL",
+            ],
+            [
+                "C2 = 1 (uncompensated)",
+                f"{b['magnitude_min']:.4f} - {b['magnitude_max']:.4f}",
+                f"{b['phase_error_max_deg']:.2f}",
+                f"{100 * b['nrms_error']:.1f} %",
+                f"{100 * b['nrms_error_aligned']:.1f} %",
+                f"{b['delay_ms']:.3f}",
+                "PASS" if b["pass"] else "FAIL",
+            ],
+        ],
+        header=[
+            "compensator",
+            "|f/f_des| min - max",
+            "phase err, deg",
+            "J2",
+            "J2 after J1",
+            "J1, ms",
+            "verdict",
+        ],
+    )
+    for reason in summary["reasons"]:
+        typer.echo(f"  fail: {reason}")
+    for w in summary["warnings"]:
+        typer.echo(f"  note: {w}")
+    typer.echo("\nArtefacts:")
+    for role, path in summary["files"].items():
+        typer.echo(f"  {role:24s} {path}")
+    steps = ", ".join(f"{k} {v:.1f} s" for k, v in summary["steps_s"].items())
+    typer.echo(f"\n{'PASS' if result.passed else 'FAIL'} in {result.wall_s:.1f} s ({steps})")
+    raise typer.Exit(0 if result.passed else 1)

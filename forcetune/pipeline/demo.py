@@ -1,0 +1,321 @@
+"""The whole method on a bundled rig, one call: what ``forcetune demo`` runs.
+
+excite -> simulate (position) -> identify -> tune -> verify (force runs on the simulator,
+with the new coefficients and with ``C2 = 1``) -> report.  Every step is the same
+pipeline function the individual commands call, and writes the same files, into one
+directory::
+
+    excitation.json, excitation.csv    the position multisine the rig plays
+    position.mcap                      its simulated log
+    model.json                         the identified model
+    coeffs.json, coeffs-c2one.json     compensator coefficients and the C2 = 1 baseline
+    coeffs.h                           the coefficients as a C header
+    verify/verify.json, verify/*.mcap  the closed-loop check and its force-run logs
+    report.html                        the post-test report
+
+Nothing is taken from the rig file beyond what a lab knows of its own rig (the outer
+rate and the limits); the structure, k_LC and the inner loop are identified from the log.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from forcetune.compensator.prediction import Spec
+from forcetune.errors import InputError
+from forcetune.fileio import check_new
+from forcetune.pipeline.excite import ExciteResult, excite
+from forcetune.pipeline.identify import IdentifyResult, identify, read_logs
+from forcetune.pipeline.report import ReportResult, report
+from forcetune.pipeline.simulate import SimulateRun, simulate_to_log
+from forcetune.pipeline.tune import TuneResult, tune
+from forcetune.pipeline.verify import LOG_FILES, VerifyResult, verify
+from forcetune.rig import Rig, load_rig
+from forcetune.simulator.response import true_parameters
+
+#: The steps, in order, with what each one does (for progress displays).
+STEPS = {
+    "excite": "design the position multisine",
+    "simulate": "play it on the simulated rig (position mode)",
+    "identify": "identify inner loop, structure and k_LC",
+    "tune": "tune the compensator",
+    "verify": "verify force control on the simulator (vs C2 = 1)",
+    "report": "write the report",
+}
+
+#: Acceptance targets of the bundled rigs (issue 6): magnitude and phase tolerance.
+TARGETS = {"paper-case1": Spec(0.02, 3.0), "paper-case2": Spec(0.01, 2.0)}
+#: Spec for any other rig.
+DEFAULT_SPEC = Spec(0.02, 3.0)
+
+#: Parameters compared with the rig's truth in the summary, with their units.
+PARAMETERS = {
+    "tau_s": "s",
+    "m_st": "kg",
+    "c_st": "N s/m",
+    "k_st": "N/m",
+    "f_n_hz": "Hz",
+    "zeta": "",
+    "k_lc": "N/m",
+}
+
+#: A progress callback: ``progress(step, event)`` with ``event`` ``"start"`` or ``"done"``.
+Progress = Callable[[str, str], None]
+
+
+def output_paths(out_dir: str | os.PathLike) -> dict[str, Path]:
+    """The files the demo writes into ``out_dir``, by role."""
+    d = Path(out_dir)
+    return {
+        "excitation": d / "excitation.json",
+        "excitation_csv": d / "excitation.csv",
+        "position_log": d / "position.mcap",
+        "model": d / "model.json",
+        "coefficients": d / "coeffs.json",
+        "baseline_coefficients": d / "coeffs-c2one.json",
+        "c_header": d / "coeffs.h",
+        "verify": d / "verify" / "verify.json",
+        "report": d / "report.html",
+    }
+
+
+@dataclass(eq=False)
+class DemoResult:
+    """Everything :func:`demo` produced.
+
+    Attributes
+    ----------
+    rig : Rig
+    spec : Spec
+        The acceptance spec the force control was verified against.
+    truth : dict
+        The rig's true parameters (:func:`forcetune.simulator.true_parameters`).
+    excitation, position, identified, tuned, verified, reported
+        The results of the steps.
+    files : dict of str to Path
+        The artefacts by role (see :func:`output_paths`), plus the verify logs.
+    step_s : dict of str to float
+        Wall time of each step, s.
+    wall_s : float
+        Wall time of the whole chain, s.
+    """
+
+    rig: Rig
+    spec: Spec
+    truth: dict[str, float]
+    excitation: ExciteResult
+    position: SimulateRun
+    identified: IdentifyResult
+    tuned: TuneResult
+    verified: VerifyResult
+    reported: ReportResult | None
+    files: dict[str, Path] = field(default_factory=dict)
+    step_s: dict[str, float] = field(default_factory=dict)
+    wall_s: float = float("nan")
+
+    @property
+    def passed(self) -> bool:
+        """Force control met the spec on the simulator."""
+        return self.verified.passed
+
+    def parameters(self) -> dict[str, dict[str, float]]:
+        """Identified against true values: ``{name: {identified, std, true, error}}``.
+
+        ``error`` is relative (identified / true - 1); ``tau_s`` is the pure-delay fit,
+        compared with the same fit of the simulator's exact inner-loop FRF.
+        """
+        m = self.identified.model
+        st, std = m.structure, m.structure.std
+        ident = {
+            "tau_s": (m.inner_loop.tau_s, m.inner_loop.tau_std_s),
+            "m_st": (st.m_st, std["m_st"]),
+            "c_st": (st.c_st, std["c_st"]),
+            "k_st": (st.k_st, std["k_st"]),
+            "f_n_hz": (st.f_n_hz, std["f_n_hz"]),
+            "zeta": (st.zeta, std["zeta"]),
+            "k_lc": (m.compliance.k_lc, m.compliance.k_lc_std),
+        }
+        return {
+            name: {
+                "identified": value,
+                "std": sd,
+                "true": self.truth[name],
+                "error": value / self.truth[name] - 1.0,
+                "unit": PARAMETERS[name],
+            }
+            for name, (value, sd) in ident.items()
+        }
+
+    def summary(self) -> dict[str, Any]:
+        """JSON-ready summary (what ``forcetune demo --json`` prints)."""
+        v = self.verified.summary()
+        keys = ("pass", "magnitude_min", "magnitude_max", "phase_error_max_deg",
+                "nrms_error", "peak_error", "nrms_error_aligned", "peak_error_aligned",
+                "delay_ms")  # fmt: skip
+        b = v["baseline"]
+        t = self.tuned.summary()
+        return {
+            "rig": self.rig.name,
+            "pass": self.passed,
+            "spec": {"magnitude": self.spec.magnitude, "phase_deg": self.spec.phase_deg},
+            "band_hz": v["band_hz"],
+            "parameters": self.parameters(),
+            "force_tracking": {
+                "compensated": {k: v[k] for k in keys},
+                "baseline": {k: b[k] for k in keys if k in b},
+                "baseline_at_hz": b.get("magnitude_min_hz"),
+                "designed_delay_s": v["spec"]["designed_delay_s"],
+            },
+            "tune": {
+                "form": t["form"],
+                "inner_loop_kind": t["inner_loop_kind"],
+                "internal_delay_s": t["internal_delay_s"],
+                "ls_delay_s": t["ls_delay_s"],
+                "designed_delay_s": t["designed_delay_s"],
+            },
+            "reasons": v["reasons"],
+            "warnings": list(self.identified.model.warnings) + list(v["warnings"]),
+            "report_bytes": None if self.reported is None else self.reported.size_bytes,
+            "steps_s": dict(self.step_s),
+            "wall_s": self.wall_s,
+            "files": {k: str(p) for k, p in self.files.items()},
+        }
+
+
+def demo(
+    rig: Rig | str | os.PathLike = "paper-case1",
+    out_dir: str | os.PathLike = "forcetune-demo",
+    *,
+    seed: int = 0,
+    spec: Spec | None = None,
+    write_report: bool = True,
+    force: bool = False,
+    progress: Progress | None = None,
+) -> DemoResult:
+    """Run the whole chain on a rig's simulator and write every artefact into ``out_dir``.
+
+    Parameters
+    ----------
+    rig : Rig, str or path-like
+        A bundled rig name (``forcetune rigs``) or a rig file.
+    out_dir : path-like
+        Directory for the artefacts (created if missing).
+    seed : int
+        Seed of the excitations and sensor noise (runs repeat exactly).
+    spec : Spec, optional
+        Force-tracking acceptance spec; default :data:`TARGETS` for the bundled rigs,
+        else :data:`DEFAULT_SPEC`.
+    write_report : bool
+        Write ``report.html`` (the slowest step).
+    force : bool
+        Replace artefacts of an earlier demo in ``out_dir``.
+    progress : callable, optional
+        ``progress(step, "start" | "done")`` around each step of :data:`STEPS`.
+
+    Returns
+    -------
+    DemoResult
+
+    Raises
+    ------
+    InputError
+        Unknown rig, or an artefact that exists (without ``force``).
+    """
+    t_all = time.perf_counter()
+    rig = rig if isinstance(rig, Rig) else load_rig(rig)
+    spec = spec or TARGETS.get(rig.name, DEFAULT_SPEC)
+    files = output_paths(out_dir)
+    if Path(out_dir).exists() and not Path(out_dir).is_dir():
+        raise InputError(f"{out_dir} is not a directory")
+    check_new(
+        [p for k, p in files.items() if write_report or k != "report"]
+        + [files["verify"].parent / name for name in LOG_FILES.values()],
+        force,
+    )
+    step_s: dict[str, float] = {}
+
+    def step(name: str, fn: Callable[[], Any]) -> Any:
+        if progress:
+            progress(name, "start")
+        t0 = time.perf_counter()
+        out = fn()
+        step_s[name] = time.perf_counter() - t0
+        if progress:
+            progress(name, "done")
+        return out
+
+    stem = files["excitation"].with_suffix("")
+    ex = step("excite", lambda: excite(stem, rig=rig, formats=("csv",), seed=seed, force=force))
+    run = step(
+        "simulate",
+        lambda: simulate_to_log(
+            files["position_log"], rig=rig, excitation=ex.excitation, seed=seed + 1, force=force
+        ),
+    )
+    ident = step(
+        "identify",
+        lambda: identify(read_logs([run.path]), out=files["model"], force=force),
+    )
+    tuned = step(
+        "tune",
+        lambda: tune(
+            files["model"],
+            files["coefficients"],
+            baseline_out=files["baseline_coefficients"],
+            header=files["c_header"],
+            rig=rig,
+            spec=spec,
+            seed=seed,
+            force=force,
+        ),
+    )
+    ver = step(
+        "verify",
+        lambda: verify(
+            files["coefficients"],
+            rig,
+            spec=spec,
+            seed=seed + 2,
+            out_dir=files["verify"].parent,
+            force=force,
+        ),
+    )
+    rep = None
+    if write_report:
+        rep = step(
+            "report",
+            lambda: report(
+                [run.path],
+                out=files["report"],
+                model=files["model"],
+                coefficients=files["coefficients"],
+                verify=files["verify"],
+                force=force,
+            ),
+        )
+    else:
+        files.pop("report")
+    files.pop("excitation_csv")
+    files.update(
+        {f"verify_{Path(f).stem}": Path(f) for f in ver.files if Path(f).suffix == ".mcap"}
+    )
+    truth = true_parameters(rig, ex.excitation.frequencies_hz)
+    return DemoResult(
+        rig=rig,
+        spec=spec,
+        truth=truth,
+        excitation=ex,
+        position=run,
+        identified=ident,
+        tuned=tuned,
+        verified=ver,
+        reported=rep,
+        files=files,
+        step_s=step_s,
+        wall_s=time.perf_counter() - t_all,
+    )

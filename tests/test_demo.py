@@ -1,0 +1,59 @@
+"""`forcetune demo`: the whole chain on a bundled rig, its summary, artefacts and overwrites."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from forcetune.logs import read_log
+from forcetune.sysid.model import load_model
+
+
+@pytest.fixture(scope="module")
+def case2(tmp_path_factory):
+    """One demo run of paper-case2 without the report (the report has its own tests)."""
+    from forcetune.pipeline.demo import demo
+
+    out = tmp_path_factory.mktemp("demo")
+    return demo("paper-case2", out, write_report=False), out
+
+
+def test_demo_identifies_the_rig_and_passes_the_case2_target(case2):
+    result, _ = case2
+    s = result.summary()
+    assert s["pass"] and s["spec"] == {"magnitude": 0.01, "phase_deg": 2.0}
+    # Issue 5's accuracy targets (m, k 0.3 %, k_lc 0.5 %, zeta 2 % for case 2).
+    p = s["parameters"]
+    for name, tol in (("m_st", 3e-3), ("k_st", 3e-3), ("k_lc", 5e-3), ("zeta", 0.02)):
+        assert abs(p[name]["error"]) < tol, name
+    # The identified delay is the pure-delay fit of the simulator's own inner loop.
+    assert abs(p["tau_s"]["identified"] - p["tau_s"]["true"]) < 5 * p["tau_s"]["std"] + 2e-6
+    ft = s["force_tracking"]
+    assert 0.99 <= ft["compensated"]["magnitude_min"] and ft["compensated"]["magnitude_max"] <= 1.01
+    # C2 = 1 drops at the structure's resonance as physics.md predicts (0.82 continuous,
+    # 0.807 on the discrete rig with its 0.37 ms of extra hold delay).
+    assert ft["baseline_at_hz"] == pytest.approx(3.0, abs=0.2)
+    assert 0.78 < ft["baseline"]["magnitude_min"] < 0.83 and not ft["baseline"]["pass"]
+    # Compensation removes most of what the delay cannot explain.
+    assert ft["compensated"]["nrms_error_aligned"] < 0.5 * ft["baseline"]["nrms_error_aligned"]
+    files = s["files"]
+    assert load_model(files["model"]).structure.m_st == pytest.approx(77.1, rel=3e-3)
+    assert json.loads(open(files["coefficients"]).read())["format"] == "forcetune.coefficients/1"
+    assert read_log(files["verify_force-multisine"]).mode == "force"
+    assert "report" not in files
+    assert set(s["steps_s"]) == {"excite", "simulate", "identify", "tune", "verify"}
+
+
+def test_demo_refuses_to_replace_artefacts_without_force(cli, case2):
+    _, out = case2
+    before = (out / "coeffs.json").read_bytes()
+    r = cli("demo", "--rig", "paper-case2", "--out", out, "--no-report")
+    assert r.code == 2 and "already exists" in r.err and len(r.err.strip().splitlines()) == 1
+    assert (out / "coeffs.json").read_bytes() == before
+
+
+def test_demo_cli_json_and_bad_rig(cli, tmp_path):
+    r = cli("demo", "--rig", "no-such-rig", "--out", tmp_path / "d", "--json")
+    assert r.code == 2 and "no-such-rig" in r.err
+    assert not (tmp_path / "d").exists()
