@@ -11,6 +11,7 @@ from forcetune.cli.common import handle_errors, print_json, print_table
 from forcetune.compensator.prediction import Spec
 from forcetune.pipeline.demo import STEPS
 from forcetune.pipeline.demo import demo as run_demo
+from forcetune.rig import DEFAULT_RIG
 
 
 def _progress_display(enabled: bool):
@@ -48,7 +49,7 @@ def _fmt(value: float, unit: str) -> str:
 
 @handle_errors
 def demo(
-    rig: str = typer.Option("paper-case1", "--rig", help="Bundled rig name or rig file."),
+    rig: str = typer.Option(DEFAULT_RIG, "--rig", help="Bundled rig name or rig file."),
     out: Path = typer.Option(
         Path("forcetune-demo"), "--out", "-o", help="Directory for the artefacts."
     ),

@@ -35,7 +35,7 @@ from forcetune.pipeline.report import ReportResult, report
 from forcetune.pipeline.simulate import SimulateRun, simulate_to_log
 from forcetune.pipeline.tune import TuneResult, tune
 from forcetune.pipeline.verify import LOG_FILES, VerifyResult, verify
-from forcetune.rig import Rig, load_rig
+from forcetune.rig import DEFAULT_RIG, Rig, load_rig
 from forcetune.simulator.response import true_parameters
 
 #: The steps, in order, with what each one does (for progress displays).
@@ -188,7 +188,7 @@ class DemoResult:
 
 
 def demo(
-    rig: Rig | str | os.PathLike = "paper-case1",
+    rig: Rig | str | os.PathLike = DEFAULT_RIG,
     out_dir: str | os.PathLike = "forcetune-demo",
     *,
     seed: int = 0,

@@ -11,7 +11,7 @@ from forcetune.rig.file import parse_rig, read_rig_file
 from forcetune.rig.rig import Rig
 
 #: The rig used when none is named.
-DEFAULT_RIG = "paper-case2"
+DEFAULT_RIG = "paper-case1"
 
 
 def _data():
