@@ -151,7 +151,7 @@ def test_stroke_interlock_exits_1_and_still_logs(cli, files, tmp_path):
         (["-e", "{d}/model.json"], "not a forcetune.excitation/1 definition"),
         (
             ["-e", "{d}/at2k.json"],
-            "sampled at 2048 Hz but rig paper-case2 runs its outer loop at 1024 Hz",
+            "sampled at 2048 Hz but rig paper-case1 runs its outer loop at 1024 Hz",
         ),
         (["-e", "{d}/force.json"], "is a force excitation"),
         (

@@ -178,7 +178,7 @@ def test_invalid_rig_files_give_one_line_naming_file_key_and_value(tmp_path, tex
 
 def test_rigs_command_table_json_and_show(cli, tmp_path):
     r = cli("rigs")
-    assert r.code == 0 and "paper-case1" in r.out and "paper-case2 *" in r.out
+    assert r.code == 0 and "paper-case1 *" in r.out and "paper-case2" in r.out
     assert "3.00 Hz, zeta 0.01" in r.out and "486 Hz" in r.out
     r = cli("rigs", "--json")
     d = r.json()
