@@ -1,29 +1,39 @@
 """Bulk decoding of per-sample JSON messages: the fields a channel map needs, as arrays.
 
 ``json.loads`` builds a dict (and a dozen objects) per message, which is what makes
-reading a million JSON samples slow.  Logger output is regular: every message of a topic
-has the same keys in the same order, only the numbers change.  So, for all the messages
-of a chunk at once (numpy over the bytes):
+reading a million JSON samples slow (about 7 us a message here, even called once per
+chunk on all its messages).  Logger output is regular: every message of a topic has the
+same keys in the same order, only the numbers change.  So, for all the messages of a
+chunk at once (numpy over the bytes):
 
-1. The payloads are gathered into one byte array, one per line.
-2. Strings are located (quote parity; a message with a backslash or an odd number of
-   quotes goes to the slow path), and the number tokens outside strings are found
-   (runs of ``0-9 . e E + -`` starting with a digit or ``-``).
+1. *Number runs*: every maximal run of the bytes ``0-9 . e E + -`` is found (a few
+   comparisons and one ``nonzero`` over the chunk).  The numbers of a message are
+   such runs; so are bits of its keys and strings (the ``e`` of ``"header"``).
+2. *Skeleton*: what remains of a message when every number byte is deleted
+   (``bytes.translate``, once per chunk).
 3. A *template* is made from one message: ``json.loads`` gives its numeric leaves in
-   document order, which are its number tokens in text order, so token ``j`` has a
-   known field path; the template also keeps the message's *skeleton* (every byte
-   that is not a number token: keys, punctuation, strings, ``true``/``null``).
-4. Every message with as many tokens and an identical skeleton has the same structure
-   as the template: its token ``j`` is the same field.  The wanted tokens are
-   converted in bulk and exactly (:func:`forcetune.logs.numbers.parse_tokens`).
+   document order, and a small lexer over the same bytes says which runs are those
+   numbers (the others lie in strings, or are the ``-`` of ``-Infinity``) -- so the
+   template knows the field path of its run ``j``.  It keeps the message's skeleton,
+   the gaps between its runs and the text of the runs that are not numbers.
+4. A message with as many runs, the same skeleton, the same gaps and the same
+   non-number runs is the template with other number runs in the same places, so its
+   run ``j`` is the same field.  The wanted runs are converted in bulk, exactly and
+   with the JSON grammar (:func:`forcetune.logs.numbers.parse_tokens`); a run that is
+   not a JSON number sends its message to the slow path.  No quote or escape needs
+   tracking: whatever the strings hold, they are part of what must be identical.
 5. Messages that match no template (up to :data:`MAX_TEMPLATES` are made) are decoded
-   one by one with ``json.loads`` -- the safe fallback, e.g. for ``NaN`` literals,
-   escaped strings or a changed key order.
+   one by one with ``json.loads`` -- the safe fallback, e.g. for a changed key order,
+   another string length, a number that is not JSON, a payload that is not UTF-8.
+
+The values are what ``json.loads`` gives, bit for bit (``NaN``/``Infinity`` literals
+included; an integer token is an integer, so ``-0`` is ``0.0``).
 """
 
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 
@@ -39,24 +49,57 @@ from forcetune.logs.fields import (
     numeric_leaves,
     stamp_ns,
 )
-from forcetune.logs.numbers import NUMBER_CHARS, NUMBER_START, parse_tokens
+from forcetune.logs.numbers import NUMBER_CHARS, PAD_AFTER, PAD_BEFORE, parse_tokens
 
 #: Templates kept per channel (distinct message shapes decoded in bulk).
 MAX_TEMPLATES = 4
-_QUOTE, _BACKSLASH, _SEP = 34, 92, 10
+_SPACE = 32
+#: Spaces around the copied span: room for the number parser's windows, 8-aligned.
+_PAD = -(-max(PAD_BEFORE, PAD_AFTER, 1) // 8) * 8
+#: What a JSON text is made of, for the one message a template is made from: strings,
+#: literals, runs of number bytes (all numbers, as the text is valid JSON).
+_LEXEME = re.compile(rb'"(?:[^"\\]|\\.)*"|true|false|null|-?Infinity|NaN|[-+0-9.eE]+', re.DOTALL)
+_CONSTANTS = {b"NaN": float("nan"), b"Infinity": float("inf"), b"-Infinity": float("-inf")}
+
+
+def number_runs(g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Start and end of every maximal run of number bytes in ``g``, which must begin and
+    end with a byte that is not one."""
+    num = (g - np.uint8(48)) < 10
+    for c in b".-+":
+        num |= g == c
+    num |= (g | np.uint8(32)) == 101  # e, E
+    edges = np.flatnonzero(num[1:] != num[:-1]) + 1
+    return edges[0::2], edges[1::2]
 
 
 class _Template:
-    """One message shape: its skeleton and where each wanted value is."""
+    """One message shape.
 
-    def __init__(self, skeleton: np.ndarray, ntok: int, columns: dict[Want, object]) -> None:
+    Attributes
+    ----------
+    skeleton : ndarray of uint8
+        The message without its number bytes.
+    first, gaps : int, ndarray of int64
+        Bytes before the first run, and between consecutive runs.
+    fixed : list of (int, bytes)
+        Runs that are not numbers (inside strings): index and text.
+    columns : dict of Want to column
+        Run index of the value (or (sec, nsec) run indices for a stamp), ``("const",
+        value)`` for a literal, ``"null"``, or None where the template lacks the field.
+    """
+
+    def __init__(self, skeleton, first, gaps, fixed, columns) -> None:
         self.skeleton = skeleton
-        self.ntok = ntok
-        self.columns = columns  # want -> int column, (sec, nsec) columns, "null" or None
+        self.first = first
+        self.gaps = gaps
+        self.ntok = gaps.size + 1 if first >= 0 else 0
+        self.fixed = fixed
+        self.columns = columns
 
 
 def _resolve(doc, leaves_index: dict[tuple, int], want: Want):
-    """Column(s) of ``want`` in a template, "null", None (absent); raises NotNumeric."""
+    """Leaf index(es) of ``want`` in a template, "null", None (absent); raises NotNumeric."""
     parts = want.path.parts
     try:
         v = get_path(doc, parts)
@@ -125,25 +168,61 @@ class JsonFields:
             out.present[w][i] = True
             self.found.add(w)
 
-    def _template(self, payload: bytes, skeleton: np.ndarray, ntok: int, tokens: list[bytes]):
+    def _template(self, payload: bytes, runs: list[tuple[int, int]], skeleton: np.ndarray):
+        """A template from one message (None if it cannot be one).
+
+        ``runs`` are the message's number runs (offset, length), ``skeleton`` its bytes
+        without them.
+        """
+        if b"\x00" in payload or payload[:2] in (b"\xff\xfe", b"\xfe\xff"):
+            return None  # json.loads would read UTF-16/32: not byte-aligned with the runs
         try:
             doc = json.loads(payload)
         except (ValueError, UnicodeDecodeError):
             return None
         leaves = numeric_leaves(doc)
-        if len(leaves) != ntok:  # NaN / Infinity literals, numbers the lexer misread
+        values = [
+            mt
+            for mt in _LEXEME.finditer(payload)
+            if mt.group()[0] != 34 and mt.group() not in (b"true", b"false", b"null")
+        ]
+        if len(values) != len(leaves):  # e.g. a key given twice
             return None
-        for (_, v), tok in zip(leaves, tokens, strict=True):
-            try:
-                if float(tok) != float(v):
-                    return None
-            except ValueError:
+        run_index = {off: j for j, (off, _) in enumerate(runs)}
+        leaf_col: list[object] = []
+        for mt, (_, v) in zip(values, leaves, strict=True):
+            tok = mt.group()
+            if tok in _CONSTANTS:
+                leaf_col.append(("const", _CONSTANTS[tok]))
+                continue
+            j = run_index.get(mt.start())
+            if j is None or runs[j][1] != len(tok) or float(tok) != float(v):
                 return None
+            leaf_col.append(j)
+        numbers = {c for c in leaf_col if isinstance(c, int)}
+        fixed = [(j, payload[off : off + n]) for j, (off, n) in enumerate(runs) if j not in numbers]
         for parts, _ in leaves:
             self.seen.setdefault(format_path(parts))
         index = {parts: j for j, (parts, _) in enumerate(leaves)}
-        columns = {w: _resolve(doc, index, w) for w in self.wants}
-        return _Template(skeleton, ntok, columns)
+        columns: dict[Want, object] = {}
+        for w in self.wants:
+            col = _resolve(doc, index, w)
+            if isinstance(col, tuple):  # a stamp: two integer runs, never a literal
+                col = (leaf_col[col[0]], leaf_col[col[1]])
+                if not all(isinstance(c, int) for c in col):
+                    return None
+            elif isinstance(col, int):
+                col = leaf_col[col]
+                if not isinstance(col, int) and w.kind != "float":
+                    return None  # NaN in an integer field: the slow path says so
+            columns[w] = col
+        if runs:
+            offs = np.array([o for o, _ in runs], dtype=np.int64)
+            ends = offs + np.array([n for _, n in runs], dtype=np.int64)
+            first, gaps = int(offs[0]), offs[1:] - ends[:-1]
+        else:
+            first, gaps = -1, np.zeros(0, dtype=np.int64)
+        return _Template(skeleton.copy(), first, gaps, fixed, columns)
 
     # -- many messages ---------------------------------------------------------------
     def decode(self, buf, starts: np.ndarray, stops: np.ndarray) -> Decoded:
@@ -163,50 +242,37 @@ class JsonFields:
         if np.any(starts[1:] < starts[:-1]):
             order = np.argsort(starts, kind="stable")
             starts, stops = starts[order], stops[order]
+        starts = starts.astype(np.int64)
         lens = (stops - starts).astype(np.int64)
-        # A copy of the buffer span, every byte outside this channel's payloads blanked
-        # (record headers, other channels): no gather, no index arrays.
-        lo, hi = int(starts[0]), int(stops[-1]) + 1
-        g = src[lo : min(hi, src.size)].copy()
-        if g.size < hi - lo:
-            g = np.append(g, np.uint8(_SEP))
-        base = starts - lo
-        total = g.size
-        edge_p = np.zeros(total + 1, dtype=np.int8)
-        edge_p[base] = 1
-        edge_p[base + lens] -= 1
-        payload = np.cumsum(edge_p[:-1], dtype=np.int8).view(bool)
-        g[~payload] = _SEP
-        line = np.diff(np.append(base, total))  # payload + blanked bytes up to the next
-
-        is_q = g == _QUOTE
-        bad = np.zeros(m, dtype=bool)
-        if np.any(g == _BACKSLASH):
-            bad |= np.logical_or.reduceat(g == _BACKSLASH, base)
-        odd = np.bitwise_xor.reduceat(is_q.view(np.uint8), base).astype(bool)
-        bad |= odd
-        if bad.any():
-            for i in np.flatnonzero(bad).tolist():
-                is_q[base[i] : base[i] + line[i]] = False
-        in_str = np.bitwise_xor.accumulate(is_q.view(np.uint8)).view(bool)
-        num = NUMBER_CHARS[g] & ~in_str
-        edge = np.diff(num.view(np.int8), prepend=np.int8(0), append=np.int8(0))
-        rise = np.flatnonzero(edge == 1)
-        fall = np.flatnonzero(edge == -1)
-        real = NUMBER_START[g[rise]]
-        tok_start, tok_len = rise[real], (fall - rise)[real]
-        tok_msg = np.searchsorted(base, tok_start, side="right") - 1
-        ntok = np.bincount(tok_msg, minlength=m)
-        tok_bytes = np.bincount(tok_msg, weights=tok_len, minlength=m).astype(np.int64)
-        skel_len = lens - tok_bytes
-        first_tok = np.cumsum(ntok) - ntok
-        # Tokens are maximal runs, so starts and ends never coincide.
-        mark = np.zeros(total + 1, dtype=np.int8)
-        mark[tok_start] = 1
-        mark[tok_start + tok_len] = -1
-        in_tok = np.cumsum(mark[:-1], dtype=np.int8).view(bool)
-        skel = g[payload & ~in_tok]
-        skel_base = np.cumsum(skel_len) - skel_len
+        # A copy of the buffer span between spaces; the record bytes just before and
+        # after each payload become spaces too, so that no run crosses a payload edge.
+        lo, hi = int(starts[0]), int(stops.max())
+        g = np.full(-(-(hi - lo + 2 * _PAD) // 8) * 8, _SPACE, dtype=np.uint8)
+        g[_PAD : _PAD + hi - lo] = src[lo:hi]
+        base = starts - lo + _PAD
+        end = base + lens
+        apart = base[1:] > end[:-1]
+        g[base[np.r_[True, apart]] - 1] = _SPACE
+        g[end[np.r_[apart, True]]] = _SPACE
+        rs, re_ = number_runs(g)
+        rl = re_ - rs
+        k0 = np.searchsorted(rs, base)
+        k1 = np.searchsorted(re_, end, side="right")
+        ntok = k1 - k0
+        # Where payloads touch, a run may cross from one into the next: slow path.
+        bad = ntok < 0
+        inner = (k0 > 0) & (k0 <= rs.size)
+        bad[inner] |= re_[k0[inner] - 1] > base[inner]
+        inner = k1 < rs.size
+        bad[inner] |= rs[k1[inner]] < end[inner]
+        ntok = np.maximum(ntok, 0)
+        skel = np.frombuffer(g.tobytes().translate(None, NUMBER_CHARS), np.uint8)
+        before = np.zeros(rs.size + 1, dtype=np.int64)
+        np.cumsum(rl, out=before[1:])
+        skel_at = base - before[k0]
+        skel_len = lens - (before[k1] - before[k0])
+        skel_len[bad] = -1
+        gaps = rs[1:] - re_[:-1]
 
         todo = ~bad
         for t_i in range(MAX_TEMPLATES + 1):
@@ -216,34 +282,20 @@ class JsonFields:
                 if len(self.templates) >= MAX_TEMPLATES:
                     break
                 i = int(np.flatnonzero(todo)[0])
-                a, k = int(first_tok[i]), int(ntok[i])
-                toks = [
-                    g[s : s + n].tobytes()
-                    for s, n in zip(
-                        tok_start[a : a + k].tolist(), tok_len[a : a + k].tolist(), strict=True
-                    )
-                ]
-                sk = skel[skel_base[i] : skel_base[i] + skel_len[i]].copy()
-                payload = g[base[i] : base[i] + lens[i]].tobytes()
-                t = self._template(payload, sk, k, toks)
+                a, b = int(k0[i]), int(k1[i])
+                runs = list(zip((rs[a:b] - base[i]).tolist(), rl[a:b].tolist(), strict=True))
+                sk = skel[skel_at[i] : skel_at[i] + skel_len[i]]
+                t = self._template(g[base[i] : end[i]].tobytes(), runs, sk)
                 if t is None:
                     todo[i] = False
                     bad[i] = True
                     continue
                 self.templates.append(t)
             t = self.templates[t_i]
-            cand = np.flatnonzero(todo & (ntok == t.ntok) & (skel_len == t.skeleton.size))
-            if cand.size == 0:
-                continue
-            if cand.size == m:  # every message has this shape: the skeletons tile skel
-                rows = skel.reshape(m, t.skeleton.size)
-            else:
-                rows = skel[skel_base[cand, None] + np.arange(t.skeleton.size)]
-            match = cand[(rows == t.skeleton).all(axis=1)]
-            if match.size == 0:
-                continue
-            todo[match] = False
-            self._fill(t, match, g, tok_start, tok_len, first_tok, out, bad)
+            match = self._match(t, todo, ntok, skel_len, skel, skel_at, base, k0, rs, rl, gaps, g)
+            if match.size:
+                todo[match] = False
+                self._fill(t, match, g, rs, rl, k0, out, bad)
         rest = np.flatnonzero(todo | bad)
         for i in rest.tolist():
             self._one(bytes(src[starts[i] : stops[i]]), out, i)
@@ -255,11 +307,30 @@ class JsonFields:
             out.failed = out.failed[inv]
         return out
 
-    def _fill(
-        self, t: _Template, match, g, tok_start, tok_len, first_tok, out: Decoded, bad
-    ) -> None:
-        # All wanted tokens of a kind are converted in one call (fewer, larger groups).
+    @staticmethod
+    def _match(t, todo, ntok, skel_len, skel, skel_at, base, k0, rs, rl, gaps, g):
+        """The messages among ``todo`` that have the template's shape."""
+        cand = np.flatnonzero(todo & (ntok == t.ntok) & (skel_len == t.skeleton.size))
+        if cand.size and t.skeleton.size:
+            rows = np.lib.stride_tricks.sliding_window_view(skel, t.skeleton.size)[skel_at[cand]]
+            cand = cand[(rows == t.skeleton).all(axis=1)]
+        if cand.size and t.ntok:
+            r0 = k0[cand]
+            keep = rs[r0] - base[cand] == t.first
+            if t.gaps.size:
+                keep &= (gaps[r0[:, None] + np.arange(t.gaps.size)] == t.gaps).all(axis=1)
+            for j, text in t.fixed:
+                r = r0 + j
+                keep &= rl[r] == len(text)
+                row = np.lib.stride_tricks.sliding_window_view(g, len(text))[rs[r]]
+                keep &= (row == np.frombuffer(text, np.uint8)).all(axis=1)
+            cand = cand[keep]
+        return cand
+
+    def _fill(self, t: _Template, match, g, rs, rl, k0, out: Decoded, bad) -> None:
+        # All wanted runs of a kind are converted in one call (fewer, larger groups).
         jobs: dict[bool, list[tuple[Want, int, np.ndarray]]] = {False: [], True: []}
+        r0 = k0[match]
         for w, col in t.columns.items():
             if col is None:
                 continue
@@ -267,16 +338,19 @@ class JsonFields:
             if col == "null":
                 out.values[w][match] = np.nan
                 out.present[w][match] = True
+            elif isinstance(col, tuple) and col[0] == "const":
+                out.values[w][match] = col[1]
+                out.present[w][match] = True
             elif isinstance(col, tuple):
-                jobs[True].append((w, 0, first_tok[match] + col[0]))
-                jobs[True].append((w, 1, first_tok[match] + col[1]))
+                jobs[True].append((w, 0, r0 + col[0]))
+                jobs[True].append((w, 1, r0 + col[1]))
             else:
-                jobs[w.kind == "int"].append((w, -1, first_tok[match] + col))
+                jobs[w.kind == "int"].append((w, -1, r0 + col))
         for as_int, items in jobs.items():
             if not items:
                 continue
             ids = np.concatenate([it[2] for it in items])
-            v, ok = parse_tokens(g, tok_start[ids], tok_len[ids], as_int=as_int)
+            v, ok = parse_tokens(g, rs[ids], rl[ids], as_int=as_int, strict_json=True)
             n = match.size
             for k, (w, part, _) in enumerate(items):
                 vk, okk = v[k * n : (k + 1) * n], ok[k * n : (k + 1) * n]
@@ -290,11 +364,11 @@ class JsonFields:
                     out.values[w][match] = vk
                     out.present[w][match] = okk
                 if not okk.all():
-                    bad[match[~okk]] = True  # e.g. a fraction in an integer stamp: slow path
+                    bad[match[~okk]] = True  # not a JSON number, a fraction in an int: slow path
 
     def missing(self, want: Want) -> NoSuchField:
         """The error for a wanted field no message had."""
         return NoSuchField(want.path, list(self.seen))
 
 
-__all__ = ["FieldPath", "JsonFields"]
+__all__ = ["FieldPath", "JsonFields", "number_runs"]

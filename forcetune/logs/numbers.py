@@ -1,68 +1,249 @@
-"""Decimal number tokens (JSON, CSV) to float64 in bulk, exactly.
+"""Decimal number tokens (JSON) to float64 or int64 in bulk, exactly.
 
-:func:`parse_tokens` converts many tokens of a byte buffer with numpy: it reads the
-sign, the mantissa digits (up to 19 significant ones), the position of the decimal point and the
-exponent of every token at once, then forms ``mantissa * 10**e10``:
+:func:`parse_tokens` converts many tokens of a byte buffer at once, with a handful of
+numpy operations per token and no Python object per token.  Each token (up to
+:data:`MAX_TOKEN` bytes) is loaded as three little-endian 64-bit words holding the 24
+bytes that end with it, and read with SWAR ("SIMD within a register") arithmetic:
 
-- mantissa < 2**53 and ``|e10| <= 22``: one float64 multiplication or division of two
+1. bytes before the token become ``'0'``, the sign byte too (it is remembered);
+2. every byte must then be a digit, but for at most one ``'.'`` (and, in the
+   exponent, nothing else): the digits are checked and the point located with
+   byte-wise bit tricks;
+3. the digits left of the point move one byte to the right, closing the gap, and each
+   word's eight digits become an integer with three multiply-shift-mask steps: the
+   mantissa ``M`` (up to 19 significant digits, exact in uint64) and the number of
+   fraction digits;
+4. a token with an exponent (``e``/``E``) is read as two tokens, the mantissa before
+   the ``e`` and the signed integer after it.
+
+The value is then ``M * 10**e10``:
+
+- ``M < 2**53`` and ``|e10| <= 22``: one float64 multiplication or division of two
   exact operands, so correctly rounded (Clinger's fast path, as in every ``strtod``);
 - otherwise, where ``numpy.longdouble`` is the x87 80-bit format (64-bit mantissa) and
-  ``|e10| <= 27``: the product is formed in extended precision (mantissa and power of
+  ``|e10| <= 27``: the product is formed in extended precision (``M`` and the power of
   ten are exact there, one rounding), then rounded to float64.  Double rounding can
   only go wrong when the extended result is exactly halfway between two doubles;
-  those tokens are detected and left to Python's ``float``;
-- anything else (more digits, huge exponents, odd spellings) goes to Python's
-  ``float``.
+  those tokens are detected and left to Python;
+- anything else (longer tokens, more digits, huge exponents, halfway cases) goes to
+  Python's ``float``/``int``.
 
-The result is bit-identical to ``float(token)`` for every token (tests check it).
+The result is bit-identical to Python's ``float(token)`` (or ``int(token)``) for every
+token, and with ``strict_json`` to what ``json.loads`` gives: the JSON number grammar
+is enforced (no ``+`` sign, no leading zeros, digits on both sides of the point) and an
+integer token is an integer, so ``-0`` is ``0.0`` (tests check all of it).
+
+Relies on numpy's definition of shifts by 64 or more bits (the result is 0).
 """
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 
-_POW10_U64 = np.array([10**i for i in range(20)], dtype=np.uint64)
+#: Longest token read in bulk, bytes (longer ones go to Python).
+MAX_TOKEN = 24
+#: Bytes a buffer needs before its first and after its last token to be read in
+#: place (:func:`parse_tokens` copies the buffer otherwise).
+PAD_BEFORE, PAD_AFTER = MAX_TOKEN, 8
+#: Tokens converted together (see :func:`parse_tokens`).
+BLOCK = 8192
+#: Bytes that can be part of a number.
+NUMBER_CHARS = b"0123456789.eE+-"
+
+_U = np.uint64
+_ALL = _U(0xFFFFFFFFFFFFFFFF)
+_LO7 = _U(0x7F7F7F7F7F7F7F7F)
+_HI = _U(0x8080808080808080)
+_ZEROS = _U(0x3030303030303030)  # eight '0'
+_POINTS = _U(0x1E1E1E1E1E1E1E1E)  # '.' ^ '0'
+_ES = _U(0x6565656565656565)  # 'e' ('E' | 0x20 is 'e')
+_CASE = _U(0x2020202020202020)
+_NOT_DIGIT = _U(0x7676767676767676)  # + (byte & 0x7F) sets the high bit iff byte >= 10
 _POW10_F64 = np.array([10.0**i for i in range(23)])
 _EXTENDED = np.finfo(np.longdouble).nmant >= 63
 _POW10_LD = np.array([10**i for i in range(28)], dtype=np.longdouble) if _EXTENDED else None
-#: Longest token handled in bulk, bytes.
-MAX_TOKEN = 32
+# x87 extended numbers in 16 bytes, little-endian: the first 8 hold the 64-bit
+# significand, so the bits a rounding to float64 drops can be read directly.
+_X87 = (
+    _EXTENDED
+    and np.dtype(np.longdouble).itemsize == 16
+    and np.array([1.5], np.longdouble).view(_U)[0] == _U(0xC000000000000000)
+)
+_JSON_NUMBER = re.compile(rb"-?(?:0|[1-9][0-9]*)(?:\.[0-9]+)?(?:[eE][-+]?[0-9]+)?")
+_JSON_INT = re.compile(rb"-?(?:0|[1-9][0-9]*)")
 
-#: Bytes that can be part of a number / can start one.
-NUMBER_CHARS = np.zeros(256, dtype=bool)
-NUMBER_CHARS[list(b"0123456789.eE+-")] = True
-NUMBER_START = np.zeros(256, dtype=bool)
-NUMBER_START[list(b"0123456789-")] = True
+
+def _byte_table(pred) -> np.ndarray:
+    """Masks indexed by a window position ``p`` (0-24), shape (3, 25): in word ``i``,
+    0xFF in every byte ``j = 8 * i + b`` with ``pred(j, p)``."""
+    return np.array(
+        [
+            [sum(0xFF << (8 * b) for b in range(8) if pred(8 * i + b, p)) for p in range(25)]
+            for i in range(3)
+        ],
+        dtype=_U,
+    )
 
 
-def _python(raw: np.ndarray, starts: np.ndarray, lens: np.ndarray, idx, out, ok, as_int):
+#: Window bytes at or after a position, and before it.
+_FROM = _byte_table(lambda j, p: j >= p)
+_BEFORE = ~_FROM
+#: Scale of each word's high bit, to put a one-bit mask of three words in one float.
+_WORD_SCALE = np.array([[2.0**-128], [2.0**-64], [1.0]])
+
+
+def _zero_bytes(x: np.ndarray) -> np.ndarray:
+    """High bit of every byte of ``x`` that is zero (exact: no carries between bytes)."""
+    return ~((((x & _LO7) + _LO7) | x) & _HI) & _HI
+
+
+def _one_flag(flags: np.ndarray):
+    """Whether the byte high bits in ``flags`` (nw, n) are at most one, and the window
+    position of that one (-1 if none).
+
+    The flags, scaled by word, are summed as one float64: with a single bit set that is
+    exact, and its binary exponent is the position.
+    """
+    nw = flags.shape[0]
+    single = ((flags & (flags - _U(1))) == 0).all(axis=0)
+    single &= (flags != 0).view(np.int8).sum(axis=0, dtype=np.int8) <= 1
+    f = (flags.astype(np.float64) * _WORD_SCALE[3 - nw :]).sum(axis=0)
+    _, e = np.frexp(f)
+    # A flag at the high bit of window byte j is 2**(8 * j + 7) scaled by 2**(-64 * (3 - nw)
+    # + ...): frexp gives e = 8 * (j - 8 * (nw - 1)) + 8 for the last word.
+    pos = np.where(f > 0, (e.astype(np.int64) - 8) // 8 + 8 * (nw - 1), -1)
+    return single, pos
+
+
+def _eight_digits(d: np.ndarray) -> np.ndarray:
+    """The integer of the eight digit values (0-9) in each word, first byte first."""
+    d = (d * _U(10) + (d >> _U(8))) & _U(0x00FF00FF00FF00FF)
+    d = (d * _U(100) + (d >> _U(16))) & _U(0x0000FFFF0000FFFF)
+    return (d * _U(10000) + (d >> _U(32))) & _U(0xFFFFFFFF)
+
+
+def _windows(words: np.ndarray, ends: np.ndarray, nw: int) -> np.ndarray:
+    """The ``8 * nw`` bytes before each of ``ends`` as little-endian words, shape (nw, n).
+
+    ``words`` is the buffer viewed as aligned uint64; byte ``j`` of the window is byte
+    ``j % 8`` of word ``j // 8``.
+    """
+    p = ends - 8 * nw
+    r = ((p & 7) << 3).astype(_U)
+    a = words[(p >> 3) + np.arange(nw + 1)[:, None]]
+    return (a[:nw] >> r) | (a[1:] << (_U(64) - r))
+
+
+def _digits(w: np.ndarray, lens: np.ndarray, signed: np.ndarray):
+    """Read the last ``lens`` bytes of each window as digits with at most one point.
+
+    Parameters
+    ----------
+    w : ndarray of uint64, shape (nw, n)
+        Windows (:func:`_windows`) ending where the digits end.
+    lens : ndarray of int64, shape (n,)
+        Bytes of the part, its sign included (1 to ``8 * nw``).
+    signed : ndarray of bool, shape (n,)
+        The part starts with a sign byte (checked by the caller).
+
+    Returns
+    -------
+    mant : ndarray of uint64
+        The digits as an integer, the point left out.
+    n_frac : ndarray of int64
+        Digits after the point (0 without one).
+    has_dot, ok : ndarray of bool
+        ``ok`` is False where a byte is neither a digit nor the one point, there is no
+        digit, or the mantissa may not fit in uint64 (20 digits or more).
+    """
+    nw = w.shape[0]
+    size = 8 * nw
+    tables = slice(3 - nw, 3)
+    # Digit values; bytes before the first digit (the sign included) become 0.
+    first = size - lens + signed
+    d = (w ^ _ZEROS) & np.take(_FROM[tables], first + (24 - size), axis=1)
+    points = _zero_bytes(d ^ _POINTS)
+    not_digit = (((d & _LO7) + _NOT_DIGIT) | d) & _HI
+    ok = (not_digit == points).all(axis=0)
+    single, j_dot = _one_flag(points)
+    ok &= single
+    has_dot = j_dot >= 0
+    # Close the gap: bytes up to the point take the byte before them.
+    shifted = d << _U(8)
+    shifted[1:] |= d[:-1] >> _U(56)
+    d ^= (d ^ shifted) & np.take(_BEFORE[tables], j_dot + 1 + (24 - size), axis=1)
+    v = _eight_digits(d)
+    mant = v[-1].copy()
+    if nw > 1:
+        mant += v[-2] * _U(10**8)
+    if nw > 2:
+        mant += v[0] * _U(10**16)
+        ok &= v[0] <= 1843  # 20 digits or more: may not fit in uint64
+    ok &= lens - signed - has_dot >= 1  # no digit at all
+    return mant, np.where(has_dot, size - 1 - j_dot, 0), has_dot, ok
+
+
+def _python(raw, starts, lens, idx, out, ok, as_int, strict_json) -> None:
+    pattern = _JSON_INT if as_int else _JSON_NUMBER
     for i in np.asarray(idx).tolist():
         tok = raw[starts[i] : starts[i] + lens[i]].tobytes()
+        if strict_json and not pattern.fullmatch(tok):
+            ok[i] = False
+            continue
         try:
-            out[i] = int(tok) if as_int else float(tok)
+            if as_int:
+                out[i] = int(tok)
+            elif strict_json and _JSON_INT.fullmatch(tok):
+                out[i] = float(int(tok))  # json.loads: an integer, then float(int)
+            else:
+                out[i] = float(tok)
             ok[i] = True
         except (ValueError, OverflowError):
             ok[i] = False
 
 
+def _padded(raw: np.ndarray, starts: np.ndarray, ends: np.ndarray):
+    """``raw`` as aligned words, with PAD_BEFORE / PAD_AFTER bytes around the tokens
+    (copied only when they are missing); returns (bytes, words, shift of positions)."""
+    if (
+        starts.size
+        and int(ends.min()) >= PAD_BEFORE
+        and int(ends.max()) + PAD_AFTER <= raw.size - raw.size % 8
+        and raw.ctypes.data % 8 == 0
+    ):
+        return raw, raw[: raw.size - raw.size % 8].view(_U), 0
+    size = -(-(raw.size + PAD_BEFORE + PAD_AFTER) // 8) * 8
+    buf = np.zeros(size, dtype=np.uint8)
+    buf[PAD_BEFORE : PAD_BEFORE + raw.size] = raw
+    return buf, buf.view(_U), PAD_BEFORE
+
+
 def parse_tokens(
-    raw: np.ndarray, starts: np.ndarray, lens: np.ndarray, *, as_int: bool = False
+    raw: np.ndarray,
+    starts: np.ndarray,
+    lens: np.ndarray,
+    *,
+    as_int: bool = False,
+    strict_json: bool = False,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Convert the number tokens ``raw[starts[i] : starts[i] + lens[i]]``.
-
-    Tokens are grouped by length and then by shape (where the sign, the decimal
-    point and the exponent are); within a group every row of digits is read with one
-    integer dot product, so the cost is a few numpy operations per group, not per
-    token.
 
     Parameters
     ----------
     raw : ndarray of uint8
-        The buffer.
+        The buffer.  Read in place when it is 8-byte aligned and has
+        :data:`PAD_BEFORE` bytes before the first token and :data:`PAD_AFTER` after the
+        last (and its length rounded down to 8 still covers them); copied otherwise.
     starts, lens : ndarray of int64, shape (n,)
         Token positions and lengths.
     as_int : bool
-        Integers (int64, exact): tokens with a fraction or an exponent fail.
+        Integers (int64, exact, like ``int(token)``): tokens with a point or an
+        exponent fail.
+    strict_json : bool
+        Accept only JSON numbers and give what ``json.loads`` gives (an integer token
+        is an integer: ``-0`` is 0).
 
     Returns
     -------
@@ -70,118 +251,102 @@ def parse_tokens(
     ok : ndarray of bool
         False where the token is not a number (the value is then meaningless).
     """
+    starts = np.asarray(starts, dtype=np.int64)
+    lens = np.asarray(lens, dtype=np.int64)
     n = starts.size
     out = np.zeros(n, dtype=np.int64 if as_int else np.float64)
     ok = np.zeros(n, dtype=bool)
     if n == 0:
         return out, ok
-    slow: list[np.ndarray] = []
-    order = np.argsort(np.minimum(lens, MAX_TOKEN + 1).astype(np.int8), kind="stable")
-    sl = lens[order]
-    bounds = np.flatnonzero(np.diff(sl)) + 1
-    for idx in np.split(order, bounds):
-        width = int(lens[idx[0]])
-        if width > MAX_TOKEN or width < 1 or int(starts[idx].max()) + width > raw.size:
-            slow.append(idx)
-            continue
-        rows = np.lib.stride_tricks.sliding_window_view(raw, width)[starts[idx]]
-        neg = rows[:, 0] == 45
-        is_dot = rows == 46
-        is_e = (rows == 101) | (rows == 69)
-        n_dot = is_dot.sum(1, dtype=np.int8)
-        n_e = is_e.sum(1, dtype=np.int8)
-        d_pos = np.where(n_dot > 0, is_dot.argmax(1), width).astype(np.int16)
-        e_pos = np.where(n_e > 0, is_e.argmax(1), width).astype(np.int16)
-        e_sign = np.zeros(idx.size, dtype=np.uint8)
-        has_e = (n_e == 1) & (e_pos < width - 1)
-        if has_e.any():
-            e_sign[has_e] = rows[has_e, e_pos[has_e] + 1]
-        e_code = np.where(e_sign == 45, 1, np.where(e_sign == 43, 2, 0)).astype(np.int16)
-        simple = (n_dot <= 1) & (n_e <= 1) & ((n_e == 0) | (e_pos > d_pos))
-        # Shape key: sign (1 bit), point and exponent columns (6 bits each), exponent sign.
-        key = neg.astype(np.int16) | (d_pos << 1) | (e_pos << 7) | (e_code << 13)
-        slow.append(idx[~simple])
-        key = np.where(simple, key, -1)
-        present = np.flatnonzero(np.bincount(key[simple])) if simple.any() else []
-        for k in np.asarray(present).tolist():
-            members = np.flatnonzero(key == k) if len(present) > 1 else np.flatnonzero(simple)
-            sign, dp, ep, ec = k & 1, (k >> 1) & 0x3F, (k >> 7) & 0x3F, k >> 13
-            es = {0: 0, 1: 45, 2: 43}[ec]
-            mcols = [c for c in range(sign, min(ep, width)) if c != dp]
-            ecols = list(range(ep + 1 + (es != 0), width)) if ep < width else []
-            n_frac = sum(1 for c in mcols if c > dp)
-            sub = rows[members]
-            digits = sub - np.uint8(48)
-            if not mcols or (ep < width and not ecols):
-                slow.append(idx[members])
-                continue
-            # Every byte is a number character (the callers' lexers make sure): with
-            # the point and the exponent mark where the shape says, the rest are
-            # digits if no sign is anywhere but where the shape puts it.
-            signs = (sub == 45) | (sub == 43)
-            valid = signs.sum(1, dtype=np.int8) == sign + (es != 0)
-            mdig = digits[:, mcols]
-            nm = len(mcols)
-            if nm > 19:  # only leading zeros may go beyond 19 digits
-                valid &= ~(mdig[:, : nm - 19] != 0).any(1)
-                mdig = mdig[:, nm - 19 :]
-                nm = 19
-            f = mdig.astype(np.float64)
-            if nm <= 15:  # partial sums < 2**53: exact in float64, so a BLAS product
-                w = np.array([10.0 ** (nm - 1 - i) for i in range(nm)])
-                mant = (f @ w).astype(np.uint64)
-            else:
-                lo = 9
-                w_hi = np.array([10.0 ** (nm - lo - 1 - i) for i in range(nm - lo)])
-                w_lo = np.array([10.0 ** (lo - 1 - i) for i in range(lo)])
-                mant = (f[:, : nm - lo] @ w_hi).astype(np.uint64) * np.uint64(10**lo) + (
-                    f[:, nm - lo :] @ w_lo
-                ).astype(np.uint64)
-            e10 = -n_frac
-            if ecols:
-                ew = np.array(
-                    [10 ** (len(ecols) - 1 - i) for i in range(len(ecols))], dtype=np.int64
-                )
-                ev = digits[:, ecols].astype(np.int64) @ ew
-                valid &= (digits[:, ecols] < 10).all(1)
-                e10 = np.where(es == 45, -ev, ev) - n_frac
-                valid &= len(ecols) <= 4
-            e10 = np.broadcast_to(np.asarray(e10, dtype=np.int64), mant.shape)
-            tgt = idx[members]
-            if as_int:
-                fits = valid & (n_frac == 0) & (ep >= width) & (mant < np.uint64(1 << 63))
-                v = mant.astype(np.int64)
-                out[tgt] = -v if sign else v
-                ok[tgt] = fits
-                slow.append(tgt[~valid])
-                continue
-            fast = valid & (mant < np.uint64(1 << 53)) & (np.abs(e10) <= 22)
-            mf = mant.astype(np.float64)
-            val = np.where(
-                e10 >= 0,
-                mf * _POW10_F64[np.clip(e10, 0, 22)],
-                mf / _POW10_F64[np.clip(-e10, 0, 22)],
-            )
-            rest = np.flatnonzero(valid & ~fast & (np.abs(e10) <= 27))
-            if _EXTENDED and rest.size:
-                ml = mant[rest].astype(np.longdouble)
-                er = e10[rest]
-                ld = np.where(
-                    er >= 0,
-                    ml * _POW10_LD[np.clip(er, 0, 27)],
-                    ml / _POW10_LD[np.clip(-er, 0, 27)],
-                )
-                frac, _ = np.frexp(ld)
-                bits = (frac * np.longdouble(2.0**64)).astype(np.uint64)
-                halfway = (bits & np.uint64(0x7FF)) == np.uint64(0x400)
-                val[rest] = ld.astype(np.float64)
-                fast[rest[~halfway]] = True
-            out[tgt] = -val if sign else val
-            ok[tgt] = fast
-            slow.append(tgt[valid & ~fast])
-            slow.append(tgt[~valid])
-    if slow:
-        todo = np.concatenate(slow)
-        if todo.size:
-            _python(raw, starts, lens, todo, out, ok, as_int)
+    bulk = (lens >= 1) & (lens <= MAX_TOKEN)
+    slow = [np.flatnonzero(~bulk)]
+    idx = np.flatnonzero(bulk)
+    if idx.size:
+        buf, words, shift = _padded(raw, starts[idx], starts[idx] + lens[idx])
+        # In blocks: a dozen arrays of a block stay in the CPU cache (about 3x faster
+        # than a whole chunk's tokens at once).
+        for a in range(0, idx.size, BLOCK):
+            b = idx[a : a + BLOCK]
+            _bulk(buf, words, starts[b] + shift, lens[b], b, out, ok, slow, as_int, strict_json)
+    todo = np.concatenate(slow)
+    if todo.size:
+        _python(raw, starts, lens, todo, out, ok, as_int, strict_json)
     return out, ok
+
+
+def _bulk(buf, words, starts, lens, idx, out, ok, slow, as_int, strict_json) -> None:
+    ends = starts + lens
+    nw = -(-int(lens.max()) // 8)
+    w = _windows(words, ends, nw)
+    c0 = buf[starts]
+    neg = c0 == 45
+    signed = neg | (c0 == 43)
+    mant, n_frac, has_dot, fine = _digits(w, lens, signed)
+    m_len = lens
+    e10 = np.zeros(lens.size, dtype=np.int64)
+    has_e = np.zeros(lens.size, dtype=bool)
+    if not as_int and not fine.all():
+        # An exponent: the mantissa is before the mark, a signed integer after it.
+        e = np.flatnonzero(~fine)
+        marks = _zero_bytes((w[:, e] | _CASE) ^ _ES)
+        marks &= np.take(_FROM[3 - nw :], MAX_TOKEN - lens[e], axis=1) & _HI
+        single, j_e = _one_flag(marks)
+        keep = single & (j_e >= 0)
+        e, j_e = e[keep], j_e[keep]
+        if e.size:
+            x_len = 8 * nw - 1 - j_e
+            c1 = buf[ends[e] - np.maximum(x_len, 1)]
+            x_signed = ((c1 == 45) | (c1 == 43)) & (x_len >= 1)
+            xv, _, x_dot, x_ok = _digits(w[:, e], np.maximum(x_len, 1), x_signed)
+            x_ok &= (x_len >= 1) & (x_len - x_signed <= 4) & ~x_dot
+            m_len = lens.copy()
+            m_len[e] = lens[e] - x_len - 1
+            em = np.clip(m_len[e], 1, 8 * nw)
+            mw = _windows(words, starts[e] + em, nw)
+            mant[e], n_frac[e], has_dot[e], m_ok = _digits(mw, em, signed[e])
+            fine[e] = m_ok & x_ok & (m_len[e] >= 1)
+            xv = xv.astype(np.int64)
+            e10[e] = np.where(c1 == 45, -xv, xv)
+            has_e[e] = True
+    if strict_json:
+        # No '+', no leading zero (0 stands alone before the point or the exponent),
+        # digits on both sides of the point.
+        lead_zero = buf[starts + signed] == 48
+        digits_before = m_len - signed - np.where(has_dot, n_frac + 1, 0)
+        fine &= (c0 != 43) & ~(lead_zero & (digits_before > 1)) & (digits_before >= 1)
+        fine &= ~has_dot | (n_frac >= 1)
+    if as_int:
+        fine &= ~has_dot & (mant < _U(1 << 63))
+        v = mant.astype(np.int64)
+        out[idx] = np.where(neg, -v, v)
+        ok[idx] = fine
+        slow.append(idx[~fine])  # Python says what these are (-2**63 fits, 1.5 does not)
+        return
+    e10 -= n_frac
+    zero = mant == 0
+    fast = fine & (zero | ((mant < _U(1 << 53)) & (np.abs(e10) <= 22)))
+    mf = mant.astype(np.float64)
+    p10 = _POW10_F64[np.minimum(np.abs(e10), 22)]
+    val = np.where(e10 >= 0, mf * p10, mf / p10)
+    rest = np.flatnonzero(fine & ~fast & (np.abs(e10) <= 27))
+    if _EXTENDED and rest.size:
+        ld = mant[rest].astype(np.longdouble)
+        er = e10[rest]
+        down = er < 0
+        ld[down] /= _POW10_LD[-er[down]]
+        if not down.all():
+            ld[~down] *= _POW10_LD[er[~down]]
+        if _X87:
+            bits = ld.view(_U)[0::2]
+        else:
+            frac, _ = np.frexp(ld)
+            bits = (frac * np.longdouble(2.0**64)).astype(_U)
+        halfway = (bits & _U(0x7FF)) == _U(0x400)
+        val[rest] = ld
+        fast[rest[~halfway]] = True
+    # json.loads reads an integer token as an int: "-0" is 0, not -0.0.
+    negative = neg & ~(strict_json & zero & ~has_dot & ~has_e)
+    np.negative(val, out=val, where=negative)
+    out[idx] = val
+    ok[idx] = fast
+    slow.append(idx[~fast])

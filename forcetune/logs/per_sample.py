@@ -6,8 +6,10 @@ shared with forcetune's own layout.  For each topic the map names, a decoder for
 message encoding is built from the channel's schema (``json``:
 :mod:`~forcetune.logs.json_fields`, ``protobuf``: :mod:`~forcetune.logs.protobuf_fields`,
 ``cdr``: :mod:`~forcetune.logs.cdr_fields`); each chunk's messages of that topic are
-decoded in bulk; the time stamps and values are then put on a uniform time base by
-:func:`forcetune.logs.stamps.signal_from_stamps`, which reports every irregularity.
+decoded in bulk; the time stamps and values are then put on a uniform time base
+(:func:`forcetune.logs.stamps.fit_time_base`, once for all the signals of a topic with
+the same stamps, then :func:`~forcetune.logs.stamps.place`), which reports every
+irregularity.
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ from forcetune.logs.channel_map import RECORD_TIMES, ChannelMap, FieldPath, Time
 from forcetune.logs.container import Container, open_mcap
 from forcetune.logs.fields import Decoded, NoSuchField, NotNumeric, Want
 from forcetune.logs.log import RUN_METADATA, Log, Signal
-from forcetune.logs.stamps import signal_from_stamps
+from forcetune.logs.stamps import TimeBase, fit_time_base, place
 
 #: Message encodings with a decoder.
 ENCODINGS = ("json", "protobuf", "cdr")
@@ -90,22 +92,30 @@ def make_decoder(mcap: Container, channel, wants: list[Want]):
 
 
 class _Topic:
-    """Collects the decoded fields of one topic, chunk by chunk."""
+    """Collects the decoded fields of one topic, chunk by chunk.
+
+    Each column is assembled once, and the per-chunk arrays behind it are released when
+    the last signal that needs it has it (the peak memory stays near the size of the
+    result).
+    """
 
     def __init__(self, mcap: Container, topic: str, specs: list) -> None:
         self.topic = topic
         self.specs = specs
-        wants: dict[Want, None] = {}
+        self.uses: dict[Want, int] = {}
         for s in specs:
-            wants.setdefault(Want(s.field))
-            tw = time_want(s.time)
-            if tw is not None:
-                wants.setdefault(tw)
-        self.wants = list(wants)
+            for w in (Want(s.field), time_want(s.time)):
+                if w is not None:
+                    self.uses[w] = self.uses.get(w, 0) + 1
+        self.wants = list(self.uses)
+        self.record_times = sorted({s.time.source for s in specs if s.time.is_record_time})
         self.mcap = mcap
         self.decoder = None
-        self.parts: list[tuple[Decoded, np.ndarray, np.ndarray]] = []
+        self.parts: list[Decoded] = []
+        self.times: dict[str, list[np.ndarray]] = {k: [] for k in self.record_times}
         self.channels: set[int] = set()
+        self._columns: dict[Want, tuple[np.ndarray, np.ndarray]] = {}
+        self.time_bases: dict[tuple, list[tuple[np.ndarray, TimeBase]]] = {}
 
     def add(self, channel, table, rows, buf) -> None:
         if self.decoder is None:
@@ -114,21 +124,37 @@ class _Topic:
             d = self.decoder.decode(buf, table.data_start[rows], table.data_stop[rows])
         except NotNumeric as exc:
             raise InputError(f"{self.mcap.name}: {self.topic}: {exc}") from None
-        self.parts.append(
-            (d, table.log_time[rows].astype(np.int64), table.publish_time[rows].astype(np.int64))
-        )
+        self.parts.append(d)
+        for k in self.record_times:
+            self.times[k].append(getattr(table, k)[rows].astype(np.int64))
 
     def column(self, want: Want) -> tuple[np.ndarray, np.ndarray]:
-        vals = np.concatenate([d.values[want] for d, _, _ in self.parts])
-        pres = np.concatenate([d.present[want] & ~d.failed for d, _, _ in self.parts])
-        return vals, pres
+        """Values and presence of ``want`` in every message (one use of it)."""
+        if want not in self._columns:
+            vals = np.concatenate([d.values.pop(want) for d in self.parts])
+            pres = np.concatenate([d.present.pop(want) & ~d.failed for d in self.parts])
+            self._columns[want] = (vals, pres)
+        self.uses[want] -= 1
+        if self.uses[want] == 0:
+            return self._columns.pop(want)
+        return self._columns[want]
 
     def record_time(self, name: str) -> np.ndarray:
-        k = 1 if name == "log_time" else 2
-        return np.concatenate([p[k] for p in self.parts])
+        return np.concatenate(self.times[name])
 
     def failed(self) -> int:
-        return int(sum(int(d.failed.sum()) for d, _, _ in self.parts))
+        return int(sum(int(d.failed.sum()) for d in self.parts))
+
+    def time_base(self, key: tuple, keep: np.ndarray, stamps: np.ndarray, **fit) -> TimeBase:
+        """The time base of the stamps ``stamps[keep]``, fitted once for all the signals
+        that have the same stamps and the same samples."""
+        known = self.time_bases.setdefault(key, [])
+        for k, tb in known:
+            if k is keep or np.array_equal(k, keep):
+                return tb
+        tb = fit_time_base(stamps if keep.all() else stamps[keep], **fit)
+        known.append((keep, tb))
+        return tb
 
 
 def _read(mcap: Container, cmap: ChannelMap) -> Log:
@@ -179,9 +205,9 @@ def _read(mcap: Container, cmap: ChannelMap) -> Log:
             warnings.append(
                 f"{name}: {t}: {bad} message(s) do not decode; their samples are missing"
             )
+        found = getattr(tp.decoder, "found", None)
         for s in tp.specs:
             w = Want(s.field)
-            found = getattr(tp.decoder, "found", None)
             vals, pres = tp.column(w)
             if not pres.any():
                 if found is not None and w not in found:
@@ -189,7 +215,7 @@ def _read(mcap: Container, cmap: ChannelMap) -> Log:
                 raise InputError(f"{name}: {t}: field {s.field.text!r} is in no message")
             tw = time_want(s.time)
             if tw is None:
-                stamps, tpres = tp.record_time(s.time.source), np.ones(vals.size, bool)
+                stamps, tpres = tp.record_time(s.time.source), None
             else:
                 stamps, tpres = tp.column(tw)
                 if not tpres.any():
@@ -198,28 +224,34 @@ def _read(mcap: Container, cmap: ChannelMap) -> Log:
                     raise InputError(f"{name}: {t}: time field {s.time.source!r} is in no message")
                 if tw.kind == "float":
                     stamps = np.rint(stamps * s.time.ns_per_unit()).astype(np.int64)
-            keep = pres & tpres
-            lost = int(vals.size - keep.sum())
+            keep = pres if tpres is None else pres & tpres
+            lost = int(vals.size - np.count_nonzero(keep))
             if lost:
                 warnings.append(
                     f"{name}: {s.signal} ({s.where()}): {lost} message(s) lack the field or"
                     " its time stamp; those samples are missing"
                 )
-            values = vals[keep] * s.scale + s.offset
+                vals = vals[keep]
+            else:
+                vals = vals.copy() if tp.uses.get(w) else vals  # still needed as it is
+            vals *= s.scale
+            vals += s.offset
+            label = f"{s.signal} ({s.where()})"
             try:
-                sig, sw = signal_from_stamps(
-                    s.signal,
-                    stamps[keep],
-                    values,
-                    s.unit,
-                    where=s.where(),
-                    topic=t,
+                tb = tp.time_base(
+                    (s.time.describe(), tw, s.time.rate_hz),
+                    keep,
+                    stamps,
+                    label=label,
                     source=s.time.describe(),
                     rate_hz=s.time.rate_hz,
-                    origin_ns=mcap.origin_ns,
+                )
+                sig, sw = place(
+                    tb, s.signal, vals, s.unit, where=s.where(), topic=t, origin_ns=mcap.origin_ns
                 )
             except ValueError as exc:
                 raise InputError(f"{name}: {exc}") from None
+            del vals, stamps
             signals[s.signal] = sig
             warnings.extend(f"{name}: {x}" for x in sw)
     if mcap.truncated_at is not None:
