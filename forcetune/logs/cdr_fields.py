@@ -16,6 +16,8 @@ beyond that they go through the reference decoder, one by one.
 
 from __future__ import annotations
 
+import threading
+
 import numpy as np
 
 from forcetune.logs.channel_map import STAMP_FIELDS, FieldPath, format_path
@@ -198,6 +200,7 @@ class CdrFields:
             raise SchemaError(f"the ros2msg schema does not define {schema_name!r}")
         self.wants = list(wants)
         self.templates: list[_Template] = []
+        self._lock = threading.Lock()
         for w in self.wants:
             self._check(w)
         self._decoder = None
@@ -276,17 +279,18 @@ class CdrFields:
         for t_i in range(MAX_TEMPLATES + 1):
             if not todo.any():
                 break
-            if t_i >= len(self.templates):
-                if len(self.templates) >= MAX_TEMPLATES:
-                    break
-                i = int(np.flatnonzero(todo)[0])
-                t = self._template(bytes(raw[starts[i] : stops[i]]))
-                if t is None:
-                    todo[i] = False
-                    out.failed[i] = True
-                    continue
-                self.templates.append(t)
-            t = self.templates[t_i]
+            with self._lock:  # chunks may be decoded on several threads
+                if t_i >= len(self.templates):
+                    if len(self.templates) >= MAX_TEMPLATES:
+                        break
+                    i = int(np.flatnonzero(todo)[0])
+                    t = self._template(bytes(raw[starts[i] : stops[i]]))
+                    if t is None:
+                        todo[i] = False
+                        out.failed[i] = True
+                        continue
+                    self.templates.append(t)
+                t = self.templates[t_i]
             cand = np.flatnonzero(todo & (size == t.size))
             if not cand.size:
                 continue

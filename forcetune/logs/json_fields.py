@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import json
 import re
+import threading
 
 import numpy as np
 
@@ -96,6 +97,14 @@ class _Template:
         self.ntok = gaps.size + 1 if first >= 0 else 0
         self.fixed = fixed
         self.columns = columns
+        # The fixed runs byte by byte: run index, offset in the run, byte.
+        self.fixed_index = np.array([j for j, _ in fixed], dtype=np.int64)
+        self.fixed_len = np.array([len(text) for _, text in fixed], dtype=np.int64)
+        self.byte_run = np.repeat(self.fixed_index, self.fixed_len)
+        self.byte_offset = np.concatenate(
+            [np.arange(len(text)) for _, text in fixed] or [np.zeros(0, np.int64)]
+        )
+        self.bytes = np.frombuffer(b"".join(text for _, text in fixed), np.uint8)
 
 
 def _resolve(doc, leaves_index: dict[tuple, int], want: Want):
@@ -133,6 +142,7 @@ class JsonFields:
         self.templates: list[_Template] = []
         self.seen: dict[str, None] = {}  # numeric field paths met, for error messages
         self.found: set[Want] = set()
+        self._lock = threading.Lock()
 
     # -- one message, the slow and safe way ------------------------------------------
     def _one(self, payload: bytes, out: Decoded, i: int) -> None:
@@ -278,20 +288,21 @@ class JsonFields:
         for t_i in range(MAX_TEMPLATES + 1):
             if not todo.any():
                 break
-            if t_i >= len(self.templates):
-                if len(self.templates) >= MAX_TEMPLATES:
-                    break
-                i = int(np.flatnonzero(todo)[0])
-                a, b = int(k0[i]), int(k1[i])
-                runs = list(zip((rs[a:b] - base[i]).tolist(), rl[a:b].tolist(), strict=True))
-                sk = skel[skel_at[i] : skel_at[i] + skel_len[i]]
-                t = self._template(g[base[i] : end[i]].tobytes(), runs, sk)
-                if t is None:
-                    todo[i] = False
-                    bad[i] = True
-                    continue
-                self.templates.append(t)
-            t = self.templates[t_i]
+            with self._lock:  # chunks may be decoded on several threads
+                if t_i >= len(self.templates):
+                    if len(self.templates) >= MAX_TEMPLATES:
+                        break
+                    i = int(np.flatnonzero(todo)[0])
+                    a, b = int(k0[i]), int(k1[i])
+                    runs = list(zip((rs[a:b] - base[i]).tolist(), rl[a:b].tolist(), strict=True))
+                    sk = skel[skel_at[i] : skel_at[i] + skel_len[i]]
+                    t = self._template(g[base[i] : end[i]].tobytes(), runs, sk)
+                    if t is None:
+                        todo[i] = False
+                        bad[i] = True
+                        continue
+                    self.templates.append(t)
+                t = self.templates[t_i]
             match = self._match(t, todo, ntok, skel_len, skel, skel_at, base, k0, rs, rl, gaps, g)
             if match.size:
                 todo[match] = False
@@ -319,11 +330,10 @@ class JsonFields:
             keep = rs[r0] - base[cand] == t.first
             if t.gaps.size:
                 keep &= (gaps[r0[:, None] + np.arange(t.gaps.size)] == t.gaps).all(axis=1)
-            for j, text in t.fixed:
-                r = r0 + j
-                keep &= rl[r] == len(text)
-                row = np.lib.stride_tricks.sliding_window_view(g, len(text))[rs[r]]
-                keep &= (row == np.frombuffer(text, np.uint8)).all(axis=1)
+            if t.fixed:
+                keep &= (rl[r0[:, None] + t.fixed_index] == t.fixed_len).all(axis=1)
+                at = rs[r0[:, None] + t.byte_run] + t.byte_offset
+                keep &= (g[at] == t.bytes).all(axis=1)
             cand = cand[keep]
         return cand
 

@@ -57,10 +57,10 @@ _ALL = _U(0xFFFFFFFFFFFFFFFF)
 _LO7 = _U(0x7F7F7F7F7F7F7F7F)
 _HI = _U(0x8080808080808080)
 _ZEROS = _U(0x3030303030303030)  # eight '0'
-_POINTS = _U(0x1E1E1E1E1E1E1E1E)  # '.' ^ '0'
 _ES = _U(0x6565656565656565)  # 'e' ('E' | 0x20 is 'e')
 _CASE = _U(0x2020202020202020)
 _NOT_DIGIT = _U(0x7676767676767676)  # + (byte & 0x7F) sets the high bit iff byte >= 10
+_ONES = _U(0x0101010101010101)
 _POW10_F64 = np.array([10.0**i for i in range(23)])
 _EXTENDED = np.finfo(np.longdouble).nmant >= 63
 _POW10_LD = np.array([10**i for i in range(28)], dtype=np.longdouble) if _EXTENDED else None
@@ -99,22 +99,16 @@ def _zero_bytes(x: np.ndarray) -> np.ndarray:
     return ~((((x & _LO7) + _LO7) | x) & _HI) & _HI
 
 
-def _one_flag(flags: np.ndarray):
-    """Whether the byte high bits in ``flags`` (nw, n) are at most one, and the window
-    position of that one (-1 if none).
+def _flag_position(flags: np.ndarray, nw: int) -> np.ndarray:
+    """Window position of the byte flagged (high bit) in ``flags`` (nw, n), which holds
+    at most one flag; -1 if none.
 
-    The flags, scaled by word, are summed as one float64: with a single bit set that is
-    exact, and its binary exponent is the position.
+    The words, scaled by 2**-64 per word from the last, are summed as one float64: with
+    a single bit set that is exact, and its binary exponent is the position.
     """
-    nw = flags.shape[0]
-    single = ((flags & (flags - _U(1))) == 0).all(axis=0)
-    single &= (flags != 0).view(np.int8).sum(axis=0, dtype=np.int8) <= 1
     f = (flags.astype(np.float64) * _WORD_SCALE[3 - nw :]).sum(axis=0)
-    _, e = np.frexp(f)
-    # A flag at the high bit of window byte j is 2**(8 * j + 7) scaled by 2**(-64 * (3 - nw)
-    # + ...): frexp gives e = 8 * (j - 8 * (nw - 1)) + 8 for the last word.
-    pos = np.where(f > 0, (e.astype(np.int64) - 8) // 8 + 8 * (nw - 1), -1)
-    return single, pos
+    _, e = np.frexp(f)  # a flag at window byte j: e = 8 * (j - 8 * (nw - 1)) + 8
+    return np.where(f > 0, ((e.astype(np.int64) - 8) >> 3) + 8 * (nw - 1), -1)
 
 
 def _eight_digits(d: np.ndarray) -> np.ndarray:
@@ -136,17 +130,22 @@ def _windows(words: np.ndarray, ends: np.ndarray, nw: int) -> np.ndarray:
     return (a[:nw] >> r) | (a[1:] << (_U(64) - r))
 
 
-def _digits(w: np.ndarray, lens: np.ndarray, signed: np.ndarray):
+def _digits(buf, w, ends, lens, signed, points_ok: bool = True):
     """Read the last ``lens`` bytes of each window as digits with at most one point.
 
     Parameters
     ----------
+    buf : ndarray of uint8
+        The buffer the windows come from.
     w : ndarray of uint64, shape (nw, n)
-        Windows (:func:`_windows`) ending where the digits end.
+        Windows (:func:`_windows`) ending at ``ends``, where the digits end.
+    ends : ndarray of int64, shape (n,)
     lens : ndarray of int64, shape (n,)
         Bytes of the part, its sign included (1 to ``8 * nw``).
     signed : ndarray of bool, shape (n,)
         The part starts with a sign byte (checked by the caller).
+    points_ok : bool
+        Whether a point is allowed (not in an integer).
 
     Returns
     -------
@@ -164,16 +163,28 @@ def _digits(w: np.ndarray, lens: np.ndarray, signed: np.ndarray):
     # Digit values; bytes before the first digit (the sign included) become 0.
     first = size - lens + signed
     d = (w ^ _ZEROS) & np.take(_FROM[tables], first + (24 - size), axis=1)
-    points = _zero_bytes(d ^ _POINTS)
     not_digit = (((d & _LO7) + _NOT_DIGIT) | d) & _HI
-    ok = (not_digit == points).all(axis=0)
-    single, j_dot = _one_flag(points)
-    ok &= single
-    has_dot = j_dot >= 0
-    # Close the gap: bytes up to the point take the byte before them.
-    shifted = d << _U(8)
-    shifted[1:] |= d[:-1] >> _U(56)
-    d ^= (d ^ shifted) & np.take(_BEFORE[tables], j_dot + 1 + (24 - size), axis=1)
+    n = lens.size
+    if points_ok:
+        # Of the bytes a number can hold, only the point has bit 0 clear once XORed
+        # with '0' (0x1E; e, E, + and - give 0x55, 0x75, 0x1B, 0x1D): those are the
+        # candidates, checked against the buffer below.
+        other = not_digit & (d << _U(7))
+        points = not_digit ^ other
+        ok = ~other.any(axis=0)
+        ok &= (((points >> _U(7)) * _ONES) >> _U(56)).sum(axis=0) <= 1
+        j_dot = _flag_position(points, nw)
+        has_dot = j_dot >= 0
+        ok &= ~has_dot | (buf[ends - size + j_dot] == 46)
+        # Close the gap: bytes up to the point take the byte before them.
+        shifted = d << _U(8)
+        shifted[1:] |= d[:-1] >> _U(56)
+        d ^= (d ^ shifted) & np.take(_BEFORE[tables], j_dot + 1 + (24 - size), axis=1)
+        n_frac = np.where(has_dot, size - 1 - j_dot, 0)
+    else:
+        ok = ~not_digit.any(axis=0)
+        has_dot = np.zeros(n, dtype=bool)
+        n_frac = np.zeros(n, dtype=np.int64)
     v = _eight_digits(d)
     mant = v[-1].copy()
     if nw > 1:
@@ -182,7 +193,7 @@ def _digits(w: np.ndarray, lens: np.ndarray, signed: np.ndarray):
         mant += v[0] * _U(10**16)
         ok &= v[0] <= 1843  # 20 digits or more: may not fit in uint64
     ok &= lens - signed - has_dot >= 1  # no digit at all
-    return mant, np.where(has_dot, size - 1 - j_dot, 0), has_dot, ok
+    return mant, n_frac, has_dot, ok
 
 
 def _python(raw, starts, lens, idx, out, ok, as_int, strict_json) -> None:
@@ -281,7 +292,7 @@ def _bulk(buf, words, starts, lens, idx, out, ok, slow, as_int, strict_json) -> 
     c0 = buf[starts]
     neg = c0 == 45
     signed = neg | (c0 == 43)
-    mant, n_frac, has_dot, fine = _digits(w, lens, signed)
+    mant, n_frac, has_dot, fine = _digits(buf, w, ends, lens, signed, points_ok=not as_int)
     m_len = lens
     e10 = np.zeros(lens.size, dtype=np.int64)
     has_e = np.zeros(lens.size, dtype=bool)
@@ -290,20 +301,23 @@ def _bulk(buf, words, starts, lens, idx, out, ok, slow, as_int, strict_json) -> 
         e = np.flatnonzero(~fine)
         marks = _zero_bytes((w[:, e] | _CASE) ^ _ES)
         marks &= np.take(_FROM[3 - nw :], MAX_TOKEN - lens[e], axis=1) & _HI
-        single, j_e = _one_flag(marks)
-        keep = single & (j_e >= 0)
+        single = (((marks >> _U(7)) * _ONES) >> _U(56)).sum(axis=0) == 1
+        j_e = _flag_position(marks, nw)
+        keep = single
         e, j_e = e[keep], j_e[keep]
         if e.size:
             x_len = 8 * nw - 1 - j_e
             c1 = buf[ends[e] - np.maximum(x_len, 1)]
             x_signed = ((c1 == 45) | (c1 == 43)) & (x_len >= 1)
-            xv, _, x_dot, x_ok = _digits(w[:, e], np.maximum(x_len, 1), x_signed)
-            x_ok &= (x_len >= 1) & (x_len - x_signed <= 4) & ~x_dot
+            xv, _, _, x_ok = _digits(
+                buf, w[:, e], ends[e], np.maximum(x_len, 1), x_signed, points_ok=False
+            )
+            x_ok &= (x_len >= 1) & (x_len - x_signed <= 4)
             m_len = lens.copy()
             m_len[e] = lens[e] - x_len - 1
             em = np.clip(m_len[e], 1, 8 * nw)
             mw = _windows(words, starts[e] + em, nw)
-            mant[e], n_frac[e], has_dot[e], m_ok = _digits(mw, em, signed[e])
+            mant[e], n_frac[e], has_dot[e], m_ok = _digits(buf, mw, starts[e] + em, em, signed[e])
             fine[e] = m_ok & x_ok & (m_len[e] >= 1)
             xv = xv.astype(np.int64)
             e10[e] = np.where(c1 == 45, -xv, xv)
@@ -324,26 +338,31 @@ def _bulk(buf, words, starts, lens, idx, out, ok, slow, as_int, strict_json) -> 
         return
     e10 -= n_frac
     zero = mant == 0
-    fast = fine & (zero | ((mant < _U(1 << 53)) & (np.abs(e10) <= 22)))
-    mf = mant.astype(np.float64)
-    p10 = _POW10_F64[np.minimum(np.abs(e10), 22)]
-    val = np.where(e10 >= 0, mf * p10, mf / p10)
-    rest = np.flatnonzero(fine & ~fast & (np.abs(e10) <= 27))
-    if _EXTENDED and rest.size:
-        ld = mant[rest].astype(np.longdouble)
-        er = e10[rest]
-        down = er < 0
-        ld[down] /= _POW10_LD[-er[down]]
-        if not down.all():
-            ld[~down] *= _POW10_LD[er[~down]]
+    scale = np.minimum(np.abs(e10), 27)
+    up = e10 > 0
+    if _EXTENDED:
+        # Every mantissa (< 2**64) and power of ten up to 10**27 is exact in extended
+        # precision: one rounding there, a second to float64 that is exact unless the
+        # first landed halfway between two doubles (those are left to Python).
+        ld = mant.astype(np.longdouble)
+        p = _POW10_LD[scale]
+        if up.any():
+            ld = np.where(up, ld * p, ld / p)
+        else:
+            ld /= p
         if _X87:
             bits = ld.view(_U)[0::2]
         else:
             frac, _ = np.frexp(ld)
             bits = (frac * np.longdouble(2.0**64)).astype(_U)
-        halfway = (bits & _U(0x7FF)) == _U(0x400)
-        val[rest] = ld
-        fast[rest[~halfway]] = True
+        fast = fine & (zero | ((np.abs(e10) <= 27) & ((bits & _U(0x7FF)) != _U(0x400))))
+        val = ld.astype(np.float64)
+    else:
+        # Clinger's fast path only: the mantissa and the power of ten exact in float64.
+        mf = mant.astype(np.float64)
+        p = _POW10_F64[np.minimum(scale, 22)]
+        val = np.where(up, mf * p, mf / p)
+        fast = fine & (zero | ((mant < _U(1 << 53)) & (np.abs(e10) <= 22)))
     # json.loads reads an integer token as an int: "-0" is 0, not -0.0.
     negative = neg & ~(strict_json & zero & ~has_dot & ~has_e)
     np.negative(val, out=val, where=negative)

@@ -14,7 +14,9 @@ irregularity.
 
 from __future__ import annotations
 
+import collections
 import os
+from concurrent.futures import Executor, Future, ThreadPoolExecutor
 
 import numpy as np
 
@@ -27,6 +29,8 @@ from forcetune.logs.stamps import TimeBase, fit_time_base, place
 
 #: Message encodings with a decoder.
 ENCODINGS = ("json", "protobuf", "cdr")
+#: Threads decoding chunks (the decoders are numpy-bound and release the GIL).
+DECODE_WORKERS = max(1, min(2, os.cpu_count() or 1))
 
 
 def time_want(ts: TimeSource) -> Want | None:
@@ -117,16 +121,20 @@ class _Topic:
         self._columns: dict[Want, tuple[np.ndarray, np.ndarray]] = {}
         self.time_bases: dict[tuple, list[tuple[np.ndarray, TimeBase]]] = {}
 
-    def add(self, channel, table, rows, buf) -> None:
+    def submit(self, pool: Executor, channel, table, rows, buf) -> Future:
+        """Decode the messages ``rows`` of a chunk on ``pool`` (then :meth:`collect`)."""
         if self.decoder is None:
             self.decoder = make_decoder(self.mcap, channel, self.wants)
-        try:
-            d = self.decoder.decode(buf, table.data_start[rows], table.data_stop[rows])
-        except NotNumeric as exc:
-            raise InputError(f"{self.mcap.name}: {self.topic}: {exc}") from None
-        self.parts.append(d)
         for k in self.record_times:
             self.times[k].append(getattr(table, k)[rows].astype(np.int64))
+        return pool.submit(self.decoder.decode, buf, table.data_start[rows], table.data_stop[rows])
+
+    def collect(self, job: Future) -> None:
+        """Keep the result of a :meth:`submit` (in the order submitted)."""
+        try:
+            self.parts.append(job.result())
+        except NotNumeric as exc:
+            raise InputError(f"{self.mcap.name}: {self.topic}: {exc}") from None
 
     def column(self, want: Want) -> tuple[np.ndarray, np.ndarray]:
         """Values and presence of ``want`` in every message (one use of it)."""
@@ -174,16 +182,26 @@ def _read(mcap: Container, cmap: ChannelMap) -> Log:
                 ids[cid].channels.add(cid)
         return ids[cid]
 
-    for table, buf in mcap.tables():
-        if not len(table):
-            continue
-        cid_all = table.channel_id
-        for cid in np.unique(cid_all).tolist():
-            tp = topic_of(cid)
-            if tp is None:
+    # Chunks are decoded on worker threads (numpy releases the GIL), a few at a time,
+    # and their results kept in file order.
+    with ThreadPoolExecutor(max_workers=DECODE_WORKERS) as pool:
+        pending: collections.deque[tuple[_Topic, Future]] = collections.deque()
+        for table, buf in mcap.tables():
+            if not len(table):
                 continue
-            rows = np.flatnonzero(cid_all == cid)
-            tp.add(mcap.channels[cid], table, rows, buf)
+            cid_all = table.channel_id
+            for cid in np.unique(cid_all).tolist():
+                tp = topic_of(cid)
+                if tp is None:
+                    continue
+                rows = np.flatnonzero(cid_all == cid)
+                pending.append((tp, tp.submit(pool, mcap.channels[cid], table, rows, buf)))
+            while len(pending) > 2 * DECODE_WORKERS:
+                tp, job = pending.popleft()
+                tp.collect(job)
+        while pending:
+            tp, job = pending.popleft()
+            tp.collect(job)
 
     present_topics = sorted({ch.topic for ch in mcap.channels.values()})
     for t, tp in topics.items():
