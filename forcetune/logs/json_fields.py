@@ -9,20 +9,19 @@ chunk at once (numpy over the bytes):
 1. *Number runs*: every maximal run of the bytes ``0-9 . e E + -`` is found (a few
    comparisons and one ``nonzero`` over the chunk).  The numbers of a message are
    such runs; so are bits of its keys and strings (the ``e`` of ``"header"``).
-2. *Skeleton*: what remains of a message when every number byte is deleted
-   (``bytes.translate``, once per chunk).
-3. A *template* is made from one message: ``json.loads`` gives its numeric leaves in
+2. A *template* is made from one message: ``json.loads`` gives its numeric leaves in
    document order, and a small lexer over the same bytes says which runs are those
    numbers (the others lie in strings, or are the ``-`` of ``-Infinity``) -- so the
-   template knows the field path of its run ``j``.  It keeps the message's skeleton,
-   the gaps between its runs and the text of the runs that are not numbers.
-4. A message with as many runs, the same skeleton, the same gaps and the same
-   non-number runs is the template with other number runs in the same places, so its
-   run ``j`` is the same field.  The wanted runs are converted in bulk, exactly and
-   with the JSON grammar (:func:`forcetune.logs.numbers.parse_tokens`); a run that is
-   not a JSON number sends its message to the slow path.  No quote or escape needs
-   tracking: whatever the strings hold, they are part of what must be identical.
-5. Messages that match no template (up to :data:`MAX_TEMPLATES` are made) are decoded
+   template knows the field path of its number ``j``.  It keeps the text around the
+   numbers: before the first, between consecutive ones, after the last.
+3. A message with as many runs and, around its numbers, the template's text at the
+   same places (same lengths, same bytes) is the template with other numbers: its
+   number ``j`` is the same field.  No quote or escape needs tracking: whatever the
+   strings hold is part of the text that must be identical.  The wanted numbers are
+   converted in bulk, exactly and with the JSON grammar
+   (:func:`forcetune.logs.numbers.parse_tokens`); a run that is not a JSON number
+   sends its message to the slow path.
+4. Messages that match no template (up to :data:`MAX_TEMPLATES` are made) are decoded
    one by one with ``json.loads`` -- the safe fallback, e.g. for a changed key order,
    another string length, a number that is not JSON, a payload that is not UTF-8.
 
@@ -50,7 +49,7 @@ from forcetune.logs.fields import (
     numeric_leaves,
     stamp_ns,
 )
-from forcetune.logs.numbers import NUMBER_CHARS, PAD_AFTER, PAD_BEFORE, parse_tokens
+from forcetune.logs.numbers import PAD_AFTER, PAD_BEFORE, parse_tokens
 
 #: Templates kept per channel (distinct message shapes decoded in bulk).
 MAX_TEMPLATES = 4
@@ -75,36 +74,28 @@ def number_runs(g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 class _Template:
-    """One message shape.
+    """One message shape: the text around its numbers, and what each number is.
 
     Attributes
     ----------
-    skeleton : ndarray of uint8
-        The message without its number bytes.
-    first, gaps : int, ndarray of int64
-        Bytes before the first run, and between consecutive runs.
-    fixed : list of (int, bytes)
-        Runs that are not numbers (inside strings): index and text.
+    ntok : int
+        Number runs in the message, those inside strings included.
+    numbers : ndarray of int64
+        Which of them are numbers (run indices, in order).
+    segments : list of ndarray of uint8
+        The text before the first number, between consecutive numbers, after the last
+        (keys, punctuation, strings, literals: everything but the numbers).
     columns : dict of Want to column
         Run index of the value (or (sec, nsec) run indices for a stamp), ``("const",
         value)`` for a literal, ``"null"``, or None where the template lacks the field.
     """
 
-    def __init__(self, skeleton, first, gaps, fixed, columns) -> None:
-        self.skeleton = skeleton
-        self.first = first
-        self.gaps = gaps
-        self.ntok = gaps.size + 1 if first >= 0 else 0
-        self.fixed = fixed
+    def __init__(self, ntok, numbers, segments, columns) -> None:
+        self.ntok = ntok
+        self.numbers = numbers
+        self.segments = segments
+        self.seg_len = np.array([x.size for x in segments], dtype=np.int64)
         self.columns = columns
-        # The fixed runs byte by byte: run index, offset in the run, byte.
-        self.fixed_index = np.array([j for j, _ in fixed], dtype=np.int64)
-        self.fixed_len = np.array([len(text) for _, text in fixed], dtype=np.int64)
-        self.byte_run = np.repeat(self.fixed_index, self.fixed_len)
-        self.byte_offset = np.concatenate(
-            [np.arange(len(text)) for _, text in fixed] or [np.zeros(0, np.int64)]
-        )
-        self.bytes = np.frombuffer(b"".join(text for _, text in fixed), np.uint8)
 
 
 def _resolve(doc, leaves_index: dict[tuple, int], want: Want):
@@ -178,11 +169,10 @@ class JsonFields:
             out.present[w][i] = True
             self.found.add(w)
 
-    def _template(self, payload: bytes, runs: list[tuple[int, int]], skeleton: np.ndarray):
+    def _template(self, payload: bytes, runs: list[tuple[int, int]]):
         """A template from one message (None if it cannot be one).
 
-        ``runs`` are the message's number runs (offset, length), ``skeleton`` its bytes
-        without them.
+        ``runs`` are the message's number runs (offset, length).
         """
         if b"\x00" in payload or payload[:2] in (b"\xff\xfe", b"\xfe\xff"):
             return None  # json.loads would read UTF-16/32: not byte-aligned with the runs
@@ -209,8 +199,7 @@ class JsonFields:
             if j is None or runs[j][1] != len(tok) or float(tok) != float(v):
                 return None
             leaf_col.append(j)
-        numbers = {c for c in leaf_col if isinstance(c, int)}
-        fixed = [(j, payload[off : off + n]) for j, (off, n) in enumerate(runs) if j not in numbers]
+        numbers = sorted({c for c in leaf_col if isinstance(c, int)})
         for parts, _ in leaves:
             self.seen.setdefault(format_path(parts))
         index = {parts: j for j, (parts, _) in enumerate(leaves)}
@@ -226,13 +215,15 @@ class JsonFields:
                 if not isinstance(col, int) and w.kind != "float":
                     return None  # NaN in an integer field: the slow path says so
             columns[w] = col
-        if runs:
-            offs = np.array([o for o, _ in runs], dtype=np.int64)
-            ends = offs + np.array([n for _, n in runs], dtype=np.int64)
-            first, gaps = int(offs[0]), offs[1:] - ends[:-1]
-        else:
-            first, gaps = -1, np.zeros(0, dtype=np.int64)
-        return _Template(skeleton.copy(), first, gaps, fixed, columns)
+        cuts = [0]
+        for j in numbers:
+            cuts += [runs[j][0], runs[j][0] + runs[j][1]]
+        cuts.append(len(payload))
+        segments = [
+            np.frombuffer(payload[a:b], np.uint8)
+            for a, b in zip(cuts[0::2], cuts[1::2], strict=True)
+        ]
+        return _Template(len(runs), np.array(numbers, dtype=np.int64), segments, columns)
 
     # -- many messages ---------------------------------------------------------------
     def decode(self, buf, starts: np.ndarray, stops: np.ndarray) -> Decoded:
@@ -275,14 +266,7 @@ class JsonFields:
         bad[inner] |= re_[k0[inner] - 1] > base[inner]
         inner = k1 < rs.size
         bad[inner] |= rs[k1[inner]] < end[inner]
-        ntok = np.maximum(ntok, 0)
-        skel = np.frombuffer(g.tobytes().translate(None, NUMBER_CHARS), np.uint8)
-        before = np.zeros(rs.size + 1, dtype=np.int64)
-        np.cumsum(rl, out=before[1:])
-        skel_at = base - before[k0]
-        skel_len = lens - (before[k1] - before[k0])
-        skel_len[bad] = -1
-        gaps = rs[1:] - re_[:-1]
+        ntok[bad] = -1
 
         todo = ~bad
         for t_i in range(MAX_TEMPLATES + 1):
@@ -295,15 +279,16 @@ class JsonFields:
                     i = int(np.flatnonzero(todo)[0])
                     a, b = int(k0[i]), int(k1[i])
                     runs = list(zip((rs[a:b] - base[i]).tolist(), rl[a:b].tolist(), strict=True))
-                    sk = skel[skel_at[i] : skel_at[i] + skel_len[i]]
-                    t = self._template(g[base[i] : end[i]].tobytes(), runs, sk)
+                    t = self._template(g[base[i] : end[i]].tobytes(), runs)
                     if t is None:
                         todo[i] = False
                         bad[i] = True
                         continue
                     self.templates.append(t)
                 t = self.templates[t_i]
-            match = self._match(t, todo, ntok, skel_len, skel, skel_at, base, k0, rs, rl, gaps, g)
+            match = self._match(
+                t, np.flatnonzero(todo & (ntok == t.ntok)), g, base, end, k0, rs, re_
+            )
             if match.size:
                 todo[match] = False
                 self._fill(t, match, g, rs, rl, k0, out, bad)
@@ -319,23 +304,22 @@ class JsonFields:
         return out
 
     @staticmethod
-    def _match(t, todo, ntok, skel_len, skel, skel_at, base, k0, rs, rl, gaps, g):
-        """The messages among ``todo`` that have the template's shape."""
-        cand = np.flatnonzero(todo & (ntok == t.ntok) & (skel_len == t.skeleton.size))
-        if cand.size and t.skeleton.size:
-            rows = np.lib.stride_tricks.sliding_window_view(skel, t.skeleton.size)[skel_at[cand]]
-            cand = cand[(rows == t.skeleton).all(axis=1)]
-        if cand.size and t.ntok:
-            r0 = k0[cand]
-            keep = rs[r0] - base[cand] == t.first
-            if t.gaps.size:
-                keep &= (gaps[r0[:, None] + np.arange(t.gaps.size)] == t.gaps).all(axis=1)
-            if t.fixed:
-                keep &= (rl[r0[:, None] + t.fixed_index] == t.fixed_len).all(axis=1)
-                at = rs[r0[:, None] + t.byte_run] + t.byte_offset
-                keep &= (g[at] == t.bytes).all(axis=1)
-            cand = cand[keep]
-        return cand
+    def _match(t: _Template, cand, g, base, end, k0, rs, re_) -> np.ndarray:
+        """The messages among ``cand`` (as many number runs as the template) that are
+        the template with other numbers: the same text at the same places around them."""
+        if cand.size == 0:
+            return cand
+        r = k0[cand, None] + t.numbers
+        seg_start = np.concatenate((base[cand, None], re_[r]), axis=1)
+        seg_stop = np.concatenate((rs[r], end[cand, None]), axis=1)
+        fits = (seg_stop - seg_start == t.seg_len).all(axis=1)
+        cand, seg_start = cand[fits], seg_start[fits]
+        keep = np.ones(cand.size, dtype=bool)
+        windows = np.lib.stride_tricks.sliding_window_view
+        for j, text in enumerate(t.segments):
+            if text.size:
+                keep &= (windows(g, text.size)[seg_start[:, j]] == text).all(axis=1)
+        return cand[keep]
 
     def _fill(self, t: _Template, match, g, rs, rl, k0, out: Decoded, bad) -> None:
         # All wanted runs of a kind are converted in one call (fewer, larger groups).

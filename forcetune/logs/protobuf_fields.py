@@ -103,6 +103,17 @@ def numeric_paths(types: dict, root: str, depth: int = 0) -> list[tuple[str, str
     return out
 
 
+def _occurrence(m: int, lf: _Leaf) -> list:
+    """Where a leaf was found in each of ``m`` messages (position -1: nowhere)."""
+    return [
+        np.full(m, -1, np.int64),
+        np.zeros(m, np.int64),
+        np.zeros(m, np.int64),
+        lf,
+        np.zeros(m, np.uint64),
+    ]
+
+
 class ProtobufFields:
     """Decoder of one protobuf channel.
 
@@ -202,15 +213,11 @@ class ProtobufFields:
     def _walk(self, raw, starts, stops, node: _Node, res: dict, fail: np.ndarray) -> None:
         m = starts.size
         wanted_leaf = dict(node.leaves)
-        # per leaf: value position, wire type, length; per child: byte range
+        # per leaf: value position, wire type, length, the leaf, the varint value (read
+        # on the way); per child: byte range
         for ls in wanted_leaf.values():
             for lf in ls:
-                res[lf.key] = [
-                    np.full(m, -1, np.int64),
-                    np.zeros(m, np.int64),
-                    np.zeros(m, np.int64),
-                    lf,
-                ]
+                res[lf.key] = _occurrence(m, lf)
         child_rng = {
             f: [np.full(m, -1, np.int64), np.zeros(m, np.int64), np.zeros(m, np.int64)]
             for f in node.children
@@ -232,8 +239,9 @@ class ProtobufFields:
             vs = p + tl
             nxt = np.zeros_like(p)
             is_v = wt == VARINT
+            vval = np.zeros(p.size, dtype=np.uint64)
             if is_v.any():
-                _, vl = varints(raw, vs[is_v], 10)
+                vval[is_v], vl = varints(raw, vs[is_v], 10)
                 bad[is_v] |= vl == 0
                 nxt[is_v] = vs[is_v] + vl
             is_8 = wt == I64
@@ -265,6 +273,7 @@ class ProtobufFields:
                         r[0][rows] = np.where(wt[sel] == LEN, dstart[sel], vs[sel])
                         r[1][rows] = wt[sel]
                         r[2][rows] = dlen[sel]
+                        r[4][rows] = vval[sel]
                     else:
                         packed = wt[sel] == LEN
                         # unpacked: the index-th occurrence; packed: inside the run (a
@@ -275,6 +284,7 @@ class ProtobufFields:
                         r[0][rr] = np.where(packed[hit], dstart[sel][hit], vs[sel][hit])
                         r[1][rr] = np.where(packed[hit], LEN, ewt)
                         r[2][rr] = dlen[sel][hit]
+                        r[4][rr] = vval[sel][hit]
             for f in node.children:
                 sel = np.flatnonzero((fnum == f) & (wt == LEN) & ~bad)
                 if not sel.size:
@@ -295,13 +305,15 @@ class ProtobufFields:
             subfail = np.zeros(have.size, bool)
             self._walk(raw, c[0][have], c[1][have], child, sub, subfail)
             fail[have[subfail]] = True
-            for key, (vpos, vwt, vlen, lf) in sub.items():
-                full = [np.full(m, -1, np.int64), np.zeros(m, np.int64), np.zeros(m, np.int64), lf]
-                full[0][have], full[1][have], full[2][have] = vpos, vwt, vlen
+            for key, occurrence in sub.items():
+                full = _occurrence(m, occurrence[3])
+                for a, b in zip(full, occurrence, strict=True):
+                    if isinstance(a, np.ndarray):
+                        a[have] = b
                 res[key] = full
 
     def _value(self, raw, r, fail) -> tuple[np.ndarray, np.ndarray]:
-        vpos, vwt, vlen, lf = r
+        vpos, vwt, vlen, lf, vval = r
         name, ewt, how = _T[lf.ptype]
         m = vpos.size
         out = np.full(m, lf.default, dtype=np.float64)
@@ -340,8 +352,13 @@ class ProtobufFields:
         sel = np.flatnonzero(direct)
         if sel.size:
             if how == "int" or how == "uint" or how == "zigzag":
-                v, ln = varints(raw, pos[sel], 10)
-                fail[sel[ln == 0]] = True
+                unpacked = ~packed[sel]  # read by the walk already
+                if unpacked.all():
+                    v = vval[sel]
+                else:
+                    v, ln = varints(raw, pos[sel], 10)
+                    fail[sel[ln == 0]] = True
+                    v[unpacked] = vval[sel[unpacked]]
                 if how == "int":
                     iv = v.view(np.int64)
                     if name == "int32":
@@ -357,8 +374,9 @@ class ProtobufFields:
                     out[sel] = iv
             else:
                 size = np.dtype(how).itemsize
-                b = raw[np.minimum(pos[sel, None] + np.arange(size), raw.size - 1)]
-                v = np.ascontiguousarray(b).view(how).reshape(-1)
+                # Inside the message (the walk checked): one row copy each.
+                at = np.minimum(pos[sel], raw.size - size)
+                v = np.lib.stride_tricks.sliding_window_view(raw, size)[at].view(how).reshape(-1)
                 out[sel] = v
                 ival[sel] = v.astype(np.int64) if how[1] != "f" else 0
         return out, ival, present

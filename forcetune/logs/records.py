@@ -192,10 +192,10 @@ def scan_chunk(data, offsets: list[np.ndarray] | None = None) -> RecordTable:
     if offs is None or offs.size < 16 or offs[0] < 0 or offs[-1] + PREFIX > size:
         return scan_records(data)
     raw = np.frombuffer(data, np.uint8)
-    if not np.all(raw[offs] == Opcode.MESSAGE):
+    head = np.lib.stride_tricks.sliding_window_view(raw, PREFIX)[offs]  # rows: one copy each
+    if not np.all(head[:, 0] == Opcode.MESSAGE):
         return scan_records(data)
-    head = raw[offs[:, None] + np.arange(1, PREFIX)]
-    lengths = np.ascontiguousarray(head).view("<u8").reshape(-1)
+    lengths = head[:, 1:].copy().view("<u8").reshape(-1)
     if np.any(lengths > size):
         return scan_records(data)
     lengths = lengths.astype(np.int64)
@@ -265,8 +265,8 @@ def message_table(buf, records: RecordTable) -> MessageTable:
     if np.any(msgs.lengths < head):
         raise RecordError("a Message record is shorter than its header")
     raw = np.frombuffer(buf, np.uint8)
-    rows = raw[msgs.starts[:, None] + np.arange(head)]
-    fields = np.ascontiguousarray(rows).view(_MESSAGE_HEAD).reshape(-1)
+    rows = np.lib.stride_tricks.sliding_window_view(raw, head)[msgs.starts]  # one copy per row
+    fields = rows.view(_MESSAGE_HEAD).reshape(-1)
     return MessageTable(
         fields["channel_id"],
         fields["sequence"],
