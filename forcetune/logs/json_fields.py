@@ -59,6 +59,8 @@ _PAD = -(-max(PAD_BEFORE, PAD_AFTER, 1) // 8) * 8
 #: What a JSON text is made of, for the one message a template is made from: strings,
 #: literals, runs of number bytes (all numbers, as the text is valid JSON).
 _LEXEME = re.compile(rb'"(?:[^"\\]|\\.)*"|true|false|null|-?Infinity|NaN|[-+0-9.eE]+', re.DOTALL)
+#: Stamps from seconds up to this many are kept in int64 ns.
+_MAX_STAMP_S = 9_000_000_000
 _CONSTANTS = {b"NaN": float("nan"), b"Infinity": float("inf"), b"-Infinity": float("-inf")}
 
 
@@ -153,11 +155,14 @@ class JsonFields:
                 try:
                     if not isinstance(v, dict):
                         raise TypeError
-                    out.values[w][i] = stamp_ns(v)
+                    ns = stamp_ns(v)
                 except (KeyError, TypeError, ValueError):
                     raise NotNumeric(
                         w.path, f"{describe_value(v)} without sec + nanosec fields"
                     ) from None
+                if not -(2**63) <= ns < 2**63:
+                    continue  # not a time int64 ns can hold: the sample lacks its stamp
+                out.values[w][i] = ns
             elif v is None:
                 if w.kind != "float":
                     continue
@@ -165,7 +170,10 @@ class JsonFields:
             elif isinstance(v, bool) or not isinstance(v, (int, float)):
                 raise NotNumeric(w.path, describe_value(v))
             else:
-                out.values[w][i] = int(v) if w.kind == "int" else float(v)
+                try:
+                    out.values[w][i] = int(v) if w.kind == "int" else float(v)
+                except (OverflowError, ValueError):  # beyond int64/float64, NaN as an int
+                    continue
             out.present[w][i] = True
             self.found.add(w)
 
@@ -196,7 +204,7 @@ class JsonFields:
                 leaf_col.append(("const", _CONSTANTS[tok]))
                 continue
             j = run_index.get(mt.start())
-            if j is None or runs[j][1] != len(tok) or float(tok) != float(v):
+            if j is None or runs[j][1] != len(tok) or json.loads(tok) != v:
                 return None
             leaf_col.append(j)
         numbers = sorted({c for c in leaf_col if isinstance(c, int)})
@@ -325,16 +333,17 @@ class JsonFields:
         # All wanted runs of a kind are converted in one call (fewer, larger groups).
         jobs: dict[bool, list[tuple[Want, int, np.ndarray]]] = {False: [], True: []}
         r0 = k0[match]
+        rows = slice(None) if match.size == out.failed.size else match  # all: no scatter
         for w, col in t.columns.items():
             if col is None:
                 continue
             self.found.add(w)
             if col == "null":
-                out.values[w][match] = np.nan
-                out.present[w][match] = True
+                out.values[w][rows] = np.nan
+                out.present[w][rows] = True
             elif isinstance(col, tuple) and col[0] == "const":
-                out.values[w][match] = col[1]
-                out.present[w][match] = True
+                out.values[w][rows] = col[1]
+                out.present[w][rows] = True
             elif isinstance(col, tuple):
                 jobs[True].append((w, 0, r0 + col[0]))
                 jobs[True].append((w, 1, r0 + col[1]))
@@ -348,15 +357,16 @@ class JsonFields:
             n = match.size
             for k, (w, part, _) in enumerate(items):
                 vk, okk = v[k * n : (k + 1) * n], ok[k * n : (k + 1) * n]
-                if part == 1:  # nanoseconds of a stamp: seconds came just before
-                    out.values[w][match] += vk
-                    out.present[w][match] &= okk
-                elif part == 0:
-                    out.values[w][match] = vk * 1_000_000_000
-                    out.present[w][match] = okk
+                if part == 0:  # seconds of a stamp (ns must fit in int64: slow path else)
+                    okk &= np.abs(vk) < _MAX_STAMP_S
+                    out.values[w][rows] = vk * 1_000_000_000
+                    out.present[w][rows] = okk
+                elif part == 1:  # its nanoseconds: the seconds came just before
+                    out.values[w][rows] += vk
+                    out.present[w][rows] &= okk
                 else:
-                    out.values[w][match] = vk
-                    out.present[w][match] = okk
+                    out.values[w][rows] = vk
+                    out.present[w][rows] = okk
                 if not okk.all():
                     bad[match[~okk]] = True  # not a JSON number, a fraction in an int: slow path
 

@@ -318,6 +318,7 @@ class ProtobufFields:
         m = vpos.size
         out = np.full(m, lf.default, dtype=np.float64)
         ival = np.full(m, int(lf.default), dtype=np.int64)
+        int_ok = np.ones(m, bool)  # the value fits in int64 (uint64 >= 2**63 does not)
         present = np.ones(m, bool)
         got = vpos >= 0
         if lf.index is not None:
@@ -367,6 +368,7 @@ class ProtobufFields:
                     out[sel] = iv
                 elif how == "uint":
                     ival[sel] = v.astype(np.int64)
+                    int_ok[sel] = v < np.uint64(1 << 63)
                     out[sel] = v.astype(np.float64)
                 else:
                     iv = (v >> np.uint64(1)).view(np.int64) ^ -(v & np.uint64(1)).view(np.int64)
@@ -379,7 +381,9 @@ class ProtobufFields:
                 v = np.lib.stride_tricks.sliding_window_view(raw, size)[at].view(how).reshape(-1)
                 out[sel] = v
                 ival[sel] = v.astype(np.int64) if how[1] != "f" else 0
-        return out, ival, present
+                if how == "<u8":
+                    int_ok[sel] = v < np.uint64(1 << 63)
+        return out, ival, present, int_ok
 
     def decode(self, buf, starts: np.ndarray, stops: np.ndarray) -> Decoded:
         """Decode the messages ``buf[starts[i]:stops[i]]``."""
@@ -393,14 +397,15 @@ class ProtobufFields:
         self._walk(raw, starts.astype(np.int64), stops.astype(np.int64), self.tree, res, fail)
         for w in self.wants:
             if w.kind == "stamp":
-                _, is_, ps = self._value(raw, res[(w, "sec")], fail)
-                _, in_, pn = self._value(raw, res[(w, "nsec")], fail)
+                _, is_, ps, so = self._value(raw, res[(w, "sec")], fail)
+                _, in_, pn, no = self._value(raw, res[(w, "nsec")], fail)
                 out.values[w][:] = is_ * 1_000_000_000 + in_
-                out.present[w][:] = ps & pn
+                # ns since the epoch must fit in int64 (seconds below 9e9: year 2255)
+                out.present[w][:] = ps & pn & so & no & (np.abs(is_) < 9_000_000_000)
             else:
-                fv, iv, pv = self._value(raw, res[(w, None)], fail)
+                fv, iv, pv, io = self._value(raw, res[(w, None)], fail)
                 out.values[w][:] = iv if w.kind == "int" else fv
-                out.present[w][:] = pv
+                out.present[w][:] = pv & io if w.kind == "int" else pv
         for i in np.flatnonzero(fail).tolist():
             self._one(bytes(raw[starts[i] : stops[i]]), out, i)
         return out
@@ -440,12 +445,15 @@ class ProtobufFields:
                     a, b = self.stamp_parts.get(w) or next(
                         p for p in STAMP_FIELDS if hasattr(v, p[0]) and hasattr(v, p[1])
                     )
-                    out.values[w][i] = int(getattr(v, a)) * 1_000_000_000 + int(getattr(v, b))
+                    sec = int(getattr(v, a))
+                    if abs(sec) >= 9_000_000_000:
+                        raise OverflowError
+                    out.values[w][i] = sec * 1_000_000_000 + int(getattr(v, b))
                 else:
                     v = get_path(msg, w.path.parts, getattr)
                     out.values[w][i] = int(v) if w.kind == "int" else float(v)
                 out.present[w][i] = True
-            except (KeyError, AttributeError, StopIteration, TypeError, ValueError):
+            except (KeyError, AttributeError, StopIteration, TypeError, ValueError, OverflowError):
                 out.present[w][i] = False
         out.failed[i] = False
 
