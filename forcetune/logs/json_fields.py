@@ -64,14 +64,33 @@ _MAX_STAMP_S = 9_000_000_000
 _CONSTANTS = {b"NaN": float("nan"), b"Infinity": float("inf"), b"-Infinity": float("-inf")}
 
 
-def number_runs(g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+class _Scratch(threading.local):
+    """Byte-sized work arrays of one thread, kept from chunk to chunk: fresh ones would
+    be faulted in page by page every time (glibc returns freed memory above a
+    threshold to the system)."""
+
+    def __init__(self) -> None:
+        self.arrays: dict[str, np.ndarray] = {}
+
+    def get(self, name: str, size: int, dtype) -> np.ndarray:
+        a = self.arrays.get(name)
+        if a is None or a.size < size:
+            a = self.arrays[name] = np.empty(size + size // 4, dtype=dtype)
+        return a[:size]
+
+
+def number_runs(g: np.ndarray, scratch: _Scratch | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Start and end of every maximal run of number bytes in ``g``, which must begin and
     end with a byte that is not one."""
-    num = (g - np.uint8(48)) < 10
+    scratch = scratch or _Scratch()
+    x = np.subtract(g, np.uint8(48), out=scratch.get("x", g.size, np.uint8))
+    num = np.less(x, 10, out=scratch.get("num", g.size, bool))  # digits
+    tmp = scratch.get("tmp", g.size, bool)
     for c in b".-+":
-        num |= g == c
-    num |= (g | np.uint8(32)) == 101  # e, E
-    edges = np.flatnonzero(num[1:] != num[:-1]) + 1
+        num |= np.equal(g, c, out=tmp)
+    num |= np.equal(np.bitwise_or(g, np.uint8(32), out=x), 101, out=tmp)  # e, E
+    edges = np.flatnonzero(np.not_equal(num[1:], num[:-1], out=tmp[1:]))
+    edges += 1
     return edges[0::2], edges[1::2]
 
 
@@ -136,6 +155,7 @@ class JsonFields:
         self.seen: dict[str, None] = {}  # numeric field paths met, for error messages
         self.found: set[Want] = set()
         self._lock = threading.Lock()
+        self._scratch = _Scratch()
 
     # -- one message, the slow and safe way ------------------------------------------
     def _one(self, payload: bytes, out: Decoded, i: int) -> None:
@@ -256,14 +276,16 @@ class JsonFields:
         # A copy of the buffer span between spaces; the record bytes just before and
         # after each payload become spaces too, so that no run crosses a payload edge.
         lo, hi = int(starts[0]), int(stops.max())
-        g = np.full(-(-(hi - lo + 2 * _PAD) // 8) * 8, _SPACE, dtype=np.uint8)
+        g = self._scratch.get("g", -(-(hi - lo + 2 * _PAD) // 8) * 8, np.uint8)
+        g[:_PAD] = _SPACE
         g[_PAD : _PAD + hi - lo] = src[lo:hi]
+        g[_PAD + hi - lo :] = _SPACE
         base = starts - lo + _PAD
         end = base + lens
         apart = base[1:] > end[:-1]
         g[base[np.r_[True, apart]] - 1] = _SPACE
         g[end[np.r_[apart, True]]] = _SPACE
-        rs, re_ = number_runs(g)
+        rs, re_ = number_runs(g, self._scratch)
         rl = re_ - rs
         k0 = np.searchsorted(rs, base)
         k1 = np.searchsorted(re_, end, side="right")

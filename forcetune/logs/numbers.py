@@ -48,7 +48,7 @@ MAX_TOKEN = 24
 #: place (:func:`parse_tokens` copies the buffer otherwise).
 PAD_BEFORE, PAD_AFTER = MAX_TOKEN, 8
 #: Tokens converted together (see :func:`parse_tokens`).
-BLOCK = 8192
+BLOCK = 4096
 #: Bytes that can be part of a number.
 NUMBER_CHARS = b"0123456789.eE+-"
 
@@ -274,8 +274,9 @@ def parse_tokens(
     idx = np.flatnonzero(bulk)
     if idx.size:
         buf, words, shift = _padded(raw, starts[idx], starts[idx] + lens[idx])
-        # In blocks: a dozen arrays of a block stay in the CPU cache (about 3x faster
-        # than a whole chunk's tokens at once).
+        # In blocks: the arrays of a block stay in the CPU cache, and their memory is
+        # reused from block to block instead of being returned to the system and faulted
+        # in again (glibc trims the heap above a threshold; 4096 tokens stay below it).
         for a in range(0, idx.size, BLOCK):
             b = idx[a : a + BLOCK]
             _bulk(buf, words, starts[b] + shift, lens[b], b, out, ok, slow, as_int, strict_json)
