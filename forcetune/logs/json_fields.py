@@ -49,7 +49,7 @@ from forcetune.logs.fields import (
     numeric_leaves,
     stamp_ns,
 )
-from forcetune.logs.numbers import PAD_AFTER, PAD_BEFORE, parse_tokens
+from forcetune.logs.numbers import PAD_AFTER, PAD_BEFORE, parse_tokens, words_at
 
 #: Templates kept per channel (distinct message shapes decoded in bulk).
 MAX_TEMPLATES = 4
@@ -115,8 +115,25 @@ class _Template:
         self.ntok = ntok
         self.numbers = numbers
         self.segments = segments
-        self.seg_len = np.array([x.size for x in segments], dtype=np.int64)
         self.columns = columns
+        self.seg_len = np.array([x.size for x in segments], dtype=np.int64)[:, None]
+        # The segments as little-endian words: segment, offset in it, value, the bytes
+        # that count.
+        seg, off, value, mask = [], [], [], []
+        for j, text in enumerate(segments):
+            n = -(-text.size // 8) * 8
+            padded = np.zeros(n, np.uint8)
+            padded[: text.size] = text
+            valid = np.zeros(n, np.uint8)
+            valid[: text.size] = 0xFF
+            seg += [j] * (n // 8)
+            off += range(0, n, 8)
+            value.append(padded.view("<u8"))
+            mask.append(valid.view("<u8"))
+        self.word_seg = np.array(seg, dtype=np.int64)
+        self.word_off = np.array(off, dtype=np.int64)[:, None]
+        self.word_value = np.concatenate(value)[:, None]
+        self.word_mask = np.concatenate(mask)[:, None]
 
 
 def _resolve(doc, leaves_index: dict[tuple, int], want: Want):
@@ -339,16 +356,17 @@ class JsonFields:
         the template with other numbers: the same text at the same places around them."""
         if cand.size == 0:
             return cand
-        r = k0[cand, None] + t.numbers
-        seg_start = np.concatenate((base[cand, None], re_[r]), axis=1)
-        seg_stop = np.concatenate((rs[r], end[cand, None]), axis=1)
-        fits = (seg_stop - seg_start == t.seg_len).all(axis=1)
-        cand, seg_start = cand[fits], seg_start[fits]
-        keep = np.ones(cand.size, dtype=bool)
-        windows = np.lib.stride_tricks.sliding_window_view
-        for j, text in enumerate(t.segments):
-            if text.size:
-                keep &= (windows(g, text.size)[seg_start[:, j]] == text).all(axis=1)
+        at = k0[cand] + t.numbers[:, None]  # the number runs, (numbers, messages)
+        n = t.numbers.size
+        starts = np.empty((n + 1, cand.size), dtype=np.int64)
+        stops = np.empty_like(starts)
+        starts[0], starts[1:] = base[cand], re_[at]
+        stops[:n], stops[n] = rs[at], end[cand]
+        keep = (stops - starts == t.seg_len).all(axis=0)
+        if t.word_seg.size:  # the text, eight bytes at a time
+            pos = starts[t.word_seg] + t.word_off
+            got = words_at(g.view("<u8"), pos.reshape(-1), 1).reshape(pos.shape)
+            keep &= ((got & t.word_mask) == t.word_value).all(axis=0)
         return cand[keep]
 
     def _fill(self, t: _Template, match, g, rs, rl, k0, out: Decoded, bad) -> None:

@@ -118,16 +118,21 @@ def _eight_digits(d: np.ndarray) -> np.ndarray:
     return (d * _U(10000) + (d >> _U(32))) & _U(0xFFFFFFFF)
 
 
-def _windows(words: np.ndarray, ends: np.ndarray, nw: int) -> np.ndarray:
-    """The ``8 * nw`` bytes before each of ``ends`` as little-endian words, shape (nw, n).
+def words_at(words: np.ndarray, pos: np.ndarray, n: int) -> np.ndarray:
+    """The ``8 * n`` bytes from each of ``pos`` as little-endian words, shape (n, len(pos)).
 
-    ``words`` is the buffer viewed as aligned uint64; byte ``j`` of the window is byte
-    ``j % 8`` of word ``j // 8``.
+    ``words`` is the buffer viewed as aligned uint64 (with a word to spare after the
+    last byte read); byte ``j`` is byte ``j % 8`` of word ``j // 8``.  Each word is put
+    together from the two aligned words it straddles.
     """
-    p = ends - 8 * nw
-    r = ((p & 7) << 3).astype(_U)
-    a = words[(p >> 3) + np.arange(nw + 1)[:, None]]
-    return (a[:nw] >> r) | (a[1:] << (_U(64) - r))
+    r = ((pos & 7) << 3).astype(_U)
+    a = words[(pos >> 3) + np.arange(n + 1)[:, None]]
+    return (a[:n] >> r) | (a[1:] << (_U(64) - r))
+
+
+def _windows(words: np.ndarray, ends: np.ndarray, nw: int) -> np.ndarray:
+    """The ``8 * nw`` bytes before each of ``ends`` (:func:`words_at`)."""
+    return words_at(words, ends - 8 * nw, nw)
 
 
 def _digits(buf, w, ends, lens, signed, points_ok: bool = True):
