@@ -282,67 +282,93 @@ def parse_tokens(
         # In blocks: the arrays of a block stay in the CPU cache, and their memory is
         # reused from block to block instead of being returned to the system and faulted
         # in again (glibc trims the heap above a threshold; 4096 tokens stay below it).
+        # Tokens with an exponent (rare in logs) are read together at the end.
+        later = []
         for a in range(0, idx.size, BLOCK):
             b = idx[a : a + BLOCK]
-            _bulk(buf, words, starts[b] + shift, lens[b], b, out, ok, slow, as_int, strict_json)
+            t = _Tokens(buf, words, starts[b] + shift, lens[b], as_int)
+            t.digits()
+            retried = not as_int and not t.fine.all()
+            if retried:
+                later.append(b[~t.fine])
+            _finish(t, b, out, ok, slow, as_int, strict_json, retried)
+        if later:
+            b = np.concatenate(later)
+            t = _Tokens(buf, words, starts[b] + shift, lens[b], as_int)
+            t.exponent()
+            _finish(t, b, out, ok, slow, as_int, strict_json)
     todo = np.concatenate(slow)
     if todo.size:
         _python(raw, starts, lens, todo, out, ok, as_int, strict_json)
     return out, ok
 
 
-def _bulk(buf, words, starts, lens, idx, out, ok, slow, as_int, strict_json) -> None:
-    ends = starts + lens
-    nw = -(-int(lens.max()) // 8)
-    w = _windows(words, ends, nw)
-    c0 = buf[starts]
-    neg = c0 == 45
-    signed = neg | (c0 == 43)
-    mant, n_frac, has_dot, fine = _digits(buf, w, ends, lens, signed, points_ok=not as_int)
-    m_len = lens
-    e10 = np.zeros(lens.size, dtype=np.int64)
-    has_e = np.zeros(lens.size, dtype=bool)
-    if not as_int and not fine.all():
-        # An exponent: the mantissa is before the mark, a signed integer after it.
-        e = np.flatnonzero(~fine)
-        marks = _zero_bytes((w[:, e] | _CASE) ^ _ES)
-        marks &= np.take(_FROM[3 - nw :], MAX_TOKEN - lens[e], axis=1) & _HI
+class _Tokens:
+    """Tokens being read: their windows, sign, mantissa, point and exponent."""
+
+    def __init__(self, buf, words, starts, lens, as_int: bool) -> None:
+        self.buf, self.words, self.starts, self.lens = buf, words, starts, lens
+        self.as_int = as_int
+        self.ends = starts + lens
+        self.nw = -(-int(lens.max()) // 8)
+        self.w = _windows(words, self.ends, self.nw)
+        self.c0 = buf[starts]
+        self.neg = self.c0 == 45
+        self.signed = self.neg | (self.c0 == 43)
+        self.m_len = lens  # bytes before the exponent mark (all without one)
+        self.e10 = np.zeros(lens.size, dtype=np.int64)
+        self.has_e = np.zeros(lens.size, dtype=bool)
+
+    def digits(self) -> None:
+        """Read every token as digits with at most one point (``fine`` where it is)."""
+        self.mant, self.n_frac, self.has_dot, self.fine = _digits(
+            self.buf, self.w, self.ends, self.lens, self.signed, points_ok=not self.as_int
+        )
+
+    def exponent(self) -> None:
+        """Read every token as a mantissa, a mark (e, E) and a signed integer."""
+        nw, lens, buf = self.nw, self.lens, self.buf
+        marks = _zero_bytes((self.w | _CASE) ^ _ES)
+        marks &= np.take(_FROM[3 - nw :], MAX_TOKEN - lens, axis=1) & _HI
         single = (((marks >> _U(7)) * _ONES) >> _U(56)).sum(axis=0) == 1
-        j_e = _flag_position(marks, nw)
-        keep = single
-        e, j_e = e[keep], j_e[keep]
-        if e.size:
-            x_len = 8 * nw - 1 - j_e
-            c1 = buf[ends[e] - np.maximum(x_len, 1)]
-            x_signed = ((c1 == 45) | (c1 == 43)) & (x_len >= 1)
-            xv, _, _, x_ok = _digits(
-                buf, w[:, e], ends[e], np.maximum(x_len, 1), x_signed, points_ok=False
-            )
-            x_ok &= (x_len >= 1) & (x_len - x_signed <= 4)
-            m_len = lens.copy()
-            m_len[e] = lens[e] - x_len - 1
-            em = np.clip(m_len[e], 1, 8 * nw)
-            mw = _windows(words, starts[e] + em, nw)
-            mant[e], n_frac[e], has_dot[e], m_ok = _digits(buf, mw, starts[e] + em, em, signed[e])
-            fine[e] = m_ok & x_ok & (m_len[e] >= 1)
-            xv = xv.astype(np.int64)
-            e10[e] = np.where(c1 == 45, -xv, xv)
-            has_e[e] = True
+        j_e = np.where(single, _flag_position(marks, nw), 8 * nw - 1)
+        x_len = 8 * nw - 1 - j_e  # bytes after the mark
+        c1 = buf[self.ends - np.maximum(x_len, 1)]
+        x_signed = ((c1 == 45) | (c1 == 43)) & (x_len >= 1)
+        xv, _, _, x_ok = _digits(buf, self.w, self.ends, np.maximum(x_len, 1), x_signed, False)
+        x_ok &= single & (x_len >= 1) & (x_len - x_signed <= 4)
+        self.m_len = lens - x_len - 1
+        em = np.clip(self.m_len, 1, 8 * nw)
+        mw = _windows(self.words, self.starts + em, nw)
+        self.mant, self.n_frac, self.has_dot, m_ok = _digits(
+            buf, mw, self.starts + em, em, self.signed
+        )
+        self.fine = m_ok & x_ok & (self.m_len >= 1)
+        xv = xv.astype(np.int64)
+        self.e10 = np.where(c1 == 45, -xv, xv)
+        self.has_e = single
+
+
+def _finish(t: _Tokens, idx, out, ok, slow, as_int, strict_json, retried=False) -> None:
+    """Check the grammar, convert the tokens that are ``fine`` and store them at ``idx``;
+    the others go to ``slow`` (but for those not ``fine``, if ``retried`` later)."""
+    fine = t.fine
     if strict_json:
         # No '+', no leading zero (0 stands alone before the point or the exponent),
         # digits on both sides of the point.
-        lead_zero = buf[starts + signed] == 48
-        digits_before = m_len - signed - np.where(has_dot, n_frac + 1, 0)
-        fine &= (c0 != 43) & ~(lead_zero & (digits_before > 1)) & (digits_before >= 1)
-        fine &= ~has_dot | (n_frac >= 1)
+        lead_zero = t.buf[t.starts + t.signed] == 48
+        digits_before = t.m_len - t.signed - t.has_dot - t.n_frac
+        fine = fine & (t.c0 != 43) & ~(lead_zero & (digits_before > 1)) & (digits_before >= 1)
+        fine &= ~t.has_dot | (t.n_frac >= 1)
     if as_int:
-        fine &= ~has_dot & (mant < _U(1 << 63))
-        v = mant.astype(np.int64)
-        out[idx] = np.where(neg, -v, v)
+        fine &= ~t.has_dot & (t.mant < _U(1 << 63))
+        v = t.mant.astype(np.int64)
+        out[idx] = np.where(t.neg, -v, v)
         ok[idx] = fine
         slow.append(idx[~fine])  # Python says what these are (-2**63 fits, 1.5 does not)
         return
-    e10 -= n_frac
+    mant = t.mant
+    e10 = t.e10 - t.n_frac
     zero = mant == 0
     scale = np.minimum(np.abs(e10), 27)
     up = e10 > 0
@@ -370,8 +396,9 @@ def _bulk(buf, words, starts, lens, idx, out, ok, slow, as_int, strict_json) -> 
         val = np.where(up, mf * p, mf / p)
         fast = fine & (zero | ((mant < _U(1 << 53)) & (np.abs(e10) <= 22)))
     # json.loads reads an integer token as an int: "-0" is 0, not -0.0.
-    negative = neg & ~(strict_json & zero & ~has_dot & ~has_e)
+    negative = t.neg & ~(strict_json & zero & ~t.has_dot & ~t.has_e)
     np.negative(val, out=val, where=negative)
     out[idx] = val
     ok[idx] = fast
-    slow.append(idx[~fast])
+    # Python takes the rest, but for what a later pass reads (exponents).
+    slow.append(idx[~fast & t.fine] if retried else idx[~fast])

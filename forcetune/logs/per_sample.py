@@ -265,7 +265,14 @@ def _read(mcap: Container, cmap: ChannelMap) -> Log:
                     rate_hz=s.time.rate_hz,
                 )
                 sig, sw = place(
-                    tb, s.signal, vals, s.unit, where=s.where(), topic=t, origin_ns=mcap.origin_ns
+                    tb,
+                    s.signal,
+                    vals,
+                    s.unit,
+                    where=s.where(),
+                    topic=t,
+                    origin_ns=mcap.origin_ns,
+                    copy=False,  # vals is this signal's own array
                 )
             except ValueError as exc:
                 raise InputError(f"{name}: {exc}") from None

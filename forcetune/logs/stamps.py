@@ -311,6 +311,7 @@ def place(
     where: str | None = None,
     topic: str | None = None,
     origin_ns: int = 0,
+    copy: bool = True,
 ) -> tuple[Signal, list[str]]:
     """Put the values of one signal, one per stamp of ``tb``, on its grid.
 
@@ -324,6 +325,9 @@ def place(
         Where the samples came from, for messages; recorded topic.
     origin_ns : int
         ``t=0`` of the messages.
+    copy : bool
+        False lets the signal keep ``values`` itself when nothing moves (in order, no
+        sample dropped or missing): for a caller that hands over an array of its own.
 
     Returns
     -------
@@ -389,7 +393,7 @@ def place(
         kept_k, kept_v = ki, values
     n = tb.n
     if kept_k.size == n:  # no sample missing: the kept values are the signal
-        out = np.array(kept_v, dtype=np.float64)
+        out = np.array(kept_v, dtype=np.float64, copy=copy or None)
         gaps.extend(nonfinite_gaps(out, t0_ns, fs, label, origin_ns))
     else:
         out = np.full(n, np.nan)
