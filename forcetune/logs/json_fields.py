@@ -59,6 +59,9 @@ _PAD = -(-max(PAD_BEFORE, PAD_AFTER, 1) // 8) * 8
 #: What a JSON text is made of, for the one message a template is made from: strings,
 #: literals, runs of number bytes (all numbers, as the text is valid JSON).
 _LEXEME = re.compile(rb'"(?:[^"\\]|\\.)*"|true|false|null|-?Infinity|NaN|[-+0-9.eE]+', re.DOTALL)
+#: Words of template text compared at once (arrays small enough to be reused, not
+#: faulted in afresh; see numbers.BLOCK).
+_BLOCK_WORDS = 16384
 #: Stamps from seconds up to this many are kept in int64 ns.
 _MAX_STAMP_S = 9_000_000_000
 _CONSTANTS = {b"NaN": float("nan"), b"Infinity": float("inf"), b"-Infinity": float("-inf")}
@@ -363,10 +366,13 @@ class JsonFields:
         starts[0], starts[1:] = base[cand], re_[at]
         stops[:n], stops[n] = rs[at], end[cand]
         keep = (stops - starts == t.seg_len).all(axis=0)
-        if t.word_seg.size:  # the text, eight bytes at a time
-            pos = starts[t.word_seg] + t.word_off
-            got = words_at(g.view("<u8"), pos.reshape(-1), 1).reshape(pos.shape)
-            keep &= ((got & t.word_mask) == t.word_value).all(axis=0)
+        if t.word_seg.size:  # the text, eight bytes at a time, a block of messages at once
+            g_words = g.view("<u8")
+            step = max(1, _BLOCK_WORDS // t.word_seg.size)
+            for a in range(0, cand.size, step):
+                pos = starts[t.word_seg, a : a + step] + t.word_off
+                got = words_at(g_words, pos.reshape(-1), 1).reshape(pos.shape)
+                keep[a : a + step] &= ((got & t.word_mask) == t.word_value).all(axis=0)
         return cand[keep]
 
     def _fill(self, t: _Template, match, g, rs, rl, k0, out: Decoded, bad) -> None:
