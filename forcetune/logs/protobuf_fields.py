@@ -103,6 +103,17 @@ def numeric_paths(types: dict, root: str, depth: int = 0) -> list[tuple[str, str
     return out
 
 
+def _occurrence(m: int, lf: _Leaf) -> list:
+    """Where a leaf was found in each of ``m`` messages (position -1: nowhere)."""
+    return [
+        np.full(m, -1, np.int64),
+        np.zeros(m, np.int64),
+        np.zeros(m, np.int64),
+        lf,
+        np.zeros(m, np.uint64),
+    ]
+
+
 class ProtobufFields:
     """Decoder of one protobuf channel.
 
@@ -202,15 +213,11 @@ class ProtobufFields:
     def _walk(self, raw, starts, stops, node: _Node, res: dict, fail: np.ndarray) -> None:
         m = starts.size
         wanted_leaf = dict(node.leaves)
-        # per leaf: value position, wire type, length; per child: byte range
+        # per leaf: value position, wire type, length, the leaf, the varint value (read
+        # on the way); per child: byte range
         for ls in wanted_leaf.values():
             for lf in ls:
-                res[lf.key] = [
-                    np.full(m, -1, np.int64),
-                    np.zeros(m, np.int64),
-                    np.zeros(m, np.int64),
-                    lf,
-                ]
+                res[lf.key] = _occurrence(m, lf)
         child_rng = {
             f: [np.full(m, -1, np.int64), np.zeros(m, np.int64), np.zeros(m, np.int64)]
             for f in node.children
@@ -232,8 +239,9 @@ class ProtobufFields:
             vs = p + tl
             nxt = np.zeros_like(p)
             is_v = wt == VARINT
+            vval = np.zeros(p.size, dtype=np.uint64)
             if is_v.any():
-                _, vl = varints(raw, vs[is_v], 10)
+                vval[is_v], vl = varints(raw, vs[is_v], 10)
                 bad[is_v] |= vl == 0
                 nxt[is_v] = vs[is_v] + vl
             is_8 = wt == I64
@@ -265,6 +273,7 @@ class ProtobufFields:
                         r[0][rows] = np.where(wt[sel] == LEN, dstart[sel], vs[sel])
                         r[1][rows] = wt[sel]
                         r[2][rows] = dlen[sel]
+                        r[4][rows] = vval[sel]
                     else:
                         packed = wt[sel] == LEN
                         # unpacked: the index-th occurrence; packed: inside the run (a
@@ -275,6 +284,7 @@ class ProtobufFields:
                         r[0][rr] = np.where(packed[hit], dstart[sel][hit], vs[sel][hit])
                         r[1][rr] = np.where(packed[hit], LEN, ewt)
                         r[2][rr] = dlen[sel][hit]
+                        r[4][rr] = vval[sel][hit]
             for f in node.children:
                 sel = np.flatnonzero((fnum == f) & (wt == LEN) & ~bad)
                 if not sel.size:
@@ -295,17 +305,20 @@ class ProtobufFields:
             subfail = np.zeros(have.size, bool)
             self._walk(raw, c[0][have], c[1][have], child, sub, subfail)
             fail[have[subfail]] = True
-            for key, (vpos, vwt, vlen, lf) in sub.items():
-                full = [np.full(m, -1, np.int64), np.zeros(m, np.int64), np.zeros(m, np.int64), lf]
-                full[0][have], full[1][have], full[2][have] = vpos, vwt, vlen
+            for key, occurrence in sub.items():
+                full = _occurrence(m, occurrence[3])
+                for a, b in zip(full, occurrence, strict=True):
+                    if isinstance(a, np.ndarray):
+                        a[have] = b
                 res[key] = full
 
     def _value(self, raw, r, fail) -> tuple[np.ndarray, np.ndarray]:
-        vpos, vwt, vlen, lf = r
+        vpos, vwt, vlen, lf, vval = r
         name, ewt, how = _T[lf.ptype]
         m = vpos.size
         out = np.full(m, lf.default, dtype=np.float64)
         ival = np.full(m, int(lf.default), dtype=np.int64)
+        int_ok = np.ones(m, bool)  # the value fits in int64 (uint64 >= 2**63 does not)
         present = np.ones(m, bool)
         got = vpos >= 0
         if lf.index is not None:
@@ -340,8 +353,13 @@ class ProtobufFields:
         sel = np.flatnonzero(direct)
         if sel.size:
             if how == "int" or how == "uint" or how == "zigzag":
-                v, ln = varints(raw, pos[sel], 10)
-                fail[sel[ln == 0]] = True
+                unpacked = ~packed[sel]  # read by the walk already
+                if unpacked.all():
+                    v = vval[sel]
+                else:
+                    v, ln = varints(raw, pos[sel], 10)
+                    fail[sel[ln == 0]] = True
+                    v[unpacked] = vval[sel[unpacked]]
                 if how == "int":
                     iv = v.view(np.int64)
                     if name == "int32":
@@ -350,6 +368,7 @@ class ProtobufFields:
                     out[sel] = iv
                 elif how == "uint":
                     ival[sel] = v.astype(np.int64)
+                    int_ok[sel] = v < np.uint64(1 << 63)
                     out[sel] = v.astype(np.float64)
                 else:
                     iv = (v >> np.uint64(1)).view(np.int64) ^ -(v & np.uint64(1)).view(np.int64)
@@ -357,11 +376,14 @@ class ProtobufFields:
                     out[sel] = iv
             else:
                 size = np.dtype(how).itemsize
-                b = raw[np.minimum(pos[sel, None] + np.arange(size), raw.size - 1)]
-                v = np.ascontiguousarray(b).view(how).reshape(-1)
+                # Inside the message (the walk checked): one row copy each.
+                at = np.minimum(pos[sel], raw.size - size)
+                v = np.lib.stride_tricks.sliding_window_view(raw, size)[at].view(how).reshape(-1)
                 out[sel] = v
                 ival[sel] = v.astype(np.int64) if how[1] != "f" else 0
-        return out, ival, present
+                if how == "<u8":
+                    int_ok[sel] = v < np.uint64(1 << 63)
+        return out, ival, present, int_ok
 
     def decode(self, buf, starts: np.ndarray, stops: np.ndarray) -> Decoded:
         """Decode the messages ``buf[starts[i]:stops[i]]``."""
@@ -375,14 +397,15 @@ class ProtobufFields:
         self._walk(raw, starts.astype(np.int64), stops.astype(np.int64), self.tree, res, fail)
         for w in self.wants:
             if w.kind == "stamp":
-                _, is_, ps = self._value(raw, res[(w, "sec")], fail)
-                _, in_, pn = self._value(raw, res[(w, "nsec")], fail)
+                _, is_, ps, so = self._value(raw, res[(w, "sec")], fail)
+                _, in_, pn, no = self._value(raw, res[(w, "nsec")], fail)
                 out.values[w][:] = is_ * 1_000_000_000 + in_
-                out.present[w][:] = ps & pn
+                # ns since the epoch must fit in int64 (seconds below 9e9: year 2255)
+                out.present[w][:] = ps & pn & so & no & (np.abs(is_) < 9_000_000_000)
             else:
-                fv, iv, pv = self._value(raw, res[(w, None)], fail)
+                fv, iv, pv, io = self._value(raw, res[(w, None)], fail)
                 out.values[w][:] = iv if w.kind == "int" else fv
-                out.present[w][:] = pv
+                out.present[w][:] = pv & io if w.kind == "int" else pv
         for i in np.flatnonzero(fail).tolist():
             self._one(bytes(raw[starts[i] : stops[i]]), out, i)
         return out
@@ -422,12 +445,15 @@ class ProtobufFields:
                     a, b = self.stamp_parts.get(w) or next(
                         p for p in STAMP_FIELDS if hasattr(v, p[0]) and hasattr(v, p[1])
                     )
-                    out.values[w][i] = int(getattr(v, a)) * 1_000_000_000 + int(getattr(v, b))
+                    sec = int(getattr(v, a))
+                    if abs(sec) >= 9_000_000_000:
+                        raise OverflowError
+                    out.values[w][i] = sec * 1_000_000_000 + int(getattr(v, b))
                 else:
                     v = get_path(msg, w.path.parts, getattr)
                     out.values[w][i] = int(v) if w.kind == "int" else float(v)
                 out.present[w][i] = True
-            except (KeyError, AttributeError, StopIteration, TypeError, ValueError):
+            except (KeyError, AttributeError, StopIteration, TypeError, ValueError, OverflowError):
                 out.present[w][i] = False
         out.failed[i] = False
 
