@@ -19,7 +19,7 @@ coverage of the reported 95 % intervals (target 90-98 %).  Then the inner-loop m
 against the simulator's own inner-loop FRF over 0.5-20 Hz (target 1 % and 1 degree, case
 2), and the wall time of one ``identify`` on a 10-minute log (target 2 s).
 
-Run: ``python benchmarks/identify_accuracy.py [--reps 50]``.
+Run: ``python benchmarks/identify_accuracy.py [--reps 200]``.
 """
 
 from __future__ import annotations
@@ -172,7 +172,7 @@ def inner_loop_errors(model, rig) -> dict[str, tuple[float, float]]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument(
-        "--reps", type=int, default=50, help="seeded runs per case (0: timing only)"
+        "--reps", type=int, default=200, help="seeded runs per case (0: timing only)"
     )
     parser.add_argument("--first-seed", type=int, default=0, help="seeds first-seed ... + reps - 1")
     parser.add_argument("--no-timing", action="store_true", help="skip the 10-minute log")

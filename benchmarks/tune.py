@@ -136,13 +136,17 @@ def on_simulator(case: int, noise: bool) -> None:
             fd = np.fft.rfft(sim.log.signal("f_des").values[a:b])[3 * ms.lines]
             h = f / fd
             td = r.coefficients.delay["designed_delay_s"]
+            # the prediction also holds points between the lines; compare at the lines
+            idx = np.searchsorted(r.f_hz, fl - 1e-9)
+            assert np.allclose(r.f_hz[idx], fl), "prediction points miss the lines"
+            at_lines = r.chosen.ratio[idx]
             ph = np.degrees(np.max(np.abs(np.angle(h * np.exp(2j * np.pi * fl * td)))))
             line += (
                 f" predicted |f/f_des| {r.chosen.tracking.magnitude_min:.4f}-"
                 f"{r.chosen.tracking.magnitude_max:.4f}, measured {np.min(np.abs(h)):.4f}-"
                 f"{np.max(np.abs(h)):.4f}, phase {ph:.2f} deg (designed delay"
                 f" {1e3 * td:.3f} ms); measured/predicted - 1 <="
-                f" {np.max(np.abs(h / r.chosen.ratio - 1)):.1e}"
+                f" {np.max(np.abs(h / at_lines - 1)):.1e}"
             )
         else:
             line += f" run stopped: {sim.interlock.message}"
