@@ -196,14 +196,15 @@ def _reference_json(payload: bytes, want: Want):
     """(present, value) from json.loads, or "failed"; raises for a non-numeric field."""
     try:
         doc = json.loads(payload)
-    except ValueError:
+    except (ValueError, RecursionError):
         return "failed"
     try:
         v = get_path(doc, want.path.parts)
     except KeyError:
         return False, None
-    if want.kind == "stamp":  # fields.stamp_ns: integer parts, exact
-        return True, int(v["sec"]) * 10**9 + int(v["nanosec"])
+    if want.kind == "stamp":  # fields.stamp_ns: integer parts, exact, in int64
+        ns = int(v["sec"]) * 10**9 + int(v["nanosec"])
+        return (True, ns) if -(2**63) <= ns < 2**63 else (False, None)
     if v is None:
         return (want.kind == "float"), float("nan")
     if isinstance(v, (bool, str, list, dict)):
@@ -232,8 +233,8 @@ def _chunk(payloads: list[bytes], rng: random.Random, touching: bool = False):
     return buf, starts, starts + np.array([len(p) for p in payloads])
 
 
-def _check_json(payloads, decoded):
-    for w in WANTS:
+def _check_json(payloads, decoded, wants=WANTS):
+    for w in wants:
         for i, p in enumerate(payloads):
             ref = _reference_json(p, w)
             if ref == "failed":
@@ -252,8 +253,22 @@ def _check_json(payloads, decoded):
                     assert got == value, (w.path.text, p)
 
 
-def test_json_bulk_decoding_is_what_json_loads_gives():
-    rng = random.Random(7)
+def _count_calls(monkeypatch, cls, name: str) -> list[int]:
+    """A one-element list counting the calls of ``cls.name`` from now on."""
+    calls = [0]
+    orig = getattr(cls, name)
+
+    def counted(self, *args):
+        calls[0] += 1
+        return orig(self, *args)
+
+    monkeypatch.setattr(cls, name, counted)
+    return calls
+
+
+@pytest.mark.parametrize("seed", [7, 20])
+def test_json_bulk_decoding_is_what_json_loads_gives(seed):
+    rng = random.Random(seed)
     payloads = [_message(rng, i) for i in range(3000)]
     payloads = [p for p in payloads if b'"valve":true' not in p and b'"valve":"n/a"' not in p]
     payloads = [p for p in payloads if b'"valve":[1]' not in p]
@@ -318,7 +333,7 @@ def _proto_schema():
     return GetMessageClass(pool.FindMessageTypeByName("t.All")), fds.SerializeToString(), scalars
 
 
-def test_protobuf_bulk_decoding_is_what_google_protobuf_gives():
+def test_protobuf_bulk_decoding_is_what_google_protobuf_gives(monkeypatch):
     from forcetune.logs.protobuf_fields import ProtobufFields
 
     cls, fds, scalars = _proto_schema()
@@ -365,8 +380,14 @@ def test_protobuf_bulk_decoding_is_what_google_protobuf_gives():
     wants += [Want(FieldPath.parse(p)) for p in ("packed[0]", "packed[2]", "loose[1]")]
     wants += [Want(FieldPath.parse("stamp"), "stamp"), Want(FieldPath.parse("stamp.nanos"))]
     dec = ProtobufFields("t.All", fds, wants)
+    slow = _count_calls(monkeypatch, ProtobufFields, "_one")
     buf, starts, stops = _chunk(payloads, random.Random(2))
     d = dec.decode(buf, starts, stops)
+    assert slow == [1]  # only the payload that is not a message left the bulk path
+    _check_protobuf(cls, payloads, wants, d)
+
+
+def _check_protobuf(cls, payloads, wants, d):
     for i, p in enumerate(payloads):
         try:
             ref = cls.FromString(p)
@@ -394,3 +415,152 @@ def test_protobuf_bulk_decoding_is_what_google_protobuf_gives():
                     assert struct.pack("<d", got) == struct.pack("<d", float(value)), w.path.text
                 else:
                     assert got == int(value), (w.path.text, i)
+
+
+def _json_decode(payloads: list[bytes], wants: list[Want]):
+    buf, starts, stops = _chunk(payloads, random.Random(0))
+    return JsonFields(wants).decode(buf, starts, stops)
+
+
+def test_json_regular_messages_never_leave_the_bulk_path(monkeypatch):
+    rng = random.Random(3)
+    payloads = []
+    for i in range(500):
+        t = 1_700_000_000 * 10**9 + i * 500_000
+        payloads.append(
+            f'{{"header":{{"stamp":{{"sec":{t // 10**9},"nanosec":{t % 10**9}}}}},'
+            f'"position":[{rng.gauss(0, 1e-3)!r},{rng.uniform(-1, 1):.6e}],'
+            f'"load":{{"force":{rng.gauss(0, 100)!r}}},"dp_raw":{rng.randint(-9, 9)}}}'.encode()
+        )
+    wants = [
+        Want(FieldPath.parse("position[0]")),
+        Want(FieldPath.parse("position[1]")),
+        Want(FieldPath.parse("load.force")),
+        Want(FieldPath.parse("dp_raw"), "int"),
+        Want(FieldPath.parse("header.stamp"), "stamp"),
+    ]
+    slow = _count_calls(monkeypatch, JsonFields, "_one")
+    d = _json_decode(payloads, wants)
+    assert slow == [0]
+    _check_json(payloads, d, wants)
+
+
+@pytest.mark.parametrize(
+    "payloads",
+    [
+        # a key given twice (json.loads keeps the last): never matched by position
+        [b'{"a":null,"b":1,"a":1}']
+        + [b'{"a":null,"b":%d,"a":%d}' % (i, 1000 + i) for i in range(1, 40)],
+        # a long string in the template, short ones after it, at the end of the chunk
+        [b'{"a":%d,"s":"ramping up hydraulic pump, wait for it"}' % i for i in range(30)]
+        + [b'{"a":%d,"s":"ok"}' % i for i in range(30, 60)],
+        # the first message cannot be a template (not JSON); the next ones can
+        [b'{"a":01}'] + [b'{"a":%d,"b":2}' % i for i in range(1, 40)],
+        # numbers nobody reads that are not JSON: json.loads refuses the message
+        [b'{"a":1,"c":2}']
+        + [
+            b'{"a":%d,"c":%s}' % (i, x)
+            for i, x in enumerate([b"01", b"1.2.3", b"-", b"1e5e5", b"7"])
+        ],
+        # null in an integer field: the sample lacks it (as json.loads + int() has it)
+        [b'{"a":null,"b":1}'] + [b'{"a":%d,"b":1}' % i for i in range(1, 20)],
+        # nested deeper than json.loads can go
+        [b'{"a":1,"b":2}', b'{"a":2,"b":' + b"[" * 100_000 + b"]" * 100_000 + b"}"],
+    ],
+    ids=[
+        "duplicate-key",
+        "short-string-last",
+        "untemplatable-first",
+        "invalid-unread",
+        "null-int",
+        "deep",
+    ],
+)
+def test_json_irregular_messages_are_what_json_loads_gives(payloads):
+    wants = [
+        Want(FieldPath.parse("a")),
+        Want(FieldPath.parse("b")),
+        Want(FieldPath.parse("a"), "int"),
+    ]
+    _check_json(payloads, _json_decode(payloads, wants), wants)
+
+
+def test_json_stamp_beyond_int64_is_missing_not_wrapped():
+    payloads = [b'{"h":{"sec":1,"nanosec":2}}'] + [
+        b'{"h":{"sec":%d,"nanosec":%d}}' % (s, s * 10**9)
+        for s in (8_999_999_999, -8_999_999_999, 3)
+    ]
+    d = _json_decode(payloads, [w := Want(FieldPath.parse("h"), "stamp")])
+    assert d.present[w].tolist() == [True, False, False, True]
+    assert d.values[w][[0, 3]].tolist() == [1_000_000_002, 6_000_000_000]
+
+
+def _varint(v: int) -> bytes:
+    out = bytearray()
+    while True:
+        out.append((v & 0x7F) | (0x80 if v > 0x7F else 0))
+        v >>= 7
+        if not v:
+            return bytes(out)
+
+
+def test_protobuf_malformed_and_oversized_fields_are_what_google_protobuf_gives():
+    from forcetune.logs.protobuf_fields import ProtobufFields
+
+    cls, fds, scalars = _proto_schema()
+    field = {name: k for k, (name, _) in enumerate(scalars, start=1)}
+    big = _varint((1 << 40) + 5)  # a 32-bit field holding 41 bits: the low 32 count
+    payloads = [
+        bytes([field["u32"] << 3]) + big,
+        bytes([field["s32"] << 3]) + big,
+        bytes([field["i32"] << 3]) + big,
+        bytes([field["u32"] << 3 | 2, 1, 5]),  # LEN on a singular field: unknown to protobuf
+        bytes([field["u32"] << 3, 3, field["u32"] << 3 | 2, 1, 5]),
+        b"\xaa\x01\x02\x01\xff\x01",  # loose: a packed varint running past its field
+        b"\xaa\x01\x03\x01\x02\x03",  # loose: well-formed packed varints
+    ]
+    wants = [Want(FieldPath.parse(n)) for n in ("u32", "s32", "i32", "loose[1]")]
+    wants += [Want(FieldPath.parse(n), "int") for n in ("u32", "s32", "i32")]
+    buf, starts, stops = _chunk(payloads, random.Random(4))
+    _check_protobuf(
+        cls, payloads, wants, ProtobufFields("t.All", fds, wants).decode(buf, starts, stops)
+    )
+
+
+def test_cdr_message_that_cannot_be_a_template_fails_alone():
+    from forcetune.logs.cdr_fields import CdrFields
+
+    w = Want(FieldPath.parse("v"))
+    good = b"\x00\x01\x00\x00" + struct.pack("<d", 1.5) + struct.pack("<I", 3) + b"ok\x00"
+    bad = good[:12] + struct.pack("<I", 999) + good[16:]  # a string longer than the message
+    buf, starts, stops = _chunk([bad, good, good], random.Random(1))
+    d = CdrFields("t/msg/S", "float64 v\nstring s\n", [w]).decode(buf, starts, stops)
+    assert d.failed.tolist() == [True, False, False]
+    assert d.values[w][1:].tolist() == [1.5, 1.5]
+
+
+def test_empty_chunk_is_read_past(tmp_path):
+    from mcap.writer import Writer
+
+    from forcetune.logs import open_log
+
+    path = tmp_path / "a.mcap"
+    with open(path, "wb") as fh:
+        w = Writer(fh)
+        w.start(profile="", library="test")
+        cid = w.register_channel("/s", "json", w.register_schema("S", "jsonschema", b"{}"))
+        for i in range(50):
+            w.add_message(cid, log_time=10**9 + i * 10**6, data=b'{"v":%d}' % i, publish_time=0)
+        w.finish()
+    data = path.read_bytes()
+    header_end = 8 + 9 + struct.unpack_from("<Q", data, 9)[0]
+    body = struct.pack("<QQQI", 0, 0, 0, 0) + struct.pack("<I", 0) + struct.pack("<Q", 0)
+    chunk = b"\x06" + struct.pack("<Q", len(body)) + body  # a Chunk with no records
+    path.write_bytes(data[:header_end] + chunk + data[header_end:])
+    cmap = {
+        "format": "forcetune.channel_map/1",
+        "time": {"source": "log_time"},
+        "signals": {"f": {"topic": "/s", "field": "v", "unit": "N"}},
+    }
+    log = open_log(path, cmap)
+    assert log.signals["f"].values.tolist() == list(range(50))

@@ -276,8 +276,10 @@ class CdrFields:
         size = (stops - starts).astype(np.int64)
         todo = size >= 4
         out.failed |= ~todo
-        for t_i in range(MAX_TEMPLATES + 1):
-            if not todo.any():
+        t_i = -1
+        while True:
+            t_i += 1
+            if t_i > MAX_TEMPLATES or not todo.any():
                 break
             with self._lock:  # chunks may be decoded on several threads
                 if t_i >= len(self.templates):
@@ -288,6 +290,7 @@ class CdrFields:
                     if t is None:
                         todo[i] = False
                         out.failed[i] = True
+                        t_i -= 1  # the next message may make this template
                         continue
                     self.templates.append(t)
                 t = self.templates[t_i]

@@ -122,6 +122,20 @@ def stamp_ns(obj, getter=None) -> int:
     raise KeyError("stamp")
 
 
+def sum_overflowed(a: np.ndarray, b: np.ndarray, total: np.ndarray) -> np.ndarray:
+    """Where the int64 sum ``total = a + b`` (computed in numpy) wrapped around.
+
+    Parameters
+    ----------
+    a, b, total : ndarray of int64, shape (n,)
+
+    Returns
+    -------
+    ndarray of bool, shape (n,)
+    """
+    return ((a ^ total) & (b ^ total)) < 0
+
+
 def numeric_leaves(obj, prefix: tuple = ()) -> list[tuple[tuple, object]]:
     """(path parts, value) of every number inside a decoded JSON value, in document
     order (booleans are not numbers)."""

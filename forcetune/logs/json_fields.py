@@ -48,6 +48,7 @@ from forcetune.logs.fields import (
     get_path,
     numeric_leaves,
     stamp_ns,
+    sum_overflowed,
 )
 from forcetune.logs.numbers import PAD_AFTER, PAD_BEFORE, parse_tokens, words_at
 
@@ -112,6 +113,8 @@ class _Template:
     columns : dict of Want to column
         Run index of the value (or (sec, nsec) run indices for a stamp), ``("const",
         value)`` for a literal, ``"null"``, or None where the template lacks the field.
+    unwanted : ndarray of int64
+        The numbers no column reads: checked against the JSON grammar only.
     """
 
     def __init__(self, ntok, numbers, segments, columns) -> None:
@@ -119,6 +122,13 @@ class _Template:
         self.numbers = numbers
         self.segments = segments
         self.columns = columns
+        read = set()
+        for col in columns.values():
+            if isinstance(col, int):
+                read.add(col)
+            elif isinstance(col, tuple) and col[0] != "const":
+                read.update(col)
+        self.unwanted = np.array([j for j in numbers.tolist() if j not in read], dtype=np.int64)
         self.seg_len = np.array([x.size for x in segments], dtype=np.int64)[:, None]
         # The segments as little-endian words: segment, offset in it, value, the bytes
         # that count.
@@ -181,7 +191,7 @@ class JsonFields:
     def _one(self, payload: bytes, out: Decoded, i: int) -> None:
         try:
             doc = json.loads(payload)
-        except (ValueError, UnicodeDecodeError):
+        except (ValueError, UnicodeDecodeError, RecursionError):
             out.failed[i] = True
             return
         for parts, _ in numeric_leaves(doc):
@@ -224,10 +234,20 @@ class JsonFields:
         """
         if b"\x00" in payload or payload[:2] in (b"\xff\xfe", b"\xfe\xff"):
             return None  # json.loads would read UTF-16/32: not byte-aligned with the runs
+        dup = False
+
+        def pairs(kv):
+            nonlocal dup
+            d = dict(kv)
+            dup |= len(d) != len(kv)
+            return d
+
         try:
-            doc = json.loads(payload)
-        except (ValueError, UnicodeDecodeError):
+            doc = json.loads(payload, object_pairs_hook=pairs)
+        except (ValueError, UnicodeDecodeError, RecursionError):
             return None
+        if dup:
+            return None  # a key given twice: json.loads keeps the last, out of text order
         leaves = numeric_leaves(doc)
         values = [
             mt
@@ -319,8 +339,10 @@ class JsonFields:
         ntok[bad] = -1
 
         todo = ~bad
-        for t_i in range(MAX_TEMPLATES + 1):
-            if not todo.any():
+        t_i = -1
+        while True:
+            t_i += 1
+            if t_i > MAX_TEMPLATES or not todo.any():
                 break
             with self._lock:  # chunks may be decoded on several threads
                 if t_i >= len(self.templates):
@@ -333,6 +355,7 @@ class JsonFields:
                     if t is None:
                         todo[i] = False
                         bad[i] = True
+                        t_i -= 1
                         continue
                     self.templates.append(t)
                 t = self.templates[t_i]
@@ -366,6 +389,8 @@ class JsonFields:
         starts[0], starts[1:] = base[cand], re_[at]
         stops[:n], stops[n] = rs[at], end[cand]
         keep = (stops - starts == t.seg_len).all(axis=0)
+        cand, starts = cand[keep], starts[:, keep]  # only these are read: within the message
+        keep = keep[keep]
         if t.word_seg.size:  # the text, eight bytes at a time, a block of messages at once
             g_words = g.view("<u8")
             step = max(1, _BLOCK_WORDS // t.word_seg.size)
@@ -385,8 +410,9 @@ class JsonFields:
                 continue
             self.found.add(w)
             if col == "null":
-                out.values[w][rows] = np.nan
-                out.present[w][rows] = True
+                if w.kind == "float":
+                    out.values[w][rows] = np.nan
+                out.present[w][rows] = w.kind == "float"
             elif isinstance(col, tuple) and col[0] == "const":
                 out.values[w][rows] = col[1]
                 out.present[w][rows] = True
@@ -395,6 +421,8 @@ class JsonFields:
                 jobs[True].append((w, 1, r0 + col[1]))
             else:
                 jobs[w.kind == "int"].append((w, -1, r0 + col))
+        # json.loads refuses a message with any number that is not JSON, read or not
+        jobs[False].extend((None, -2, r0 + j) for j in t.unwanted.tolist())
         for as_int, items in jobs.items():
             if not items:
                 continue
@@ -403,13 +431,18 @@ class JsonFields:
             n = match.size
             for k, (w, part, _) in enumerate(items):
                 vk, okk = v[k * n : (k + 1) * n], ok[k * n : (k + 1) * n]
-                if part == 0:  # seconds of a stamp (ns must fit in int64: slow path else)
+                if w is None:
+                    pass
+                elif part == 0:  # seconds of a stamp (ns must fit in int64: slow path else)
                     okk &= np.abs(vk) < _MAX_STAMP_S
                     out.values[w][rows] = vk * 1_000_000_000
                     out.present[w][rows] = okk
                 elif part == 1:  # its nanoseconds: the seconds came just before
-                    out.values[w][rows] += vk
-                    out.present[w][rows] &= okk
+                    sec_ns = out.values[w][rows]  # a view where rows is a slice
+                    total = sec_ns + vk
+                    fits = ~sum_overflowed(sec_ns, vk, total)
+                    out.values[w][rows] = total
+                    out.present[w][rows] &= okk & fits
                 else:
                     out.values[w][rows] = vk
                     out.present[w][rows] = okk

@@ -22,7 +22,15 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from forcetune.logs.channel_map import STAMP_FIELDS, FieldPath, format_path
-from forcetune.logs.fields import Decoded, NoSuchField, NotNumeric, Want, empty, get_path
+from forcetune.logs.fields import (
+    Decoded,
+    NoSuchField,
+    NotNumeric,
+    Want,
+    empty,
+    get_path,
+    sum_overflowed,
+)
 from forcetune.logs.protowire import I32, I64, LEN, VARINT, varints
 
 # FieldDescriptorProto.Type
@@ -324,6 +332,10 @@ class ProtobufFields:
         if lf.index is not None:
             present = got.copy()
         packed = got & (vwt == LEN)
+        if lf.index is None:  # LEN on a singular field: an unknown field to the reference
+            fail |= packed
+            packed = np.zeros(m, bool)
+            present &= ~(got & (vwt == LEN))
         direct = got & ~packed
         bad_wt = direct & (vwt != ewt)
         fail |= bad_wt
@@ -341,13 +353,16 @@ class ProtobufFields:
                 end = vpos + vlen
                 p = vpos[packed]
                 okp = np.ones(p.size, bool)
+                bad = np.zeros(p.size, bool)
                 for _ in range(k):
                     _, ln = varints(raw, p, 10)
-                    okp &= ln > 0
+                    bad |= ln == 0
                     p = p + ln
-                okp &= p < end[packed]
+                bad |= p > end[packed]  # an element runs past the field: malformed
+                okp &= ~bad & (p < end[packed])
                 pos[packed] = p
                 idx = np.flatnonzero(packed)
+                fail[idx[bad]] = True
                 present[idx[~okp]] = False
                 direct[idx[okp]] = True
         sel = np.flatnonzero(direct)
@@ -358,8 +373,12 @@ class ProtobufFields:
                     v = vval[sel]
                 else:
                     v, ln = varints(raw, pos[sel], 10)
-                    fail[sel[ln == 0]] = True
+                    # the element must end inside its packed field
+                    past = ~unpacked & (pos[sel] + ln > vpos[sel] + vlen[sel])
+                    fail[sel[(ln == 0) | past]] = True
                     v[unpacked] = vval[sel[unpacked]]
+                if name in ("uint32", "sint32"):  # the reference keeps the low 32 bits
+                    v = v & np.uint64(0xFFFFFFFF)
                 if how == "int":
                     iv = v.view(np.int64)
                     if name == "int32":
@@ -399,9 +418,12 @@ class ProtobufFields:
             if w.kind == "stamp":
                 _, is_, ps, so = self._value(raw, res[(w, "sec")], fail)
                 _, in_, pn, no = self._value(raw, res[(w, "nsec")], fail)
-                out.values[w][:] = is_ * 1_000_000_000 + in_
+                sec_ns = is_ * 1_000_000_000
+                total = sec_ns + in_
+                out.values[w][:] = total
                 # ns since the epoch must fit in int64 (seconds below 9e9: year 2255)
-                out.present[w][:] = ps & pn & so & no & (np.abs(is_) < 9_000_000_000)
+                fits = (np.abs(is_) < 9_000_000_000) & ~sum_overflowed(sec_ns, in_, total)
+                out.present[w][:] = ps & pn & so & no & fits
             else:
                 fv, iv, pv, io = self._value(raw, res[(w, None)], fail)
                 out.values[w][:] = iv if w.kind == "int" else fv

@@ -265,6 +265,8 @@ def message_table(buf, records: RecordTable) -> MessageTable:
     if np.any(msgs.lengths < head):
         raise RecordError("a Message record is shorter than its header")
     raw = np.frombuffer(buf, np.uint8)
+    if not msgs.starts.size:  # e.g. an empty chunk, shorter than one message header
+        raw = np.zeros(head, np.uint8)
     rows = np.lib.stride_tricks.sliding_window_view(raw, head)[msgs.starts]  # one copy per row
     fields = rows.view(_MESSAGE_HEAD).reshape(-1)
     return MessageTable(
