@@ -103,6 +103,20 @@ def test_duplicates_backwards_nonfinite_and_clock_jump():
     assert s.segments() == [(0, 100), (101, 200), (201, n)]
 
 
+def test_stamp_more_than_2_63_ns_away_is_a_clock_jump():
+    """Intervals to a wild stamp exceed int64: it is left out, the rest is read."""
+    n = 1000
+    t = 1_700_000_000 * 10**9 + np.arange(n, dtype=np.int64) * 1_000_000
+    t[500] = -8_999_999_999 * 10**9
+    s, w = signal_from_stamps("x", t, np.arange(n, dtype=float), "m")
+    assert any("away from the longest run" in x for x in w)
+    assert s.n == n and abs(s.sample_rate_hz - 1000.0) < 1e-9
+    assert [g.kind for g in s.gaps] == ["clock_jump", "gap"]
+    assert np.isnan(s.values[500]) and np.array_equal(
+        np.delete(s.values, 500), np.delete(np.arange(n), 500)
+    )
+
+
 def test_drifting_clock_keeps_every_sample_on_its_instant():
     """A DAQ 50 ppm fast over 10 minutes: a nominal 2 kHz grid would be 60 samples off at
     the end; the fitted grid keeps every sample."""

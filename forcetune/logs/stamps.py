@@ -191,6 +191,13 @@ def _line(x: np.ndarray, y: np.ndarray) -> tuple[float, float]:
     return b, ym - b * xm
 
 
+def _intervals(sorted_ns: np.ndarray) -> np.ndarray:
+    """Intervals between sorted int64 stamps, ns, as float64: exact below 2**53 ns (104
+    days), and no wrap-around where one wild stamp lies more than 2**63 ns from the next."""
+    u = sorted_ns.view(np.uint64) ^ np.uint64(1 << 63)  # the same order, unsigned
+    return (u[1:] - u[:-1]).astype(np.float64)
+
+
 def fit_time_base(
     stamps_ns: np.ndarray,
     *,
@@ -218,13 +225,12 @@ def fit_time_base(
     """
     stamps = np.asarray(stamps_ns, dtype=np.int64)
     n_read = stamps.size
-    d = np.diff(stamps)
-    back = int(np.count_nonzero(d < 0))
+    back = int(np.count_nonzero(stamps[1:] < stamps[:-1]))
     order = None
     if back:
         order = np.argsort(stamps, kind="stable")
         stamps = stamps[order]
-        d = np.diff(stamps)
+    d = _intervals(stamps)
     positive = d[d > 0]
     if positive.size == 0 and rate_hz is None:
         raise ValueError(f"{label}: fewer than two distinct time stamps; no sample rate")
@@ -244,7 +250,7 @@ def fit_time_base(
             if hi > lo:
                 jumps.append((lo, hi, idx, int(stamps[lo]), int(stamps[hi - 1])))
         stamps = stamps[a:b]
-        d = np.diff(stamps)
+        d = _intervals(stamps)
         if stamps.size < 2 or not np.any(d > 0):
             raise ValueError(f"{label}: fewer than two distinct time stamps in the longest run")
 
