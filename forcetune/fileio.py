@@ -22,22 +22,39 @@ import numpy as np
 from forcetune.errors import InputError
 
 
-def check_new(paths: Iterable[str | os.PathLike], force: bool = False) -> None:
+def check_new(
+    paths: Iterable[str | os.PathLike],
+    force: bool = False,
+    inputs: Iterable[str | os.PathLike] = (),
+) -> None:
     """Refuse to go on if any of ``paths`` exists and ``force`` is false.
 
     Parameters
     ----------
     paths : iterable of path-like
-        Output files that are about to be written.
+        Output files that are about to be written (None entries are skipped).
     force : bool
         Allow replacing existing files.
+    inputs : iterable of path-like
+        Files the command reads: never replaced by its outputs, even with ``force``.
 
     Raises
     ------
     InputError
-        If a file exists (and ``force`` is false), is a directory, or its parent is a file.
+        If a file exists (and ``force`` is false), is a directory, or its parent is a
+        file; if two outputs are the same file; if an output is one of ``inputs``.
     """
-    for p in map(Path, paths):
+    seen: dict[Path, Path] = {}
+    read = {Path(q).resolve(): Path(q) for q in inputs if q is not None}
+    for p in (Path(q) for q in paths if q is not None):
+        key = p.resolve()
+        if key in seen:
+            raise InputError(
+                f"{p} is named for two outputs ({seen[key]} and {p}); give each its own file"
+            )
+        seen[key] = p
+        if key in read:
+            raise InputError(f"{p} is an input of this command; it is not replaced by an output")
         if p.is_dir():
             raise InputError(f"{p} is a directory, not a file")
         if p.exists() and not force:

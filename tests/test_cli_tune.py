@@ -178,6 +178,42 @@ def test_existing_files_are_not_replaced_without_force(cli, models, tmp_path):
     assert load_coefficients(out).sample_rate_hz == 1024.0
 
 
+@pytest.mark.parametrize(
+    "outputs",
+    [
+        ("--out", "c.h"),  # the header's default name is the --out file itself
+        ("--out", "c.json", "--baseline-out", "c.json"),
+        ("--out", "c.json", "--header", "c.json"),
+        ("--out", "model.json", "--force"),  # the model being read
+    ],
+)
+def test_outputs_that_name_one_file_twice_are_refused(cli, models, tmp_path, outputs):
+    model = tmp_path / "model.json"
+    shutil.copy(models[2], model)
+    before = model.read_bytes()
+    args = [tmp_path / a if a.endswith((".h", ".json")) else a for a in outputs]
+    r = cli("tune", model, *args, "--mc", "0")
+    assert r.code == 2 and r.err.count("\n") == 1, r.err
+    assert "two outputs" in r.err or "is an input" in r.err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["model.json"]
+    assert model.read_bytes() == before
+
+
+def test_usage_errors_are_one_line_exit_2(cli, models, tmp_path):
+    for args in (
+        ("tune",),
+        ("tune", models[2], "--predictor-order", "100"),
+        ("tune", models[2], "--seed", "-1"),
+        ("tune", models[2], "--bogus"),
+        ("excite", "--band", "a", "b", "--json"),
+    ):
+        r = cli(*args)
+        assert r.code == 2 and r.err.count("\n") == 1 and r.out == "", (args, r.err)
+        assert r.err.startswith(f"forcetune {args[0]}: ")
+    r = cli("tune", models[2], "--out", tmp_path / "c.json", "--internal-delay", "100")
+    assert r.code == 2 and "internal delay must be between 0 and 0.25 s" in r.err
+
+
 def test_unstable_design_exits_1_and_writes_nothing(cli, models, tmp_path):
     out = tmp_path / "s.json"
     r = cli("tune", models[1], "--out", out, "--form", "smith", "--mc", "0")
@@ -231,6 +267,12 @@ def test_force_excitation_stroke_check(cli, models, tmp_path):
     assert r.code == 2 and "force excitation" in r.err
 
 
+def _dynamic(d, **change):
+    """Give the model a delay-rational inner loop, with ``change`` applied."""
+    il = {k: v for k, v in d["inner_loop"].items() if k != "dynamic"}
+    d["inner_loop"]["dynamic"] = {**il, "kind": "delay-rational", "num": [1.0], **change}
+
+
 def _bad(tmp_path, mutate):
     d = lr.identified_model(2).to_dict()
     mutate(d)
@@ -247,6 +289,9 @@ def _bad(tmp_path, mutate):
         (lambda d: d["compliance"].update(k_lc=0.0), "compliance.k_lc"),
         (lambda d: d.update(format="forcetune.coefficients/1"), "not a forcetune.model/1"),
         (lambda d: d["inner_loop"].update(tau_s=float("nan")), "inner_loop"),
+        (lambda d: d["structure"].update(c_st=0.0), "structure.c_st = 0.0 is not positive"),
+        (lambda d: _dynamic(d, den=[]), "inner_loop.dynamic.den = []"),
+        (lambda d: _dynamic(d, den=[1.0, -1.0]), "right half-plane"),
     ],
 )
 def test_bad_model_files_are_one_line_exit_2(cli, tmp_path, mutate, match):

@@ -10,7 +10,28 @@ from __future__ import annotations
 
 
 def main(argv: list[str] | None = None) -> None:
-    """Run the command line with ``argv`` (default ``sys.argv[1:]``)."""
+    """Run the command line with ``argv`` (default ``sys.argv[1:]``).
+
+    A usage error (unknown option, a value of the wrong type or out of range, a missing
+    argument) is one line on stderr naming the command, and exit status 2.
+    """
+    import sys
+
     from forcetune.cli.app import app
 
-    app(args=argv, prog_name="forcetune")
+    try:
+        rv = app(args=argv, prog_name="forcetune", standalone_mode=False)
+    except Exception as exc:
+        # click's (or typer's bundled click's) ClickException: format_message, exit_code
+        message = getattr(exc, "format_message", None)
+        if message is None or not isinstance(getattr(exc, "exit_code", None), int):
+            raise
+        ctx = getattr(exc, "ctx", None)
+        if type(exc).__name__ == "NoArgsIsHelpError" and ctx is not None:  # bare: its help
+            print(ctx.get_help(), file=sys.stderr)
+            sys.exit(exc.exit_code)
+        where = ctx.command_path if ctx is not None else "forcetune"
+        hint = f" (see {where} --help)" if ctx is not None else ""
+        print(f"{where}: {' '.join(message().split())}{hint}", file=sys.stderr)
+        sys.exit(exc.exit_code)
+    sys.exit(rv if isinstance(rv, int) else 0)

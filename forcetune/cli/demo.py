@@ -53,7 +53,7 @@ def demo(
     out: Path = typer.Option(
         Path("forcetune-demo"), "--out", "-o", help="Directory for the artefacts."
     ),
-    seed: int = typer.Option(0, "--seed", help="Seed of the excitations and sensor noise."),
+    seed: int = typer.Option(0, "--seed", min=0, help="Seed of the excitations and sensor noise."),
     magnitude_tol: float = typer.Option(
         None,
         "--magnitude-tol",

@@ -53,9 +53,13 @@ def excite(
         1, "--transient-periods", help="Periods before the measured ones."
     ),
     fade: float = typer.Option(2.0, "--fade", help="Fade-in and fade-out length, s."),
-    seed: int = typer.Option(0, "--seed", help="Seed of the phase search and random-odd grid."),
+    seed: int = typer.Option(
+        0, "--seed", min=0, help="Seed of the phase search and random-odd grid."
+    ),
     phases: str = typer.Option("optimised", "--phases", help="optimised, schroeder or random."),
-    starts: int = typer.Option(40, "--starts", help="Random starts of the crest-factor search."),
+    starts: int = typer.Option(
+        40, "--starts", min=1, help="Random starts of the crest-factor search."
+    ),
     rig: str = typer.Option(
         None,
         "--rig",

@@ -29,7 +29,7 @@ def simulate(
     coeffs: Path = typer.Option(
         None, "--coeffs", help="Compensator coefficient file (force mode; default C2 = 1)."
     ),
-    seed: int = typer.Option(0, "--seed", help="Seed of the sensor noise."),
+    seed: int = typer.Option(0, "--seed", min=0, help="Seed of the sensor noise."),
     noise: bool = typer.Option(
         True, "--noise/--no-noise", help="White sensor noise (the ADCs quantise either way)."
     ),

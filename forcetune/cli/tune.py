@@ -36,7 +36,9 @@ def tune(
     delay_method: str = typer.Option(
         "thiran", "--delay-method", help="Fractional delay: thiran, lagrange or pade."
     ),
-    delay_order: int = typer.Option(3, "--delay-order", help="Order of the fractional delay."),
+    delay_order: int = typer.Option(
+        3, "--delay-order", min=0, max=8, help="Order of the fractional delay."
+    ),
     prewarp: float = typer.Option(None, "--prewarp", help="Bilinear prewarping frequency, Hz."),
     internal_delay: float = typer.Option(
         None,
@@ -49,7 +51,7 @@ def tune(
         help="Internal inner-loop model: auto, delay or delay-rational.",
     ),
     predictor_order: int = typer.Option(
-        3, "--predictor-order", help="Order of the x_st predictor (predictive form)."
+        3, "--predictor-order", min=1, max=8, help="Order of the x_st predictor (predictive form)."
     ),
     predictor_corner: float = typer.Option(
         None,
@@ -88,7 +90,7 @@ def tune(
     mc: int = typer.Option(
         DEFAULT_MC_DRAWS, "--mc", help="Monte Carlo draws over the model covariance (0: none)."
     ),
-    seed: int = typer.Option(0, "--seed", help="Seed of the Monte Carlo."),
+    seed: int = typer.Option(0, "--seed", min=0, help="Seed of the Monte Carlo."),
     force: bool = typer.Option(
         False, "--force", help="Replace existing files; write an unstable or over-stroke design."
     ),

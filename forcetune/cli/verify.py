@@ -91,7 +91,9 @@ def verify(
         "--perturb-pass",
         help="Fraction of the perturbed rigs that must pass (default: reported, not judged).",
     ),
-    seed: int = typer.Option(0, "--seed", help="Seed of excitations, sensor noise and rigs."),
+    seed: int = typer.Option(
+        0, "--seed", min=0, help="Seed of excitations, sensor noise and rigs."
+    ),
     noise: bool = typer.Option(
         True, "--noise/--no-noise", help="White sensor noise (the ADCs quantise either way)."
     ),

@@ -328,7 +328,7 @@ def identify(
     targets = [] if out is None else [Path(out)]
     if plot_dir is not None:
         targets += [Path(plot_dir) / f"{name}.png" for name in PLOTS]
-    check_new(targets, force)
+    check_new(targets, force, inputs=[lg.source for lg in logs])
     analyses = [analyse_log(log, excitation, band_hz) for log in logs]
     warnings: list[str] = [w for a in analyses for w in a.warnings]
     names = [a.name for a in analyses]

@@ -143,7 +143,7 @@ def report(
     targets = [out] + ([pdf_path(out)] if pdf else [])
     if pdf and pdf_path(out) == out:
         raise InputError(f"--out {out} ends in .pdf; give the HTML name (the PDF goes next to it)")
-    check_new(targets, force)
+    check_new(targets, force, inputs=[*logs, model, coefficients, verify, channel_map])
     chromium = require_chromium() if pdf else None
     read = read_logs(logs, channel_map)
     m = load_model(model) if model is not None else None

@@ -77,12 +77,13 @@ def simulate_to_log(
     SimulateRun
     """
     out = Path(out)
+    inputs = [x for x in (rig, excitation, coefficients) if isinstance(x, (str, os.PathLike))]
     rig = rig if isinstance(rig, Rig) else load_rig(rig)
     if not isinstance(excitation, Multisine):
         excitation = load_excitation(excitation)
     if coefficients is not None and not isinstance(coefficients, Coefficients):
         coefficients = load_coefficients(coefficients)
-    check_new([out], force)
+    check_new([out], force, inputs=[p for p in inputs if Path(p).is_file()])
     result = simulate(
         rig,
         excitation,

@@ -584,6 +584,10 @@ def model_record(model: IdentifiedModel, source: str | os.PathLike | None = None
 
 
 # -- the stage -------------------------------------------------------------------------
+#: Largest internal-model delay accepted, s (the delay line grows with it).
+MAX_INTERNAL_DELAY_S = 0.25
+
+
 def design(
     model: IdentifiedModel,
     *,
@@ -734,8 +738,11 @@ def design(
     candidates = _candidates(model, inner_loop)
     searches: dict[str, DelaySearch] = {}
     if internal_delay_s is not None:
-        if not (math.isfinite(internal_delay_s) and internal_delay_s >= 0):
-            raise InputError(f"internal delay must be non-negative, got {internal_delay_s!r} s")
+        if not (math.isfinite(internal_delay_s) and 0 <= internal_delay_s <= MAX_INTERNAL_DELAY_S):
+            raise InputError(
+                f"internal delay must be between 0 and {MAX_INTERNAL_DELAY_S:g} s, got"
+                f" {internal_delay_s!r} s (an inner loop's delay is a few ms)"
+            )
         chosen = design_compensator(
             structure, k_lc, with_delay(candidates[0], internal_delay_s), fs, **opts
         )
@@ -901,7 +908,7 @@ def tune(
     baseline_out = Path(baseline_out) if baseline_out is not None else default_base
     header = Path(header) if header is not None else default_header
     # Refuse before any work if an output exists.
-    check_new([out, baseline_out, header], force)
+    check_new([out, baseline_out, header], force, inputs=[model_path, excitation_path])
     model = load_model(model_path)
     excitation = load_excitation(excitation_path) if excitation_path is not None else None
     result = design(model, excitation=excitation, force=force, model_source=model_path, **options)

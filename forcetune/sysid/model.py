@@ -164,6 +164,35 @@ class InnerLoopModel:
     max_magnitude_error: float = float("nan")
     max_phase_error_deg: float = float("nan")
 
+    def validate(self, source: str = "inner_loop") -> None:
+        """Check that the model is finite, physical and (for ``delay-rational``) a proper,
+        stable rational factor.
+
+        Raises
+        ------
+        InputError
+            Naming ``source``, the bad entry and its value.
+        """
+        if self.kind not in INNER_LOOP_KINDS:
+            raise InputError(f"{source}: unknown inner-loop kind {self.kind!r}")
+        if not (math.isfinite(self.tau_s) and 0 <= self.tau_s < 1.0):
+            raise InputError(f"{source}.tau_s = {self.tau_s!r} is not in [0, 1) s")
+        if not (math.isfinite(self.gain) and self.gain > 0):
+            raise InputError(f"{source}.gain = {self.gain!r} is not positive")
+        if self.kind != "delay-rational":
+            return
+        num, den = np.array(self.num, dtype=float), np.array(self.den, dtype=float)
+        for key, c in (("num", num), ("den", den)):
+            if not (c.size and np.all(np.isfinite(c)) and c[0] != 0):
+                raise InputError(
+                    f"{source}.{key} = {list(getattr(self, key))!r} is not a polynomial in s (finite"
+                    " coefficients, highest power first, leading one non-zero)"
+                )
+        if num.size > den.size:
+            raise InputError(f"{source}: num has a higher order than den (not proper)")
+        if den.size > 1 and np.any(np.roots(den).real >= 0):
+            raise InputError(f"{source}.den has roots in the right half-plane (unstable)")
+
     def response(self, f_hz: np.ndarray) -> np.ndarray:
         """Complex frequency response at ``f_hz`` (Hz)."""
         s = 2j * np.pi * np.asarray(f_hz, dtype=float)
@@ -476,19 +505,22 @@ class IdentifiedModel:
         InputError
             Naming the first bad parameter and its value.
         """
+        for key, il in (
+            ("inner_loop", self.inner_loop),
+            ("inner_loop.dynamic", self.inner_loop_dynamic),
+        ):
+            if il is not None:
+                il.validate(f"{source}: {key}")
         checks = {
-            "inner_loop.tau_s": (self.inner_loop.tau_s, lambda v: 0 <= v < 1.0, "in [0, 1) s"),
-            "inner_loop.gain": (self.inner_loop.gain, lambda v: v > 0, "positive"),
             "structure.m_st": (self.structure.m_st, lambda v: v > 0, "positive"),
-            "structure.c_st": (self.structure.c_st, lambda v: v >= 0, "non-negative"),
+            # zero damping: an unbounded response at the resonance, which no test measures
+            "structure.c_st": (self.structure.c_st, lambda v: v > 0, "positive"),
             "structure.k_st": (self.structure.k_st, lambda v: v > 0, "positive"),
             "compliance.k_lc": (self.compliance.k_lc, lambda v: v > 0, "positive"),
         }
         for key, (value, ok, what) in checks.items():
             if not (math.isfinite(value) and ok(value)):
                 raise InputError(f"{source}: {key} = {value!r} is not {what}")
-        if self.inner_loop.kind not in INNER_LOOP_KINDS:
-            raise InputError(f"{source}: unknown inner-loop kind {self.inner_loop.kind!r}")
 
 
 def load_model(path: str | os.PathLike) -> IdentifiedModel:
