@@ -90,6 +90,8 @@ def test_existing_output_is_not_replaced_without_force(cli, tmp_path):
         (["--max-velocity", "0.01"], "velocity"),
         (["--kind", "force", "--max-force", "100"], "vs limit 100 N"),
         (["--format", "xlsx"], "unknown signal format"),
+        (["--rig", "paper-case1", "--stroke", "1.0"], "beyond rig paper-case1's 0.045"),
+        (["--seed", "-1"], "'--seed': Input should be greater than or equal to 0"),
     ],
 )
 def test_bad_input_one_line_exit_2(cli, tmp_path, args, message):

@@ -126,21 +126,23 @@ def test_nonlinear_run_and_its_events(cli, files, tmp_path):
     assert r.code == 0 and "force" in r.out and "beyond the limit 20 N" in r.out
 
 
-def test_stroke_interlock_exits_1_and_still_logs(cli, files, tmp_path):
+def test_over_limit_excitation_is_refused_and_the_interlock_still_stops_a_run(cli, tmp_path):
     big = design_multisine(
         period_s=1.0, band_hz=(1.0, 5.0), periods=2, phase_method="schroeder", fade_s=0.5, peak=0.06
     )
     write_excitation(big, tmp_path / "big", formats=())
     out = tmp_path / "trip.mcap"
     r = cli("simulate", "-e", tmp_path / "big.json", "--out", out, "--json")
-    assert r.code == 1
-    s = r.json()
-    assert s["stopped"] and "stroke interlock" in s["interlock"]
-    assert "forcetune: stroke interlock" in r.err and "run stopped" in r.err
-    log = read_log(out)
-    assert log.signal("x_p").n < big.n_samples
-    assert log.metadata["stopped"] == s["interlock"]
-    assert [e.kind for e in log.events][-1] == "interlock"
+    assert r.code == 2 and r.out == "" and r.err.count("\n") == 1
+    assert "exceeds the rig's limits" in r.err and "stroke" in r.err
+    assert not out.exists()
+    # What gets past the check (here the library call, which does not check) meets the
+    # interlock: the run stops and the log says so.
+    run = simulate(load_rig("paper-case1"), big)
+    assert run.interlock is not None and "stroke interlock" in run.interlock.message
+    assert run.log.signal("x_p").n < big.n_samples
+    assert run.log.metadata["stopped"] == run.interlock.message
+    assert [e.kind for e in run.log.events][-1] == "interlock"
 
 
 @pytest.mark.parametrize(

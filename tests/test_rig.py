@@ -165,6 +165,14 @@ def edit(old: str, new: str) -> str:
             r"\[sensors.x_st\] filter_hz = 5000.0: must be below the inner rate",
         ),
         (edit("kp_v_per_m = 1500.0", "kp_v_per_m = inf"), r"kp_v_per_m = inf: must be finite"),
+        (
+            edit("inner_rate_hz = 4096.0", "inner_rate_hz = 1e12"),
+            r"inner_rate_hz = 1000000000000.0: above 100000 Hz",
+        ),
+        (
+            edit("transport_delay_samples = 4", "transport_delay_samples = 100000000"),
+            r"transport_delay_samples = 100000000: 2.44e\+04 s at the inner rate, above 0.1 s",
+        ),
     ],
 )
 def test_invalid_rig_files_give_one_line_naming_file_key_and_value(tmp_path, text, message):

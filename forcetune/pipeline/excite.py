@@ -10,6 +10,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from forcetune.errors import InputError
 from forcetune.excitation import (
     SIGNAL_FORMATS,
     LimitCheck,
@@ -115,6 +116,13 @@ def excite(
     if rig is not None:
         base = rig.limits.for_kind(design.get("kind", "position"))
         given = limits.given() if limits else {}
+        for name, value in given.items():
+            rig_value = getattr(base, name, None)
+            if rig_value is not None and value > rig_value:
+                raise InputError(
+                    f"a {name} limit of {value:g} is beyond rig {rig.name}'s {rig_value:g}:"
+                    " options can tighten a rig's limits, not widen them (edit the rig file)"
+                )
         limits = dataclasses.replace(base, **given)
     ms = design_multisine(**design)
     checks = enforce_limits(ms, limits or RigLimits())

@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from forcetune.compensator import Coefficients, load_coefficients
-from forcetune.excitation import Multisine, load_excitation
+from forcetune.excitation import Multisine, enforce_limits, load_excitation
 from forcetune.fileio import check_new
 from forcetune.logs import write_log
 from forcetune.rig import Rig, load_rig
@@ -84,6 +84,8 @@ def simulate_to_log(
     if coefficients is not None and not isinstance(coefficients, Coefficients):
         coefficients = load_coefficients(coefficients)
     check_new([out], force, inputs=[p for p in inputs if Path(p).is_file()])
+    # As a rig's controller would: refuse an excitation over the rig's limits up front.
+    enforce_limits(excitation, rig.limits.for_kind(excitation.kind))
     result = simulate(
         rig,
         excitation,

@@ -53,6 +53,10 @@ from forcetune.rig.rig import (
 )
 
 FORMAT = "forcetune.rig/1"
+#: Highest inner-loop rate accepted, Hz (the simulator steps at this rate).
+MAX_INNER_RATE_HZ = 100_000.0
+#: Longest transport delay accepted, s.
+MAX_TRANSPORT_DELAY_S = 0.1
 
 
 @dataclass(frozen=True)
@@ -273,6 +277,18 @@ def parse_rig(text: str, source: str = "rig") -> Rig:
         st["c_st"] = 2.0 * zeta * math.sqrt(st["k_st"] * st["m_st"])
     structure = Structure(**st)
 
+    if controller.inner_rate_hz > MAX_INNER_RATE_HZ:
+        raise InputError(
+            f"{source}: [controller] inner_rate_hz = {controller.inner_rate_hz!r}: above"
+            f" {MAX_INNER_RATE_HZ:g} Hz (real-time inner loops run at 1-20 kHz)"
+        )
+    delay_s = controller.transport_delay_samples / controller.inner_rate_hz
+    if delay_s > MAX_TRANSPORT_DELAY_S:
+        raise InputError(
+            f"{source}: [controller] transport_delay_samples ="
+            f" {controller.transport_delay_samples!r}: {delay_s:.3g} s at the inner rate, above"
+            f" {MAX_TRANSPORT_DELAY_S:g} s (an inner loop's delays are milliseconds)"
+        )
     ratio = controller.inner_rate_hz / controller.outer_rate_hz
     if ratio < 1 or abs(ratio - round(ratio)) > 1e-9 * ratio:
         raise InputError(
