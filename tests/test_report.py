@@ -326,6 +326,17 @@ def test_verify_of_another_rig_and_malformed_verify_files(cli, chain, tmp_path):
     (tmp_path / "w.json").write_text(json.dumps({"format": "forcetune.model/1"}))
     err = _one_line_error(cli("report", "--verify", tmp_path / "w.json", "--out", tmp_path / "c.html"))  # fmt: skip
     assert "not a forcetune.verify/1 file" in err
+    for key, value, message in (
+        ("frf", "x", "frf must be a table"),
+        ("logs", ["a"], "logs must be a table"),
+        ("warnings", "abc", "warnings must be a list"),
+        ("rig", 3, "rig must be a table"),
+    ):
+        d = json.loads(chain.verify.read_text())
+        d[key] = value
+        (tmp_path / "t.json").write_text(json.dumps(d))
+        err = _one_line_error(cli("report", "--verify", tmp_path / "t.json", "--out", tmp_path / "d.html"))  # fmt: skip
+        assert message in err
 
 
 def test_nothing_to_report_and_missing_files(cli, tmp_path):

@@ -152,7 +152,8 @@ class VerifyRecord:
             raise InputError(f"{source}: not a {FORMAT} file (format is {got!r})")
         try:
             compensated = _run(d, source, "")
-            baseline = _run(d["baseline"], source, "baseline.") if d.get("baseline") else None
+            baseline = _table(d, "baseline", source)
+            baseline = _run(baseline, source, "baseline.") if baseline else None
             band = _band(d["band_hz"], source, "band_hz")
             spec = d["spec"]
             if not isinstance(spec, dict):
@@ -162,13 +163,13 @@ class VerifyRecord:
             if spec.get("designed_delay_s") is not None:
                 _number(spec["designed_delay_s"], source, "spec.designed_delay_s")
             frf = {}
-            for key, value in (d.get("frf") or {}).items():
+            for key, value in _table(d, "frf", source).items():
                 try:
                     frf[key] = FRF.from_dict(value)
                 except (KeyError, TypeError, ValueError) as exc:
                     raise InputError(f"{source}: frf.{key} is not an FRF ({exc})") from None
             logs = {}
-            for role, rel in (d.get("logs") or {}).items():
+            for role, rel in _table(d, "logs", source).items():
                 if rel is None:
                     continue
                 if not isinstance(rel, str):
@@ -176,15 +177,15 @@ class VerifyRecord:
                 p = Path(rel)
                 logs[role] = p if p.is_absolute() else Path(base_dir) / p
             fs = d.get("sample_rate_hz")
-            warnings = [str(w) for w in (d.get("warnings") or []) + (d.get("notes") or [])]
+            warnings = [str(w) for w in _list(d, "warnings", source) + _list(d, "notes", source)]
             return cls(
                 passed=_bool(d["pass"], source, "pass"),
                 band_hz=band,
                 compensated=compensated,
                 baseline=baseline,
                 spec=dict(spec),
-                rig=dict(d.get("rig") or {}),
-                coefficients=dict(d.get("coefficients") or {}),
+                rig=_table(d, "rig", source),
+                coefficients=_table(d, "coefficients", source),
                 sample_rate_hz=None if fs is None else _number(fs, source, "sample_rate_hz", True),
                 perturb=d.get("perturb"),
                 frf=frf,
@@ -204,6 +205,26 @@ def _number(v: Any, source: str, key: str, positive: bool = False) -> float:
     if positive and v <= 0:
         raise InputError(f"{source}: {key} must be positive, got {v!r}")
     return float(v)
+
+
+def _table(d: dict, key: str, source: str) -> dict:
+    """``d[key]`` as a table (empty if absent or null)."""
+    v = d.get(key)
+    if v is None:
+        return {}
+    if not isinstance(v, dict):
+        raise InputError(f"{source}: {key} must be a table, got {v!r:.60}")
+    return dict(v)
+
+
+def _list(d: dict, key: str, source: str) -> list:
+    """``d[key]`` as a list (empty if absent or null)."""
+    v = d.get(key)
+    if v is None:
+        return []
+    if not isinstance(v, list):
+        raise InputError(f"{source}: {key} must be a list, got {v!r:.60}")
+    return v
 
 
 def _bool(v: Any, source: str, key: str) -> bool:
