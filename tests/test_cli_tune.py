@@ -292,6 +292,12 @@ def _bad(tmp_path, mutate):
         (lambda d: d["structure"].update(c_st=0.0), "structure.c_st = 0.0 is not positive"),
         (lambda d: _dynamic(d, den=[]), "inner_loop.dynamic.den = []"),
         (lambda d: _dynamic(d, den=[1.0, -1.0]), "right half-plane"),
+        (lambda d: d["structure"].update(m_st=True), "m_st = True is not a number"),
+        (lambda d: d["compliance"].update(k_lc="19440"), "k_lc = '19440' is not a number"),
+        (
+            lambda d: d["provenance"].update(sample_rate_hz=0),
+            "sample_rate_hz = 0 is not a positive",
+        ),
     ],
 )
 def test_bad_model_files_are_one_line_exit_2(cli, tmp_path, mutate, match):

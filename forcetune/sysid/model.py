@@ -124,6 +124,17 @@ class FRF:
         )
 
 
+def _real(d: dict[str, Any], key: str, default: float | None = None) -> float:
+    """``d[key]`` as a float: a JSON number (not a boolean or a string); ``default`` where
+    absent or null (KeyError without a default)."""
+    v = d.get(key) if default is not None else d[key]
+    if v is None and default is not None:
+        return float(default)
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise ValueError(f"{key} = {v!r} is not a number")
+    return float(v)
+
+
 @dataclass(frozen=True)
 class InnerLoopModel:
     """Model of the inner loop ``x_p / x_cmd`` (see the module docstring for the forms).
@@ -225,18 +236,18 @@ class InnerLoopModel:
         nan = float("nan")
         return cls(
             kind=d["kind"],
-            tau_s=float(d["tau_s"]),
-            tau_std_s=float(d["tau_std_s"]),
-            gain=float(d.get("gain", 1.0)),
-            gain_std=float(d.get("gain_std", 0.0)),
+            tau_s=_real(d, "tau_s"),
+            tau_std_s=_real(d, "tau_std_s"),
+            gain=_real(d, "gain", 1.0),
+            gain_std=_real(d, "gain_std", 0.0),
             band_hz=tuple(d["band_hz"]),
-            residual=float(d.get("residual", nan)),
+            residual=_real(d, "residual", nan),
             num=tuple(float(v) for v in d.get("num", (1.0,))),
             den=tuple(float(v) for v in d.get("den", (1.0,))),
             params={k: float(v) for k, v in (d.get("params") or {}).items()},
             params_std={k: float(v) for k, v in (d.get("params_std") or {}).items()},
-            max_magnitude_error=float(d.get("max_magnitude_error") or nan),
-            max_phase_error_deg=float(d.get("max_phase_error_deg") or nan),
+            max_magnitude_error=_real(d, "max_magnitude_error", nan),
+            max_phase_error_deg=_real(d, "max_phase_error_deg", nan),
         )
 
 
@@ -321,12 +332,12 @@ class StructureModel:
     def from_dict(cls, d: dict[str, Any]) -> StructureModel:
         """Inverse of :meth:`to_dict`."""
         return cls(
-            m_st=float(d["m_st"]),
-            c_st=float(d["c_st"]),
-            k_st=float(d["k_st"]),
+            m_st=_real(d, "m_st"),
+            c_st=_real(d, "c_st"),
+            k_st=_real(d, "k_st"),
             covariance=np.asarray(d["covariance"], dtype=float).reshape(3, 3),
             band_hz=tuple(d["band_hz"]),
-            residual=float(d.get("residual") or float("nan")),
+            residual=_real(d, "residual", float("nan")),
         )
 
 
@@ -361,10 +372,10 @@ class ComplianceModel:
     def from_dict(cls, d: dict[str, Any]) -> ComplianceModel:
         """Inverse of :meth:`to_dict`."""
         return cls(
-            k_lc=float(d["k_lc"]),
-            k_lc_std=float(d["k_lc_std"]),
+            k_lc=_real(d, "k_lc"),
+            k_lc_std=_real(d, "k_lc_std"),
             band_hz=tuple(d["band_hz"]),
-            residual=float(d.get("residual") or float("nan")),
+            residual=_real(d, "residual", float("nan")),
         )
 
 
@@ -511,6 +522,13 @@ class IdentifiedModel:
         ):
             if il is not None:
                 il.validate(f"{source}: {key}")
+        fs = self.provenance.get("sample_rate_hz")
+        if fs is not None and (
+            isinstance(fs, bool)
+            or not isinstance(fs, (int, float))
+            or not (math.isfinite(fs) and fs > 0)
+        ):
+            raise InputError(f"{source}: provenance.sample_rate_hz = {fs!r} is not a positive rate")
         checks = {
             "structure.m_st": (self.structure.m_st, lambda v: v > 0, "positive"),
             # zero damping: an unbounded response at the resonance, which no test measures
