@@ -204,6 +204,48 @@ def read_json(path: str | os.PathLike, what: str) -> Any:
         raise InputError(f"{what} {path} is not readable JSON ({exc})") from None
 
 
+def json_number(d: dict[str, Any], key: str, default: float | None = None) -> float:
+    """``d[key]`` of a JSON object as a float: a JSON number, not a boolean or a string.
+
+    Parameters
+    ----------
+    d : dict
+        The decoded object.
+    key : str
+    default : float, optional
+        Value where the key is absent or null; without it a missing key raises KeyError.
+
+    Raises
+    ------
+    KeyError
+        A missing key without ``default``.
+    ValueError
+        A value that is not a number, naming the key.
+    """
+    v = d.get(key) if default is not None else d[key]
+    if v is None and default is not None:
+        return float(default)
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise ValueError(f"{key} = {v!r} is not a number")
+    return float(v)
+
+
+def json_count(d: dict[str, Any], key: str) -> int:
+    """``d[key]`` of a JSON object as a whole number (``2048`` or ``2048.0``, not ``2048.5``).
+
+    Raises
+    ------
+    KeyError
+        A missing key.
+    ValueError
+        A value that is not a whole number, naming the key.
+    """
+    v = json_number(d, key)
+    if not v.is_integer():
+        raise ValueError(f"{key} = {d[key]!r} is not a whole number")
+    return int(v)
+
+
 def jsonable(obj: Any) -> Any:
     """Convert numpy scalars and arrays, paths and non-finite floats (to ``None``) for JSON."""
     if isinstance(obj, dict):

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
@@ -222,3 +224,19 @@ def test_negative_or_non_finite_user_amplitudes_are_refused():
         design_multisine(**kw, shape=np.array([1.0, -0.5, 1.0]))
     with pytest.raises(InputError, match="finite"):
         design_multisine(**kw, shape=np.array([1.0, np.nan, 1.0]))
+
+
+@pytest.mark.parametrize(
+    ("key", "value", "message"),
+    [
+        ("periods", 2.5, "periods = 2.5 is not a whole number"),
+        ("sample_rate_hz", "1024", "sample_rate_hz = '1024' is not a number"),
+        ("fade_in_samples", True, "fade_in_samples = True is not a number"),
+    ],
+)
+def test_definition_numbers_are_json_numbers(key, value, message):
+    d = design_multisine(period_s=1.0, band_hz=(1.0, 5.0), fade_s=0.5, starts=1).to_dict()
+    assert Multisine.from_dict(dict(d)).id == d["id"]
+    d[key] = value
+    with pytest.raises(InputError, match=re.escape(message)):
+        Multisine.from_dict(d)

@@ -33,7 +33,7 @@ from forcetune.excitation.crest import (
 )
 from forcetune.excitation.grid import line_bins
 from forcetune.excitation.spectrum import relative_amplitudes
-from forcetune.fileio import read_json
+from forcetune.fileio import json_count, json_number, read_json
 
 FORMAT = "forcetune.excitation/1"
 
@@ -328,16 +328,16 @@ class Multisine:
             raise InputError(f"{source}: not a {FORMAT} definition (format is {got!r})")
         try:
             ms = cls(
-                sample_rate_hz=float(d["sample_rate_hz"]),
-                period_samples=int(d["period_samples"]),
+                sample_rate_hz=json_number(d, "sample_rate_hz"),
+                period_samples=json_count(d, "period_samples"),
                 lines=d["lines"],
                 amplitudes=d["amplitudes"],
                 phases=d["phases_rad"],
                 kind=d["kind"],
-                periods=int(d["periods"]),
-                transient_periods=int(d["transient_periods"]),
-                fade_in_samples=int(d["fade_in_samples"]),
-                fade_out_samples=int(d["fade_out_samples"]),
+                periods=json_count(d, "periods"),
+                transient_periods=json_count(d, "transient_periods"),
+                fade_in_samples=json_count(d, "fade_in_samples"),
+                fade_out_samples=json_count(d, "fade_out_samples"),
                 grid=d.get("grid", "full"),
                 band_hz=tuple(d.get("band_hz", (0.0, 0.0))),
                 seed=d.get("seed"),

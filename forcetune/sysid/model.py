@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from forcetune.errors import InputError
-from forcetune.fileio import jsonable, read_json, write_text
+from forcetune.fileio import json_number, jsonable, read_json, write_text
 
 FORMAT = "forcetune.model/1"
 INNER_LOOP_KINDS = ("delay", "delay-rational")
@@ -122,17 +122,6 @@ class FRF:
             coherence=d.get("coherence"),
             periods=int(d.get("periods", 0)),
         )
-
-
-def _real(d: dict[str, Any], key: str, default: float | None = None) -> float:
-    """``d[key]`` as a float: a JSON number (not a boolean or a string); ``default`` where
-    absent or null (KeyError without a default)."""
-    v = d.get(key) if default is not None else d[key]
-    if v is None and default is not None:
-        return float(default)
-    if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise ValueError(f"{key} = {v!r} is not a number")
-    return float(v)
 
 
 @dataclass(frozen=True)
@@ -236,18 +225,18 @@ class InnerLoopModel:
         nan = float("nan")
         return cls(
             kind=d["kind"],
-            tau_s=_real(d, "tau_s"),
-            tau_std_s=_real(d, "tau_std_s"),
-            gain=_real(d, "gain", 1.0),
-            gain_std=_real(d, "gain_std", 0.0),
+            tau_s=json_number(d, "tau_s"),
+            tau_std_s=json_number(d, "tau_std_s"),
+            gain=json_number(d, "gain", 1.0),
+            gain_std=json_number(d, "gain_std", 0.0),
             band_hz=tuple(d["band_hz"]),
-            residual=_real(d, "residual", nan),
+            residual=json_number(d, "residual", nan),
             num=tuple(float(v) for v in d.get("num", (1.0,))),
             den=tuple(float(v) for v in d.get("den", (1.0,))),
             params={k: float(v) for k, v in (d.get("params") or {}).items()},
             params_std={k: float(v) for k, v in (d.get("params_std") or {}).items()},
-            max_magnitude_error=_real(d, "max_magnitude_error", nan),
-            max_phase_error_deg=_real(d, "max_phase_error_deg", nan),
+            max_magnitude_error=json_number(d, "max_magnitude_error", nan),
+            max_phase_error_deg=json_number(d, "max_phase_error_deg", nan),
         )
 
 
@@ -332,12 +321,12 @@ class StructureModel:
     def from_dict(cls, d: dict[str, Any]) -> StructureModel:
         """Inverse of :meth:`to_dict`."""
         return cls(
-            m_st=_real(d, "m_st"),
-            c_st=_real(d, "c_st"),
-            k_st=_real(d, "k_st"),
+            m_st=json_number(d, "m_st"),
+            c_st=json_number(d, "c_st"),
+            k_st=json_number(d, "k_st"),
             covariance=np.asarray(d["covariance"], dtype=float).reshape(3, 3),
             band_hz=tuple(d["band_hz"]),
-            residual=_real(d, "residual", float("nan")),
+            residual=json_number(d, "residual", float("nan")),
         )
 
 
@@ -372,10 +361,10 @@ class ComplianceModel:
     def from_dict(cls, d: dict[str, Any]) -> ComplianceModel:
         """Inverse of :meth:`to_dict`."""
         return cls(
-            k_lc=_real(d, "k_lc"),
-            k_lc_std=_real(d, "k_lc_std"),
+            k_lc=json_number(d, "k_lc"),
+            k_lc_std=json_number(d, "k_lc_std"),
             band_hz=tuple(d["band_hz"]),
-            residual=_real(d, "residual", float("nan")),
+            residual=json_number(d, "residual", float("nan")),
         )
 
 
