@@ -113,3 +113,8 @@ def test_user_amplitude_file(cli, tmp_path):
     table.write_text("frequency_hz,amplitude\n1,1\n20,abc\n")
     r = cli("excite", *FAST, "--amplitudes", table, "--out", tmp_path / "f")
     assert r.code == 2 and "line 3" in r.err
+    # the amplitude file is an input: an output of the same name is refused, even with --force
+    table.write_text("frequency_hz,amplitude\n1,1\n20,0.5\n")
+    r = cli("excite", *FAST, "--amplitudes", table, "--out", tmp_path / "amps", "--force")
+    assert r.code == 2 and "is an input of this command" in r.err
+    assert table.read_text() == "frequency_hz,amplitude\n1,1\n20,0.5\n"

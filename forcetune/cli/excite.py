@@ -8,7 +8,6 @@ import typer
 
 from forcetune.cli.common import handle_errors, print_json, print_table
 from forcetune.excitation import RigLimits
-from forcetune.excitation.spectrum import load_amplitudes
 from forcetune.pipeline.excite import excite as run_excite
 from forcetune.rig import load_rig
 
@@ -101,7 +100,7 @@ def excite(
         band_hz=band,
         grid=grid,
         ratio=ratio,
-        shape=load_amplitudes(amplitudes) if amplitudes else shape,
+        shape=amplitudes if amplitudes else shape,
         peak=peak,
         rms=rms,
         kind=kind,

@@ -8,7 +8,7 @@ import typer
 
 from forcetune.cli.common import handle_errors, print_json, print_table
 from forcetune.errors import InputError
-from forcetune.fileio import write_text
+from forcetune.fileio import check_new, write_text
 from forcetune.logs import open_log
 from forcetune.logs.describe import describe
 from forcetune.logs.suggest import starter_map, survey
@@ -37,6 +37,7 @@ def _suggest(log: Path, target: str, json_out: bool, force: bool) -> None:
     if json_out:
         print_json(s | {"map": text, "map_file": None if target == _STDOUT else target})
     if target != _STDOUT:
+        check_new([target], force, inputs=[log])
         write_text(target, text, force=force)
     if json_out:
         return

@@ -21,6 +21,7 @@ from forcetune.excitation import (
     write_excitation,
 )
 from forcetune.excitation.export import output_paths
+from forcetune.excitation.spectrum import load_amplitudes
 from forcetune.fileio import check_new
 from forcetune.rig import Rig
 
@@ -102,15 +103,21 @@ def excite(
     formats, plot, force
         See :func:`~forcetune.excitation.write_excitation`.
     **design
-        Keyword arguments of :func:`~forcetune.excitation.design_multisine`.
+        Keyword arguments of :func:`~forcetune.excitation.design_multisine`; ``shape``
+        may also be a :class:`~pathlib.Path` of a user amplitude file
+        (:func:`~forcetune.excitation.spectrum.load_amplitudes`).
 
     Returns
     -------
     ExciteResult
     """
     t0 = time.perf_counter()
+    read = []
+    if isinstance(design.get("shape"), os.PathLike):  # a user amplitude file (a str names a shape)
+        read.append(design["shape"])
+        design["shape"] = load_amplitudes(design["shape"])
     # Refuse unknown formats and existing files before the (seconds-long) phase search.
-    check_new(output_paths(out, formats, plot).values(), force)
+    check_new(output_paths(out, formats, plot).values(), force, inputs=read)
     if design.get("sample_rate_hz") is None:
         design["sample_rate_hz"] = rig.controller.outer_rate_hz if rig else DEFAULT_SAMPLE_RATE_HZ
     if rig is not None:

@@ -504,7 +504,8 @@ def verify(
         names = [RESULT_FILE, *_log_names(nonlinear).values()]
         if random_period_s == 0:
             names = [n for n in names if "random" not in n]
-        check_new([Path(out_dir) / n for n in names], force)
+        read = [] if isinstance(coefficients, Coefficients) else [coefficients]
+        check_new([Path(out_dir) / n for n in names], force, inputs=read)
     tau_file = designed_delay(coeffs)
     baseline = _baseline(coeffs, rig, source, warnings)
 
