@@ -21,7 +21,15 @@ import threading
 import numpy as np
 
 from forcetune.logs.channel_map import STAMP_FIELDS, FieldPath, format_path
-from forcetune.logs.fields import Decoded, NoSuchField, NotNumeric, Want, empty, get_path
+from forcetune.logs.fields import (
+    Decoded,
+    NoSuchField,
+    NotNumeric,
+    Want,
+    empty,
+    get_path,
+    templates_in_turn,
+)
 
 MAX_TEMPLATES = 8
 
@@ -276,24 +284,13 @@ class CdrFields:
         size = (stops - starts).astype(np.int64)
         todo = size >= 4
         out.failed |= ~todo
-        t_i = -1
-        while True:
-            t_i += 1
-            if t_i > MAX_TEMPLATES or not todo.any():
-                break
-            with self._lock:  # chunks may be decoded on several threads
-                if t_i >= len(self.templates):
-                    if len(self.templates) >= MAX_TEMPLATES:
-                        break
-                    i = int(np.flatnonzero(todo)[0])
-                    t = self._template(bytes(raw[starts[i] : stops[i]]))
-                    if t is None:
-                        todo[i] = False
-                        out.failed[i] = True
-                        t_i -= 1  # the next message may make this template
-                        continue
-                    self.templates.append(t)
-                t = self.templates[t_i]
+
+        def make(i: int):
+            return self._template(bytes(raw[starts[i] : stops[i]]))
+
+        for t in templates_in_turn(
+            self.templates, self._lock, MAX_TEMPLATES, todo, out.failed, make
+        ):
             cand = np.flatnonzero(todo & (size == t.size))
             if not cand.size:
                 continue

@@ -122,6 +122,47 @@ def stamp_ns(obj, getter=None) -> int:
     raise KeyError("stamp")
 
 
+def templates_in_turn(store: list, lock, limit: int, todo: np.ndarray, failed: np.ndarray, make):
+    """The message templates to try, in turn, on the messages of a chunk still ``todo``.
+
+    First the templates in ``store`` (shared by the chunks of a topic, which may be decoded
+    on several threads: ``lock`` guards it), then new ones made by ``make(i)`` from the
+    first message still ``todo``, up to ``limit`` in all.  A message that cannot be a
+    template (``make`` gives None) is marked in ``failed`` and taken out of ``todo``.  The
+    caller takes the messages a template matched out of ``todo`` before asking for the next.
+
+    Parameters
+    ----------
+    store : list
+    lock : threading.Lock
+    limit : int
+    todo, failed : ndarray of bool, shape (n,)
+        Updated in place.
+    make : callable
+        ``make(i)`` -> template or None.
+
+    Yields
+    ------
+    template
+    """
+    k = 0
+    while todo.any():
+        with lock:
+            if k >= len(store):
+                if len(store) >= limit:
+                    return
+                i = int(np.flatnonzero(todo)[0])
+                t = make(i)
+                if t is None:
+                    todo[i] = False
+                    failed[i] = True
+                    continue
+                store.append(t)
+            t = store[k]
+        k += 1
+        yield t
+
+
 def sum_overflowed(a: np.ndarray, b: np.ndarray, total: np.ndarray) -> np.ndarray:
     """Where the int64 sum ``total = a + b`` (computed in numpy) wrapped around.
 

@@ -49,6 +49,7 @@ from forcetune.logs.fields import (
     numeric_leaves,
     stamp_ns,
     sum_overflowed,
+    templates_in_turn,
 )
 from forcetune.logs.numbers import PAD_AFTER, PAD_BEFORE, parse_tokens, words_at
 
@@ -339,26 +340,13 @@ class JsonFields:
         ntok[bad] = -1
 
         todo = ~bad
-        t_i = -1
-        while True:
-            t_i += 1
-            if t_i > MAX_TEMPLATES or not todo.any():
-                break
-            with self._lock:  # chunks may be decoded on several threads
-                if t_i >= len(self.templates):
-                    if len(self.templates) >= MAX_TEMPLATES:
-                        break
-                    i = int(np.flatnonzero(todo)[0])
-                    a, b = int(k0[i]), int(k1[i])
-                    runs = list(zip((rs[a:b] - base[i]).tolist(), rl[a:b].tolist(), strict=True))
-                    t = self._template(g[base[i] : end[i]].tobytes(), runs)
-                    if t is None:
-                        todo[i] = False
-                        bad[i] = True
-                        t_i -= 1
-                        continue
-                    self.templates.append(t)
-                t = self.templates[t_i]
+
+        def make(i: int):
+            a, b = int(k0[i]), int(k1[i])
+            runs = list(zip((rs[a:b] - base[i]).tolist(), rl[a:b].tolist(), strict=True))
+            return self._template(g[base[i] : end[i]].tobytes(), runs)
+
+        for t in templates_in_turn(self.templates, self._lock, MAX_TEMPLATES, todo, bad, make):
             match = self._match(
                 t, np.flatnonzero(todo & (ntok == t.ntok)), g, base, end, k0, rs, re_
             )
