@@ -36,7 +36,8 @@ def check_new(
     force : bool
         Allow replacing existing files.
     inputs : iterable of path-like
-        Files the command reads: never replaced by its outputs, even with ``force``.
+        What the command reads: files among them are never replaced by its outputs,
+        even with ``force`` (None entries and names that are not files are skipped).
 
     Raises
     ------
@@ -45,7 +46,7 @@ def check_new(
         file; if two outputs are the same file; if an output is one of ``inputs``.
     """
     seen: dict[Path, Path] = {}
-    read = {Path(q).resolve(): Path(q) for q in inputs if q is not None}
+    read = {Path(q).resolve(): Path(q) for q in inputs if q is not None and Path(q).is_file()}
     for p in (Path(q) for q in paths if q is not None):
         key = p.resolve()
         if key in seen:

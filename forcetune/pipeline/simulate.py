@@ -83,7 +83,7 @@ def simulate_to_log(
         excitation = load_excitation(excitation)
     if coefficients is not None and not isinstance(coefficients, Coefficients):
         coefficients = load_coefficients(coefficients)
-    check_new([out], force, inputs=[p for p in inputs if Path(p).is_file()])
+    check_new([out], force, inputs=inputs)
     # As a rig's controller would: refuse an excitation over the rig's limits up front.
     enforce_limits(excitation, rig.limits.for_kind(excitation.kind))
     result = simulate(
