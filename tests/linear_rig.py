@@ -192,3 +192,84 @@ def simulate_force_loop(coefficients, il_num, il_den, p_num, p_den, k_lc, f_des)
         il.step(x_cmd)
         f[k] = k_lc * (x_p - x_st)
     return f
+
+
+def simulated_model(
+    rig_or_name: Rig | str, f_hz: np.ndarray = LINES_HZ, relative_std: float = 1e-4
+) -> IdentifiedModel:
+    """What identification finds on a simulated rig without noise: its true structure and
+    compliance, and the simulator's own inner-loop FRF at the lines (4096 or 8192 Hz PID,
+    transport delay, hold from the outer rate), with a standard deviation of
+    ``relative_std`` per line (what a quiet test measures) and the delay-rational fit.
+    """
+    from forcetune.simulator.response import inner_loop_frf, true_parameters
+    from forcetune.sysid.inner_loop import fit_delay_rational, fit_pure_delay
+    from forcetune.sysid.relation import RelationData
+
+    r = load_rig(rig_or_name) if not isinstance(rig_or_name, Rig) else rig_or_name
+    il_h = inner_loop_frf(r, f_hz)
+    st = r.structure
+    truth = true_parameters(r, f_hz)
+    s = 2j * np.pi * np.asarray(f_hz, dtype=float)
+    band = (float(f_hz[0]), float(f_hz[-1]))
+    std = relative_std * np.abs(il_h)
+    # Eight "periods" with noise of that level: a relation the sysid fits take.
+    periods = 8
+    rng = np.random.default_rng(0)
+    u = np.ones((periods, f_hz.size), dtype=complex)
+    noise = rng.standard_normal((periods, f_hz.size)) + 1j * rng.standard_normal(
+        (periods, f_hz.size)
+    )
+    y = il_h[None, :] * (1 + relative_std * math.sqrt(periods / 2) * noise)
+    data = [RelationData(s, u, y, np.arange(f_hz.size), "inner_loop")]
+    pure = fit_pure_delay(data)
+    dyn = fit_delay_rational(data, pure, transient_degree=-1)
+    cov = np.diag(
+        np.array(
+            [
+                max(pure.model.tau_std_s, 1e-6),
+                2e-3 * st.m_st,
+                0.03 * st.c_st,
+                2e-3 * st.k_st,
+                2e-3 * r.compliance.k_lc,
+            ]
+        )
+        ** 2
+    )
+    zeros = np.zeros(f_hz.size)
+    frf = {
+        "inner_loop": FRF(f_hz, il_h, std, "x_cmd", "x_p", "m/m", np.ones(f_hz.size), 4),
+        "structure": FRF(
+            f_hz,
+            1 / (st.m_st * s**2 + st.c_st * s + st.k_st),
+            zeros,
+            "f",
+            "x_st",
+            "m/N",
+            np.ones(f_hz.size),
+            4,
+        ),
+        "compliance": FRF(
+            f_hz,
+            np.full(f_hz.size, r.compliance.k_lc + 0j),
+            zeros,
+            "x_p-x_st",
+            "f",
+            "N/m",
+            None,
+            4,
+        ),
+    }
+    return IdentifiedModel(
+        inner_loop=pure.model,
+        structure=StructureModel(st.m_st, st.c_st, st.k_st, cov[1:4, 1:4], band, 0.0),
+        compliance=ComplianceModel(r.compliance.k_lc, math.sqrt(cov[4, 4]), band, 0.0),
+        inner_loop_dynamic=None if dyn is None else dyn.model,
+        covariance=cov,
+        frf=frf,
+        provenance={
+            "rig": f"{r.name} (simulated, no noise)",
+            "sample_rate_hz": 1024.0,
+            "truth": truth,
+        },
+    )

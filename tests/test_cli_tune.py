@@ -32,12 +32,13 @@ def models(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def case1_run(models, tmp_path_factory):
-    """One default run on case 1, shared by the tests that only read its outputs."""
+    """One run on case 1 without the equaliser (the physics.md anchors of the internal-delay
+    search), shared by the tests that only read its outputs."""
     out = tmp_path_factory.mktemp("run") / "coeffs.json"
     buf = io.StringIO()
     with contextlib.redirect_stdout(buf):
         try:
-            main(["tune", str(models[1]), "--out", str(out), "--json"])
+            main(["tune", str(models[1]), "--out", str(out), "--equalise", "off", "--json"])
         except SystemExit as exc:
             assert exc.code in (0, None)
     return out, json.loads(buf.getvalue())
@@ -320,7 +321,7 @@ def test_human_readable_output(cli, models, tmp_path):
     assert r.code == 0
     assert "predictive compensator at 1024 Hz over 0.5-20 Hz" in r.out
     assert "no compensation (C2 = 1)" in r.out and "stability: stable" in r.out
-    assert "delay element: thiran order 3" in r.out and "wrote" in r.out
+    assert "delay element: thiran order" in r.out and "wrote" in r.out
 
 
 def test_objective_and_spec_options(cli, models, tmp_path):

@@ -18,7 +18,7 @@ from forcetune.compensator.predictor import (
     predictor_filter,
     with_delay,
 )
-from forcetune.compensator.stability import loop_stability, plant_polynomials
+from forcetune.compensator.stability import loop_stability, rig_plant
 from forcetune.compensator.zpoly import bilinear
 from forcetune.excitation import periodic_signal
 from forcetune.sysid.model import InnerLoopModel, StructureModel
@@ -325,9 +325,9 @@ def test_lfilter_loop_reproduces_the_predicted_force_ratio():
 def test_loop_stability_margins_of_c2_one_follow_the_physics():
     model = lr.identified_model(1)
     st = model.structure
-    pn, pd = plant_polynomials(st.m_st, st.c_st, st.k_st, lr.K_LC, model.inner_loop, FS)
+    plant = rig_plant(st.m_st, st.c_st, st.k_st, lr.K_LC, model.inner_loop, FS)
     base = c2_one(lr.K_LC, FS)
-    s = loop_stability(base.g_r, base.g_y, pn, pd, FS)
+    s = loop_stability(base.g_r, base.g_y, plant, FS)
     assert s.stable
     # With C2 = 1 the loop L = -P IL passes -1 at the structure's 3 Hz with a phase
     # c w / k_lc + w tau = 0.028 + 0.11 rad ~ 7.9 deg (paper eq. 7b: the delay adds damping).
@@ -342,13 +342,13 @@ def test_unstable_closed_loop_is_detected():
     # damping to the structure (case 1 has only c w / k_lc = 1.6 deg of phase to spare).
     model = lr.identified_model(1)
     st = model.structure
-    pn, pd = plant_polynomials(st.m_st, st.c_st, st.k_st, lr.K_LC, model.inner_loop, FS)
+    plant = rig_plant(st.m_st, st.c_st, st.k_st, lr.K_LC, model.inner_loop, FS)
     d = design_compensator(st, lr.K_LC, with_delay(model.inner_loop, 8.5e-3), FS)
-    s = loop_stability(d.g_r, d.g_y, pn, pd, FS)
+    s = loop_stability(d.g_r, d.g_y, plant, FS)
     assert d.is_stable() and not s.closed_loop_stable and not s.stable
     assert "closed loop" in s.reason()
     ok = design_compensator(st, lr.K_LC, with_delay(model.inner_loop, 5.84e-3), FS)
-    assert loop_stability(ok.g_r, ok.g_y, pn, pd, FS).stable
+    assert loop_stability(ok.g_r, ok.g_y, plant, FS).stable
 
 
 def test_design_records_its_choices():

@@ -6,6 +6,7 @@ import dataclasses
 import json
 import math
 
+import numpy as np
 import pytest
 
 from forcetune.errors import InputError
@@ -26,7 +27,7 @@ def paper_text() -> str:
 
 
 def test_bundled_rigs_are_physics_md_section_3():
-    assert bundled_rig_names() == ["paper-case1", "paper-case2"]
+    assert bundled_rig_names() == ["lagging-loop", "paper-case1", "paper-case2", "peaking-loop"]
     assert DEFAULT_RIG in bundled_rig_names()
     rigs = bundled_rigs()
     for name, zeta in (("paper-case1", 0.01), ("paper-case2", 0.17)):
@@ -51,6 +52,22 @@ def test_bundled_rigs_are_physics_md_section_3():
         assert (s.x_p.adc_bits, s.x_p.adc_range, s.x_p.noise_rms) == (16, 0.05, 1e-6)
         assert (s.f.adc_bits, s.f.adc_range, s.f.noise_rms) == (16, 10000.0, 1.0)
         assert s.x_p.quantum == pytest.approx(0.1 / 2**16)
+
+
+@pytest.mark.parametrize(
+    ("name", "peak", "at_hz", "top"),
+    [("peaking-loop", 1.19, 17.4, 1.16), ("lagging-loop", 0.995, 0.5, 0.31)],
+)
+def test_bundled_rigs_far_from_a_pure_delay(name, peak, at_hz, top):
+    """The two rigs whose inner loop is not a delay: one peaking below the top of the
+    0.5-20 Hz band, one lag-dominated (what their files' comments say)."""
+    from forcetune.simulator.response import inner_loop_frf
+
+    f = np.arange(4, 161) / 8.0
+    h = np.abs(inner_loop_frf(load_rig(name), f))
+    assert h.max() == pytest.approx(peak, abs=0.005)
+    assert f[np.argmax(h)] == pytest.approx(at_hz, abs=0.13)
+    assert h[-1] == pytest.approx(top, abs=0.005)
 
 
 def test_limits_are_usable_as_excitation_rig_limits():

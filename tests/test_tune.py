@@ -20,7 +20,9 @@ from forcetune.sysid.model import InnerLoopModel
 
 @functools.cache
 def result(case: int, **kw):
-    return design(lr.identified_model(case), **kw)
+    """The unequalised design (``f/f_des = IL``: the physics.md anchors of the internal-delay
+    search); ``tests/test_equaliser.py`` tests the equalised default."""
+    return design(lr.identified_model(case), **{"equalise": "off", **kw})
 
 
 def test_case_1_optimised_internal_delay_beats_the_least_squares_fit():
@@ -78,8 +80,10 @@ def test_monte_carlo_is_seeded_and_brackets_the_nominal():
 def test_uncertainty_band_widens_with_the_covariance():
     base = lr.identified_model(1)
     wide = dataclasses.replace(base, covariance=16 * base.covariance)
-    narrow = design(base, mc_draws=80).monte_carlo.to_dict()["error_max_p95"]
-    broad = design(wide, mc_draws=80).monte_carlo.to_dict()["error_max_p95"]
+    # Covariance only, and the unequalised design whose error the delay dominates.
+    still = {"valve_range": 0.0, "gain_range": 0.0, "delay_range_s": 0.0, "equalise": "off"}
+    narrow = design(base, mc_draws=80, **still).monte_carlo.to_dict()["error_max_p95"]
+    broad = design(wide, mc_draws=80, **still).monte_carlo.to_dict()["error_max_p95"]
     # The error is dominated by tau: 4x the standard deviation, ~4x the spread.
     assert broad > 2 * narrow
 
@@ -136,7 +140,7 @@ def test_stroke_of_a_force_excitation():
     # Independent steady-state computation of x_p = (1/k_lc + S) f, f = (f/f_des) f_des.
     f = ms.frequencies_hz
     g_r, g_y = r.design.response(f)
-    il = model.inner_loop.response(f)
+    il = r.internal_fit.model.response(f)  # the identified inner loop the check uses
     s = model.structure.compliance(f)
     x = (1 / lr.K_LC + s) * force_ratio(g_r, g_y, s, lr.K_LC, il)
     xp = periodic_signal(
@@ -180,19 +184,33 @@ def test_delay_rational_candidate_is_searched_and_the_better_one_kept():
     dyn = InnerLoopModel(
         "delay-rational", 0.5e-3, 1e-5, 1.0, 0.0, (0.5, 20.0), 0.0, num=(1.0,), den=(1 / 180.0, 1.0)
     )
-    r = design(dataclasses.replace(model, inner_loop_dynamic=dyn), mc_draws=0)
+    r = design(dataclasses.replace(model, inner_loop_dynamic=dyn), mc_draws=0, equalise="off")
     assert set(r.searches) == {"delay", "delay-rational"}
-    best = min(s.error for s in r.searches.values())
-    assert r.chosen.tracking.score("spec") == pytest.approx(best, rel=1e-6)  # no covariance draws
+    assert {c.candidate.label for c in r.candidates} == {"delay", "delay-rational"}
+    for c in r.candidates:  # no covariance draws: the objective is the nominal spec score
+        assert c.value == pytest.approx(r.searches[c.candidate.label].error, rel=1e-9)
+    # The rule: the least designed delay of those using at most half the spec, else the
+    # best objective.
+    good = [c for c in r.candidates if c.margin <= 0.5]
+    pick = (
+        min(good, key=lambda c: c.tracking.designed_delay_s)
+        if good
+        else min(r.candidates, key=lambda c: c.value)
+    )
+    assert r.design is pick.design
 
 
 def test_fixed_internal_delay_and_other_delay_elements():
     model = lr.identified_model(1)
-    r = design(model, internal_delay_s=5.84e-3, mc_draws=0)
+    r = design(model, internal_delay_s=5.84e-3, mc_draws=0, force=True)
     assert r.design.internal_delay_s == 5.84e-3 and r.searches == {}
     assert r.chosen.tracking.magnitude_max == pytest.approx(1.13, abs=0.01)
+    # Off the spec, and the band was not searched (the delay was given): refused.
+    assert not r.spec_met and not r.attainability.searched
+    with pytest.raises(Refused, match=r"not met over 0\.5-20 Hz"):
+        design(model, internal_delay_s=5.84e-3, mc_draws=0)
     for method in ("lagrange", "pade"):
-        rm = design(model, delay_method=method, mc_draws=0)
+        rm = design(model, delay_method=method, mc_draws=0, equalise="off")
         assert rm.design.delay.method == method
         # Same optimum within the element's error (its phase error is 1e-3 deg or less).
         assert rm.design.internal_delay_s == pytest.approx(5.66e-3, abs=0.03e-3)
@@ -201,8 +219,11 @@ def test_fixed_internal_delay_and_other_delay_elements():
 
 def test_robust_objective_minimises_the_mean_spec_use_over_the_draws():
     model = lr.identified_model(1)
-    robust = design(model, mc_draws=100, seed=5)
-    nominal = design(model, mc_draws=100, seed=5, objective="spec")
+    # The unequalised search, and the Monte Carlo over the covariance only (the draws the
+    # objective averages over).
+    still = {"valve_range": 0.0, "gain_range": 0.0, "delay_range_s": 0.0, "equalise": "off"}
+    robust = design(model, mc_draws=100, seed=5, **still)
+    nominal = design(model, mc_draws=100, seed=5, objective="spec", **still)
     assert robust.objective == "robust" and nominal.objective == "spec"
     # Same draws (same seed): the robust choice cannot be worse on average than the nominal
     # choice; the prediction it reports is still the nominal one.
@@ -221,8 +242,11 @@ def test_complex_objective_and_spec_options():
     # Complex error bounds both: | |H| - 1 | <= e and |phase| <= asin(e).
     assert max(1 - t.magnitude_min, t.magnitude_max - 1) <= t.error_max + 1e-12
     assert np.radians(t.phase_error_max_deg) <= np.arcsin(t.error_max) + 1e-9
-    tight = design(model, mc_draws=0, spec=Spec(0.001, 0.1))
+    tight = design(model, mc_draws=0, spec=Spec(0.001, 0.1), force=True, equalise="off")
     assert tight.chosen.tracking.spec_ratio > 1  # the inner loop's own phase shape alone
+    assert not tight.spec_met and tight.attainability.limiting is not None
+    # The equaliser removes that shape: the same spec is met on the noise-free model.
+    assert design(model, mc_draws=0, spec=Spec(0.001, 0.1)).spec_met
     with pytest.raises(InputError, match="spec magnitude"):
         Spec(0.0, 1.0)
     with pytest.raises(InputError, match="unknown objective"):

@@ -48,8 +48,11 @@ def coefficients(case: int, detuned: bool = False):
     model, good = tuned(case)
     if not detuned:
         return good.coefficients
-    wrong = 1.1 * good.design.internal_delay_s
-    return design(model, rig=lr.rig(case), mc_draws=0, internal_delay_s=wrong).coefficients
+    plain = design(model, rig=lr.rig(case), mc_draws=0, equalise="off")
+    wrong = 1.1 * plain.design.internal_delay_s
+    return design(
+        model, rig=lr.rig(case), mc_draws=0, internal_delay_s=wrong, force=True
+    ).coefficients
 
 
 @functools.cache
@@ -151,8 +154,12 @@ def test_time_domain_indices():
     tau_ms = 1e3 * s["spec"]["designed_delay_s"]
     # J1 finds the designed delay (the inner loop is not exactly a delay: 0.1 ms slack).
     assert s["delay_ms"] == pytest.approx(tau_ms, abs=0.1)
-    # Raw J2/J3 are dominated by that delay over a 20 Hz band: ~2 pi f_rms tau ~ 0.44.
-    assert 0.3 < s["nrms_error"] < 0.6 and 0.2 < s["peak_error"] < 0.8
+    # Raw J2/J3 are dominated by that delay over a 20 Hz band: a flat spectrum delayed by
+    # tau has J2 = sqrt(mean |1 - exp(-j w tau)|^2) over the band.
+    f = np.linspace(0.5, 20.0, 2001)
+    j2_delay = np.sqrt(np.mean(np.abs(1 - np.exp(-2j * np.pi * f * tau_ms * 1e-3)) ** 2))
+    assert s["nrms_error"] == pytest.approx(j2_delay, rel=0.2)
+    assert 0.5 * j2_delay < s["peak_error"] < 2.0 * j2_delay
     # Once aligned, what is left is the load-cell noise (1 N on ~40 N RMS) and the <1 %
     # tracking error; C2 = 1 misses its 20 % dip at 3 Hz.
     assert s["nrms_error_aligned"] < 0.04

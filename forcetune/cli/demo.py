@@ -144,6 +144,8 @@ def demo(
     )
     for reason in summary["reasons"]:
         typer.echo(f"  fail: {reason}")
+    for n in summary["notes"]:
+        typer.echo(f"  band: {n}")
     for w in summary["warnings"]:
         typer.echo(f"  note: {w}")
     typer.echo("\nArtefacts:")

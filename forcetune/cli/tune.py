@@ -7,8 +7,9 @@ from pathlib import Path
 import typer
 
 from forcetune.cli.common import handle_errors, print_json, print_table
+from forcetune.compensator.equaliser import Rolloff
 from forcetune.compensator.prediction import Spec
-from forcetune.pipeline.tune import DEFAULT_MC_DRAWS
+from forcetune.pipeline.tune import DEFAULT_MAX_COMMAND_GAIN, DEFAULT_MC_DRAWS, SpecNotMet
 from forcetune.pipeline.tune import tune as run_tune
 
 
@@ -58,6 +59,22 @@ def tune(
         "--predictor-corner",
         help="Roll-off of the x_st predictor, Hz (default twice the band's top).",
     ),
+    equalise: str = typer.Option(
+        "auto",
+        "--equalise",
+        help="Inner-loop equaliser: auto (considered with the others, chosen when it helps),"
+        " on (only equalised designs) or off (f/f_des = IL).",
+    ),
+    rolloff: tuple[int, float] = typer.Option(
+        None,
+        "--rolloff",
+        help="Equaliser roll-off ORDER HZ (Butterworth) instead of searching a grid.",
+    ),
+    max_command_gain: float = typer.Option(
+        DEFAULT_MAX_COMMAND_GAIN,
+        "--max-command-gain",
+        help="Largest peak of |G_r k_LC| from DC to Nyquist (C2 = 1: 1).",
+    ),
     excitation: Path = typer.Option(
         None, "--excitation", help="Force excitation (JSON definition) for the stroke check."
     ),
@@ -68,6 +85,11 @@ def tune(
         None,
         "--stroke",
         help="Rig stroke limit: displacement from mid-stroke, m (default the rig's).",
+    ),
+    velocity: float = typer.Option(
+        None,
+        "--velocity",
+        help="Rig piston velocity limit, m/s (default the rig's).",
     ),
     rig: str = typer.Option(
         None,
@@ -87,23 +109,46 @@ def tune(
     spec_phase: float = typer.Option(
         3.0, "--spec-phase", help="Tracking spec: allowed phase error vs the designed delay, deg."
     ),
+    robust_spec: tuple[float, float] = typer.Option(
+        None,
+        "--robust-spec",
+        help="Spec MAG DEG of the rig-variation check (default 2.5 times the tracking spec).",
+    ),
+    valve_range: float = typer.Option(
+        0.10, "--valve-range", help="Rig variation: +- valve bandwidth (fraction)."
+    ),
+    delay_range: float = typer.Option(
+        None,
+        "--delay-range",
+        help="Rig variation: +- transport delay, s (default one inner sample of --rig,"
+        " else 1/4096 s).",
+    ),
+    gain_range: float = typer.Option(
+        0.03, "--gain-range", help="Rig variation: +- inner-loop gain (fraction)."
+    ),
+    valve_hz: float = typer.Option(
+        None,
+        "--valve-hz",
+        help="Valve bandwidth the variation applies to, Hz (default the rig's, else inferred).",
+    ),
     mc: int = typer.Option(
         DEFAULT_MC_DRAWS, "--mc", help="Monte Carlo draws over the model covariance (0: none)."
     ),
     seed: int = typer.Option(0, "--seed", min=0, help="Seed of the Monte Carlo."),
     force: bool = typer.Option(
-        False, "--force", help="Replace existing files; write an unstable or over-stroke design."
+        False,
+        "--force",
+        help="Replace existing files; write an unstable, over-stroke or off-spec design.",
     ),
     json_out: bool = typer.Option(False, "--json", help="Print a machine-readable summary."),
 ) -> None:
-    """Design the outer-loop compensator (G_r, G_y) for an identified rig and write it."""
-    result = run_tune(
-        model,
-        out,
-        baseline_out=baseline_out,
-        header=header,
-        excitation_path=excitation,
-        force=force,
+    """Design the outer-loop compensator (G_r, G_y) for an identified rig and write it.
+
+    Exit status: 0 written; 1 refused (unstable, over-stroke, or the spec is not met over
+    the band: the message names the limiting factor and the band that does meet it;
+    --force writes it anyway); 2 bad input.
+    """
+    options = dict(
         sample_rate_hz=sample_rate,
         band_hz=band,
         form=form,
@@ -114,14 +159,39 @@ def tune(
         inner_loop=inner_loop,
         predictor_order=predictor_order,
         predictor_corner_hz=predictor_corner,
+        equalise=equalise,
+        rolloff=None if rolloff is None else Rolloff(*rolloff),
+        max_command_gain=max_command_gain,
         peak_force=peak_force,
         stroke=stroke,
+        velocity=velocity,
         rig=rig,
         objective=objective,
         spec=Spec(spec_magnitude, spec_phase),
+        robust_spec=None if robust_spec is None else Spec(*robust_spec),
+        valve_range=valve_range,
+        delay_range_s=delay_range,
+        gain_range=gain_range,
+        valve_hz=valve_hz,
         mc_draws=mc,
         seed=seed,
     )
+    try:
+        result = run_tune(
+            model,
+            out,
+            baseline_out=baseline_out,
+            header=header,
+            excitation_path=excitation,
+            force=force,
+            **options,
+        )
+    except SpecNotMet as exc:
+        if json_out:
+            print_json(
+                {"error": str(exc), "exit_status": exc.exit_code, **exc.attainability.to_dict()}
+            )
+        raise
     summary = result.summary()
     if json_out:
         print_json(summary)
@@ -164,6 +234,27 @@ def tune(
             "stable",
         ],
     )
+    eq = d.equaliser
+    if eq is not None:
+        e = eq.describe()
+        typer.echo(
+            f"equaliser: inverts the inner loop's {e['inverted_poles']} poles and"
+            f" {e['inverted_zeros']} zeros"
+            + (
+                " (load zeros at the structure on its spring)"
+                if e["load_zeros_from_structure"]
+                else ""
+            )
+            + f", roll-off Butterworth order {e['rolloff_order']} at {e['rolloff_hz']:.4g} Hz"
+            f" (adds {1e3 * e['rolloff_delay_s']:.3g} ms); G_r order {d.g_r.den.size - 1}"
+        )
+    c = result.costs
+    typer.echo(
+        f"costs: command gain |G_r k_LC| up to {c['command_gain']:.3g} at"
+        f" {c['command_gain_hz']:.3g} Hz ({c['command_gain_band']:.3g} in the band); noise"
+        f" gain x_st -> x_cmd {c['x_st_noise_gain']:.3g}, f_des -> x_cmd"
+        f" {c['f_des_noise_gain']:.3g} (C2 = 1: 1); {result.choice_reason}"
+    )
     s = result.stability
     typer.echo(
         f"stability: {'stable' if s.stable else 'UNSTABLE'}; gain margin {s.gain_margin:.3g}"
@@ -180,6 +271,17 @@ def tune(
             f" spec met in {100 * mc_res['spec_met_fraction']:.0f} %,"
             f" stable in {100 * mc_res['stable_fraction']:.0f} %"
         )
+        v = mc_res["rig_variation"]
+        if v is not None:
+            rs = mc_res["robust_spec"]
+            typer.echo(
+                f"rig variation: valve bandwidth +-{100 * v['valve_bandwidth']:g} % (of"
+                f" {v['valve_hz']:.3g} Hz, {v['valve_source']}), transport delay"
+                f" +-{1e3 * v['transport_delay_s']:.3g} ms, loop gain"
+                f" +-{100 * v['loop_gain']:g} %: {100 * mc_res['within_robust_spec_fraction']:.0f} %"
+                f" of the draws within +-{100 * rs['magnitude']:g} % / +-{rs['phase_deg']:g} deg,"
+                f" every corner {'stable' if mc_res['corners_stable'] else 'NOT stable'}"
+            )
     e = result.delay_error
     typer.echo(
         f"delay element: {d.delay.method} order {d.delay.order}, phase error"

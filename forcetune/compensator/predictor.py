@@ -34,6 +34,21 @@ Two forms, with the same nominal closed loop ``f / f_des = IL`` when the models 
     -22 %/+20 %.  The price is a gain ``|Q|`` of a few above the roll-off on the noise of
     the ``x_st`` sensor.
 
+``predictive`` with an equaliser (``rolloff`` given)
+    ``G_r -> E G_r`` with ``E = R D / (K N_eq)`` (:mod:`forcetune.compensator.equaliser`):
+    ``f / f_des = exp(-s tau) R`` with exact models instead of ``IL``.  Written out,
+
+        G_r = w_R^r [B X D - k_lc K exp(-s tau) T N_o] / (k_lc K den_R N_o,eq M B)
+
+    with ``Q = T / B``, ``M = m s^2 + c s + k_st``, ``N = N_load N_o`` the internal model's
+    zeros and ``X = (M + k_lc) / N_load`` (a constant when the load zeros are the structure
+    on its spring): ``D``'s poles and the load zeros cancel analytically, so ``G_r`` holds
+    only the structure's poles, ``Q``'s, ``R``'s, those of ``N_o,eq`` and the delay
+    element's (order ``2 + N + r + deg N_o + 3`` for Thiran 3).  The alternative, ``E``
+    multiplied onto the unequalised ``G_r``, puts the structure's and the load pair's
+    lightly damped poles side by side in one polynomial, which double precision cannot
+    hold (see the equaliser module).
+
 Discretisation: the rational parts (``S``, ``P``, ``Q``, ``num/den``) with the bilinear
 transform at the compensator's rate (prewarping optional), the delay as ``z^-n`` times a
 fractional-delay element (:mod:`forcetune.compensator.fractional_delay`).
@@ -49,9 +64,11 @@ from typing import Any
 import numpy as np
 
 from forcetune.compensator.coefficients import Coefficients, DiscreteTF
+from forcetune.compensator.equaliser import Equaliser, Rolloff, design_equaliser
 from forcetune.compensator.fractional_delay import FractionalDelay, fractional_delay
 from forcetune.compensator.zpoly import (
     bilinear,
+    bilinear_polynomial,
     cancel_common_roots,
     evaluate,
     padd,
@@ -180,7 +197,10 @@ class CompensatorDesign:
     cancelled : int
         Pole-zero pairs cancelled while normalising the filters.
     parts : dict
-        The discrete building blocks (``S``, ``P``, ``IL``, ``Q``) as ``(num, den)``.
+        The discrete building blocks (``S``, ``P``, ``IL``, ``Q`` and ``E``) as
+        ``(num, den)``.
+    equaliser : Equaliser or None
+        The inner-loop equaliser in the ``f_des`` path (``predictive`` form only).
     """
 
     form: str
@@ -196,6 +216,7 @@ class CompensatorDesign:
     predictor_corner_hz: float = float("nan")
     cancelled: int = 0
     parts: dict[str, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
+    equaliser: Equaliser | None = None
 
     @property
     def internal_delay_s(self) -> float:
@@ -240,7 +261,11 @@ class CompensatorDesign:
             return g_y / k, g_y
         qn, qd = predictor_filter(il, self.predictor_order, self.predictor_corner_hz)
         q = np.polyval(qn, s) / np.polyval(qd, s)
-        return 1.0 / k + sc * (1.0 - q * il_h), q
+        g_r = 1.0 / k + sc * (1.0 - q * il_h)
+        if self.equaliser is not None:
+            eq = self.equaliser
+            g_r = g_r * np.polyval(eq.numerator_s, s) / np.polyval(eq.denominator_s, s)
+        return g_r, q
 
     def poles(self) -> dict[str, np.ndarray]:
         """Poles of ``G_r`` and ``G_y`` in the z-plane."""
@@ -291,7 +316,8 @@ class CompensatorDesign:
             g_y = 1.0 / (1.0 - ev("P") * (1.0 - il))
             return g_y / k, g_y
         q = ev("Q")
-        return 1.0 / k + ev("S") * (1.0 - q * il), q
+        g_r = 1.0 / k + ev("S") * (1.0 - q * il)
+        return (g_r * ev("E") if "E" in self.parts else g_r), q
 
     def coefficients(
         self, model: dict[str, Any] | None = None, extra_delay: dict[str, Any] | None = None
@@ -339,6 +365,7 @@ class CompensatorDesign:
         if self.form == "predictive":
             d["predictor_order"] = self.predictor_order
             d["predictor_corner_hz"] = self.predictor_corner_hz
+        d["equaliser"] = None if self.equaliser is None else self.equaliser.describe()
         return d
 
 
@@ -354,6 +381,7 @@ def design_compensator(
     prewarp_hz: float | None = None,
     predictor_order: int = 3,
     predictor_corner_hz: float = 40.0,
+    rolloff: Rolloff | None = None,
 ) -> CompensatorDesign:
     """Build the discrete ``G_r``, ``G_y`` of a compensator (see the module docstring).
 
@@ -378,6 +406,10 @@ def design_compensator(
         ``N`` of the predictor ``Q`` (``predictive`` only).
     predictor_corner_hz : float
         Roll-off frequency of ``Q``, Hz (``predictive`` only).
+    rolloff : Rolloff, optional
+        Equalise the inner loop (``predictive`` only): the roll-off ``R`` of the equaliser
+        (:mod:`forcetune.compensator.equaliser`).  Its zeros that are the structure on its
+        spring are then taken from the structure model, in ``Q`` as well.
 
     Returns
     -------
@@ -390,8 +422,14 @@ def design_compensator(
         raise InputError(f"sample rate must be positive, got {sample_rate_hz!r}")
     if not (math.isfinite(k_lc) and k_lc > 0):
         raise InputError(f"k_lc must be positive, got {k_lc!r}")
+    if rolloff is not None and form != "predictive":
+        raise InputError("the inner-loop equaliser needs the predictive form")
     fs = float(sample_rate_hz)
     m, c, kst = structure.m_st, structure.c_st, structure.k_st
+    eq = None
+    if rolloff is not None:
+        eq = design_equaliser(inner_loop, rolloff, structure, k_lc)
+        inner_loop = eq.inner_loop
     s_num, s_den = bilinear([1.0], [m, c, kst], fs, prewarp_hz)
     p_num, p_den = bilinear([k_lc], [m, c, kst + k_lc], fs, prewarp_hz)
     l_num, l_den, fd = discretise_inner_loop(inner_loop, fs, delay_method, delay_order, prewarp_hz)
@@ -416,11 +454,15 @@ def design_compensator(
         qs_num, qs_den = predictor_filter(inner_loop, q_order, corner)
         q_num, q_den = bilinear(qs_num, qs_den, fs, prewarp_hz)
         parts["Q"] = (q_num, q_den)
-        # G_r = 1/k + S (1 - Q IL) = (Sd Qd Ld + k Sn (Qd Ld - Qn Ln)) / (k Sd Qd Ld)
-        qd_ld = pmul(q_den, l_den)
-        w_num = padd(qd_ld, -pmul(q_num, l_num))
-        num_r = padd(pmul(s_den, qd_ld), k_lc * pmul(s_num, w_num))
-        den_r = k_lc * pmul(s_den, qd_ld)
+        if eq is None:
+            # G_r = 1/k + S (1 - Q IL) = (Sd Qd Ld + k Sn (Qd Ld - Qn Ln)) / (k Sd Qd Ld)
+            qd_ld = pmul(q_den, l_den)
+            w_num = padd(qd_ld, -pmul(q_num, l_num))
+            num_r = padd(pmul(s_den, qd_ld), k_lc * pmul(s_num, w_num))
+            den_r = k_lc * pmul(s_den, qd_ld)
+        else:
+            num_r, den_r = _equalised_g_r(eq, qs_num, qs_den, [m, c, kst], fd, fs, prewarp_hz)
+            parts["E"] = bilinear(eq.numerator_s, eq.denominator_s, fs, prewarp_hz)
         g_r, c1 = _normalise(num_r, den_r, "m/N")
         g_y, c2 = _normalise(q_num, q_den, "m/m")
     return CompensatorDesign(
@@ -437,7 +479,36 @@ def design_compensator(
         predictor_corner_hz=corner,
         cancelled=c1 + c2,
         parts=parts,
+        equaliser=eq,
     )
+
+
+def _equalised_g_r(
+    eq: Equaliser,
+    t_s: np.ndarray,
+    b_s: np.ndarray,
+    m_s: list[float],
+    fd: FractionalDelay,
+    fs: float,
+    prewarp_hz: float | None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """``E G_r`` of the predictive form over its cancelled common denominator.
+
+    ``G_r = w^r [B X D - k K exp(-s tau) T N_o] / (k K den_R N_o,eq M B)`` (module
+    docstring): each polynomial in ``s`` is mapped by the bilinear transform over the
+    denominator's degree, and the delay element multiplies the second term.
+    """
+    il, k = eq.inner_loop, eq.k_lc
+    w_r, den_r = eq.rolloff.polynomials()
+    n_p = eq.structure_on_spring
+    x = n_p[-1:] if eq.zeros.load else n_p
+    d = np.asarray(il.den if il.kind == "delay-rational" else (1.0,), dtype=float)
+    a = w_r * np.polymul(np.polymul(b_s, x), d)
+    c = w_r * k * il.gain * np.polymul(t_s, eq.zeros.other)
+    den = k * il.gain * np.polymul(np.polymul(np.polymul(den_r, eq.zeros.other_eq), m_s), b_s)
+    n = den.size - 1
+    a_z, c_z, den_z = (bilinear_polynomial(p, n, fs, prewarp_hz) for p in (a, c, den))
+    return padd(pmul(a_z, fd.den), -pmul(c_z, fd.num)), pmul(den_z, fd.den)
 
 
 def with_delay(inner_loop: InnerLoopModel, tau_s: float) -> InnerLoopModel:

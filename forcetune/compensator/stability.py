@@ -8,8 +8,12 @@ closed loop ``x_cmd / (G_r f_des) = 1 / (1 + L)``.
 
 Because the contract realises ``G_r`` and ``G_y`` as two separate filters, ``G_r`` runs
 open loop on ``f_des``: its own poles must be stable too, whatever the loop does.  A design
-is stable when (1) all poles of ``G_r`` and ``G_y`` and (2) all roots of the closed-loop
-characteristic polynomial ``den_y den_p - num_y num_p`` are strictly inside the unit circle.
+is stable when (1) all poles of ``G_r`` and ``G_y`` and (2) all poles of the closed loop
+are strictly inside the unit circle.  The loop is assembled in state space from
+first- and second-order sections (:class:`StateSpace`, :func:`rig_plant`) and its poles
+are eigenvalues, not roots of a characteristic polynomial: with the structure's and the
+load pair's lightly damped poles side by side near ``z = 1`` the polynomial's roots move
+by more than their own distance to the unit circle under double-precision rounding.
 
 Margins are python-control's ``stability_margins`` of ``L`` (discrete, frequencies in Hz
 here).  Note that with the measured ``x_st`` fed back the closed loop has the structure's
@@ -28,8 +32,7 @@ from typing import Any
 import numpy as np
 
 from forcetune.compensator.coefficients import DiscreteTF
-from forcetune.compensator.predictor import discretise_inner_loop
-from forcetune.compensator.zpoly import bilinear, padd, pmul
+from forcetune.compensator.zpoly import bilinear
 from forcetune.sysid.model import InnerLoopModel
 
 
@@ -103,7 +106,107 @@ class LoopStability:
         return "; ".join(parts)
 
 
-def plant_polynomials(
+@dataclass(frozen=True, eq=False)
+class StateSpace:
+    """A discrete SISO system ``x[k+1] = a x[k] + b u[k]``, ``y[k] = c x[k] + d u[k]``.
+
+    Built by connecting low-order sections (:func:`rig_plant`): the poles of a loop that
+    holds several lightly damped pairs near ``z = 1`` are the eigenvalues of its ``a``,
+    well determined, where the roots of its characteristic polynomial in direct form are
+    not (a pole of the paper rig's closed loop moved by 1e-5 in ``|z|`` from one to the
+    other).
+    """
+
+    a: np.ndarray
+    b: np.ndarray
+    c: np.ndarray
+    d: float
+
+    @classmethod
+    def from_tf(cls, num: np.ndarray, den: np.ndarray) -> StateSpace:
+        """From coefficients in powers of ``z^-1`` (a proper, low-order section)."""
+        from scipy.signal import BadCoefficients, tf2ss
+
+        num = np.atleast_1d(np.asarray(num, dtype=float))
+        den = np.atleast_1d(np.asarray(den, dtype=float))
+        n = max(num.size, den.size)
+        with warnings.catch_warnings():  # leading zeros of a delay are exact, not "bad"
+            warnings.simplefilter("ignore", BadCoefficients)
+            a, b, c, d = tf2ss(np.pad(num, (0, n - num.size)), np.pad(den, (0, n - den.size)))
+        return cls(np.atleast_2d(a), b.reshape(-1), c.reshape(-1), float(np.atleast_1d(d).ravel()[0]))
+
+    @property
+    def n(self) -> int:
+        """Number of states."""
+        return int(self.a.shape[0]) if self.a.size else 0
+
+    def then(self, other: StateSpace) -> StateSpace:
+        """``other`` after ``self`` (series connection)."""
+        n1, n2 = self.n, other.n
+        a = np.zeros((n1 + n2, n1 + n2))
+        a[:n1, :n1] = self.a
+        a[n1:, :n1] = np.outer(other.b, self.c)
+        a[n1:, n1:] = other.a
+        b = np.concatenate([self.b, other.b * self.d])
+        c = np.concatenate([other.d * self.c, other.c])
+        return StateSpace(a, b, c, other.d * self.d)
+
+    def scaled(self, k: float) -> StateSpace:
+        """``k`` times the output."""
+        return StateSpace(self.a, self.b, k * self.c, k * self.d)
+
+    def plus_one(self) -> StateSpace:
+        """``1 + H`` (a direct path added)."""
+        return StateSpace(self.a, self.b, self.c, self.d + 1.0)
+
+    def closed(self, sign: float) -> StateSpace:
+        """The loop ``u = r + sign y`` closed around it: ``H / (1 - sign H)``."""
+        e = 1.0 / (1.0 - sign * self.d)
+        a = self.a + sign * e * np.outer(self.b, self.c)
+        return StateSpace(a, self.b * e, self.c * e, self.d * e)
+
+    def poles(self) -> np.ndarray:
+        """Eigenvalues of ``a``."""
+        return np.linalg.eigvals(self.a) if self.n else np.array([], dtype=complex)
+
+    def frequency_response(self, f_hz: np.ndarray, sample_rate_hz: float) -> np.ndarray:
+        """``H(exp(j 2 pi f / fs))`` at ``f_hz`` (Hz)."""
+        f_hz = np.atleast_1d(np.asarray(f_hz, dtype=float))
+        eye = np.eye(self.n)
+        out = np.empty(f_hz.shape, dtype=complex)
+        for i, f in enumerate(f_hz):
+            z = np.exp(2j * np.pi * f / sample_rate_hz)
+            out[i] = self.c @ np.linalg.solve(z * eye - self.a, self.b) + self.d if self.n else self.d
+        return out
+
+
+def _chain(parts: list[StateSpace]) -> StateSpace:
+    out = parts[0]
+    for p in parts[1:]:
+        out = out.then(p)
+    return out
+
+
+def rational_sections(num_s: np.ndarray, den_s: np.ndarray, sample_rate_hz: float) -> list[StateSpace]:
+    """The bilinear image of ``num(s)/den(s)`` as first- and second-order sections.
+
+    The roots are found in ``s`` (well separated there), mapped to ``z`` and grouped by
+    ``scipy.signal.zpk2sos``.
+    """
+    from scipy.signal import bilinear_zpk, zpk2sos
+
+    num_s = np.trim_zeros(np.atleast_1d(np.asarray(num_s, dtype=float)), "f")
+    den_s = np.trim_zeros(np.atleast_1d(np.asarray(den_s, dtype=float)), "f")
+    z, p = np.roots(num_s), np.roots(den_s)
+    k = num_s[0] / den_s[0]
+    zd, pd, kd = bilinear_zpk(z, p, k, sample_rate_hz)
+    if pd.size == 0:
+        return [StateSpace.from_tf(np.array([kd]), np.array([1.0]))]
+    sos = zpk2sos(zd, pd, kd)
+    return [StateSpace.from_tf(row[:3], row[3:]) for row in sos]
+
+
+def rig_plant(
     m_st: float,
     c_st: float,
     k_st: float,
@@ -112,25 +215,49 @@ def plant_polynomials(
     sample_rate_hz: float,
     delay_method: str = "thiran",
     delay_order: int = 3,
-) -> tuple[np.ndarray, np.ndarray]:
-    """``x_st / x_cmd = P(z) IL(z)`` as polynomials in ``z^-1`` (bilinear, delay element)."""
-    p_num, p_den = bilinear([k_lc], [m_st, c_st, k_st + k_lc], sample_rate_hz)
-    l_num, l_den, _ = discretise_inner_loop(inner_loop, sample_rate_hz, delay_method, delay_order)
-    return pmul(p_num, l_num), pmul(p_den, l_den)
+    valve_hz: float | None = None,
+    change: np.ndarray | None = None,
+) -> StateSpace:
+    """``x_st / x_cmd = P(z) IL(z)`` of a rig model, from well-conditioned sections.
+
+    ``P = k_lc / (m s^2 + c s + k_st + k_lc)`` and ``IL = K exp(-s tau) num/den`` are
+    mapped with the bilinear transform (the delay by a delay element).  With ``change``
+    ``(dv, dtau, g)`` the inner loop is the rig changed inside its loop
+    (:mod:`forcetune.compensator.robustness`): ``IL' = L' / (1 + L')`` with
+    ``L' = (1 + g) V F_{tau + dtau} R / (1 - F_tau R)`` and ``V`` the valve change at
+    ``valve_hz``.
+    """
+    from forcetune.compensator.fractional_delay import fractional_delay
+
+    fs = float(sample_rate_hz)
+    p_num, p_den = bilinear([k_lc], [m_st, c_st, k_st + k_lc], fs)
+    plant = StateSpace.from_tf(p_num, p_den)
+    if inner_loop.kind == "delay-rational":
+        rational = rational_sections(np.asarray(inner_loop.num), np.asarray(inner_loop.den), fs)
+    else:
+        rational = [StateSpace.from_tf(np.array([1.0]), np.array([1.0]))]
+    r = _chain(rational).scaled(inner_loop.gain)
+    f1 = fractional_delay(inner_loop.tau_s * fs, delay_method, delay_order)
+    il = StateSpace.from_tf(f1.num, f1.den).then(r)
+    if change is not None and np.any(np.asarray(change) != 0):
+        dv, dtau, g = (float(v) for v in change)
+        f2 = fractional_delay(max(inner_loop.tau_s + dtau, 0.0) * fs, delay_method, delay_order)
+        w_v = 2 * math.pi * float(valve_hz if valve_hz else 1.0)
+        vn, vd = bilinear([1 / w_v, 1.0], [1 / ((1 + dv) * w_v), 1.0], fs)
+        sensitivity = il.closed(+1.0).plus_one()  # 1 / (1 - F_tau R) = 1 + L
+        forward = StateSpace.from_tf(f2.num, f2.den).then(r).then(StateSpace.from_tf(vn, vd))
+        il = sensitivity.then(forward.scaled(1.0 + g)).closed(-1.0)
+    return il.then(plant)
 
 
-def closed_loop_poles(g_y: DiscreteTF, plant_num: np.ndarray, plant_den: np.ndarray) -> np.ndarray:
-    """Roots in z of ``den_y den_p - num_y num_p`` (positive feedback through ``G_y``)."""
-    char = padd(pmul(g_y.den, plant_den), -pmul(g_y.num, plant_num))
-    char = np.trim_zeros(char, "b")
-    return np.roots(char) if char.size > 1 else np.array([], dtype=complex)
+def closed_loop_poles(g_y: DiscreteTF, plant: StateSpace) -> np.ndarray:
+    """Poles of the loop ``x_cmd = G_y x_st``, ``x_st = plant x_cmd`` (positive feedback)."""
+    return plant.then(StateSpace.from_tf(g_y.num, g_y.den)).closed(+1.0).poles()
 
 
-def loop_is_stable(
-    g_r: DiscreteTF, g_y: DiscreteTF, plant_num: np.ndarray, plant_den: np.ndarray
-) -> bool:
+def loop_is_stable(g_r: DiscreteTF, g_y: DiscreteTF, plant: StateSpace) -> bool:
     """Filters and closed loop stable (the verdict of :func:`loop_stability`, without margins)."""
-    cl = closed_loop_poles(g_y, plant_num, plant_den)
+    cl = closed_loop_poles(g_y, plant)
     return g_r.is_stable() and g_y.is_stable() and _radius(cl) < 1.0
 
 
@@ -146,15 +273,8 @@ def _time_constant(r: float, fs: float) -> float:
     return -1.0 / (fs * math.log(r))
 
 
-def _to_tf(num: np.ndarray, den: np.ndarray, fs: float):
-    import control  # deferred: python-control takes a second to import
-
-    n = max(num.size, den.size)
-    return control.tf(np.pad(num, (0, n - num.size)), np.pad(den, (0, n - den.size)), 1.0 / fs)
-
-
 def _stability_margins(loop):
-    import control
+    import control  # deferred: python-control takes a second to import
 
     return control.stability_margins(loop, returnall=True)
 
@@ -162,8 +282,7 @@ def _stability_margins(loop):
 def loop_stability(
     g_r: DiscreteTF,
     g_y: DiscreteTF,
-    plant_num: np.ndarray,
-    plant_den: np.ndarray,
+    plant: StateSpace,
     sample_rate_hz: float,
 ) -> LoopStability:
     """Check a compensator against a discrete plant ``x_st / x_cmd``.
@@ -172,16 +291,19 @@ def loop_stability(
     ----------
     g_r, g_y : DiscreteTF
         The compensator.
-    plant_num, plant_den : ndarray
-        ``x_st / x_cmd`` in powers of ``z^-1`` (e.g. from :func:`plant_polynomials`).
+    plant : StateSpace
+        ``x_st / x_cmd`` (e.g. from :func:`rig_plant`).
     sample_rate_hz : float
     """
+    import control  # deferred: python-control takes a second to import
+
     fs = float(sample_rate_hz)
     filt = np.concatenate([g_r.poles(), g_y.poles()])
-    cl = closed_loop_poles(g_y, plant_num, plant_den)
+    cl = closed_loop_poles(g_y, plant)
     r_f, r_cl = _radius(filt), _radius(cl)
     worst = max(r_f, r_cl)
-    loop = _to_tf(-pmul(g_y.num, plant_num), pmul(g_y.den, plant_den), fs)
+    lp = plant.then(StateSpace.from_tf(g_y.num, g_y.den)).scaled(-1.0)
+    loop = control.ss(lp.a, lp.b.reshape(-1, 1), lp.c.reshape(1, -1), [[lp.d]], 1.0 / fs)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         gm, pm, sm, wpc, wgc, wms = (

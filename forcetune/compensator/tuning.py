@@ -36,6 +36,7 @@ between the grid neighbours of the best point.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -43,6 +44,8 @@ from typing import Any
 import numpy as np
 from scipy.optimize import minimize_scalar
 
+from forcetune.compensator.costs import command_gain
+from forcetune.compensator.equaliser import Rolloff
 from forcetune.compensator.prediction import (
     NOMINAL_OBJECTIVES,
     Spec,
@@ -77,6 +80,10 @@ class DelaySearch:
         The grid evaluated before refining.
     evaluations : int
         Objective evaluations in all.
+    at_bound : bool
+        The best point lies on the outermost bound the search was allowed (the grid could
+        not be widened further, or the smallest delay or gain allowed): the objective
+        still falls beyond it.
     """
 
     tau_s: float
@@ -84,6 +91,7 @@ class DelaySearch:
     grid_s: np.ndarray
     grid_error: np.ndarray
     evaluations: int
+    at_bound: bool = False
 
     @property
     def x(self) -> float:
@@ -99,6 +107,7 @@ class DelaySearch:
             "grid_hi_s": float(self.grid_s[-1]),
             "grid_points": int(self.grid_s.size),
             "evaluations": self.evaluations,
+            "at_bound": self.at_bound,
         }
 
 
@@ -185,31 +194,128 @@ def _search(
 
     res = minimize_scalar(counted, bounds=(a, b), method="bounded", options={"xatol": xatol})
     n_eval += counter["n"]
-    if res.fun <= gy[j]:
-        return DelaySearch(float(res.x), float(res.fun), gx, gy, n_eval)
-    return DelaySearch(float(gx[j]), float(gy[j]), gx, gy, n_eval)
+    x, fx = (float(res.x), float(res.fun)) if res.fun <= gy[j] else (float(gx[j]), float(gy[j]))
+    # The best point is on an edge the grid could not move past: the true minimum may lie
+    # beyond it (or the objective is flat there).
+    width = gx[-1] - gx[0]
+    tol = 1e-6 * max(width, abs(x), 1e-12)
+    at_bound = (j == 0 and x - gx[0] <= tol) or (j == gx.size - 1 and gx[-1] - x <= tol)
+    return DelaySearch(x, fx, gx, gy, n_eval, bool(at_bound))
+
+
+@dataclass(frozen=True, eq=False)
+class Candidate:
+    """A compensator the tuner considers.
+
+    Attributes
+    ----------
+    label : str
+        ``delay``, ``delay-rational`` (the internal model, no equaliser) or
+        ``equalised r=N f_R=F Hz``.
+    inner_loop : InnerLoopModel
+        Internal inner-loop model (the starting point when ``searched``).
+    rolloff : Rolloff or None
+        The equaliser's roll-off (None: no equaliser, ``f/f_des = IL``).
+    searched : bool
+        Whether the internal delay and gain were searched.
+    """
+
+    label: str
+    inner_loop: InnerLoopModel
+    rolloff: Rolloff | None = None
+    searched: bool = True
+
+
+@dataclass(frozen=True, eq=False)
+class ScoredDesign:
+    """A candidate's design and what it costs.
+
+    Attributes
+    ----------
+    candidate : Candidate
+    design : CompensatorDesign
+        With the searched internal model.
+    value : float
+        The objective (lower is better; see the module docstring).
+    margin : float
+        Fraction of the spec used: the mean over the drawn rigs for the ``robust``
+        objective, else the nominal worst line.
+    tracking : TrackingError
+        Nominal prediction over the lines scored.
+    command_gain : float
+        Peak of ``|G_r k_lc|`` from DC to Nyquist (1 for ``C2 = 1``).
+    search : DelaySearch or None
+    gain_search : DelaySearch or None
+    conditioning : float
+        How well the direct-form coefficients reproduce the design in double precision
+        (:meth:`~forcetune.compensator.predictor.CompensatorDesign.conditioning`).
+    """
+
+    candidate: Candidate
+    design: CompensatorDesign
+    value: float
+    margin: float
+    tracking: TrackingError
+    command_gain: float
+    search: DelaySearch | None = None
+    gain_search: DelaySearch | None = None
+    conditioning: float = 0.0
+
+    @property
+    def realisable(self) -> bool:
+        """The direct form reproduces the design to :data:`REALISABLE_LIMIT`."""
+        return self.conditioning <= REALISABLE_LIMIT
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready summary."""
+        return {
+            "label": self.candidate.label,
+            "objective": self.value,
+            "spec_use": self.margin,
+            "spec_ratio": self.tracking.spec_ratio,
+            "designed_delay_s": self.tracking.designed_delay_s,
+            "internal_delay_s": self.design.internal_delay_s,
+            "command_gain": self.command_gain,
+            "conditioning": self.conditioning,
+        }
 
 
 @dataclass(frozen=True, eq=False)
 class InternalModelChoice:
-    """The internal inner-loop model chosen by predicted force tracking.
+    """The compensator chosen by predicted force tracking.
 
     Attributes
     ----------
     design : CompensatorDesign
-        The compensator with the chosen internal model.
+        The chosen compensator.
     tracking : TrackingError
-        Its predicted tracking over the band.
+        Its predicted tracking over the lines scored.
     searches : dict of str to DelaySearch
-        The delay search of each candidate kind.
+        The delay search of each searched candidate, by label.
     errors : dict of str to float
-        Best predicted error of each candidate kind.
+        Objective of each candidate, by label.
+    scored : list of ScoredDesign
+        Every candidate evaluated.
+    chosen : ScoredDesign or None
+    reason : str
+        Why this one (for people).
     """
 
     design: CompensatorDesign
     tracking: TrackingError
     searches: dict[str, DelaySearch] = field(default_factory=dict)
     errors: dict[str, float] = field(default_factory=dict)
+    scored: list[ScoredDesign] = field(default_factory=list)
+    chosen: ScoredDesign | None = None
+    reason: str = ""
+
+
+#: A design whose direct form reproduces it worse than this (relative, double precision)
+#: cannot be run as the coefficient file's single filters: it is not chosen.
+REALISABLE_LIMIT = 1e-4
+#: Fraction of the spec a design may use and still count as "with margin" when the tuner
+#: prefers the one with the least designed delay.
+MARGIN = 0.5
 
 
 def predicted_tracking(
@@ -233,19 +339,29 @@ def choose_internal_model(
     inner_loop_measured: np.ndarray,
     structure: StructureModel,
     k_lc: float,
-    candidates: list[InnerLoopModel],
+    candidates: list[InnerLoopModel | Candidate],
     sample_rate_hz: float,
     objective: str = "spec",
     spec: Spec | None = None,
     ensemble: RigEnsemble | None = None,
+    max_command_gain: float = math.inf,
     **design: Any,
 ) -> InternalModelChoice:
-    """Search the internal delay of each candidate model and keep the best.
+    """Evaluate every candidate compensator and keep the best.
+
+    For a candidate with ``searched`` the internal delay is searched in 1-D, then the gain,
+    then the delay again near the result (see the module docstring); every other
+    candidate is designed as given.  The choice: of the candidates within
+    ``max_command_gain``, the one with the least designed delay among those that use at
+    most :data:`MARGIN` of the spec (``margin``), else the one with the best objective;
+    if none is within the gain limit, the one needing the least gain.  (For the
+    equaliser's roll-off this is the highest corner the gain limit allows: the least
+    delay and the flattest band.)
 
     Parameters
     ----------
     f_hz : ndarray, shape (L,)
-        Lines of the band, Hz.
+        Lines of the band scored, Hz.
     inner_loop_measured : ndarray of complex, shape (L,)
         Measured inner-loop FRF ``x_p / x_cmd`` at the lines.
     structure : StructureModel
@@ -253,8 +369,8 @@ def choose_internal_model(
         the prediction).
     k_lc : float
         Identified added-compliance stiffness, N/m.
-    candidates : list of InnerLoopModel
-        Starting models (their ``tau_s`` centres the search); kinds must differ.
+    candidates : list of Candidate or InnerLoopModel
+        An ``InnerLoopModel`` is a searched candidate without equaliser.
     sample_rate_hz : float
         Compensator rate, Hz.
     objective : {"robust", "spec", "complex"}
@@ -262,7 +378,9 @@ def choose_internal_model(
     spec : Spec, optional
         The spec of the ``robust`` and ``spec`` objectives (default +-2 %, +-3 degrees).
     ensemble : RigEnsemble, optional
-        The drawn rigs of the ``robust`` objective (required for it).
+        The drawn rigs of the ``robust`` objective (required for it), at ``f_hz``.
+    max_command_gain : float
+        Largest peak of ``|G_r k_lc|`` accepted.
     **design
         Keyword arguments of :func:`~forcetune.compensator.predictor.design_compensator`.
     """
@@ -274,39 +392,76 @@ def choose_internal_model(
     nominal = "spec" if objective == "robust" else objective
     compliance = structure.compliance(f_hz)
 
-    def score(d: CompensatorDesign) -> tuple[float, TrackingError]:
+    def score(d: CompensatorDesign) -> tuple[float, float, TrackingError]:
         t = predicted_tracking(d, f_hz, inner_loop_measured, compliance, k_lc, None, spec, nominal)[
             1
         ]
         if objective != "robust":
-            return t.score(objective), t
+            return t.score(objective), t.spec_ratio, t
         g_r, g_y = d.response(f_hz)
-        return float(np.mean(ensemble.spec_ratios(g_r, g_y, t.designed_delay_s, spec))), t
+        mean = float(np.mean(ensemble.spec_ratios(g_r, g_y, t.designed_delay_s, spec)))
+        return mean, mean, t
 
-    best: tuple[float, InternalModelChoice] | None = None
-    searches: dict[str, DelaySearch] = {}
-    errors: dict[str, float] = {}
+    def build(model: InnerLoopModel, rolloff: Rolloff | None) -> CompensatorDesign:
+        return design_compensator(structure, k_lc, model, sample_rate_hz, **design, rolloff=rolloff)
 
-    def scorer(vary: Callable[[InnerLoopModel, float], InnerLoopModel], model: InnerLoopModel):
+    def scorer(
+        vary: Callable[[InnerLoopModel, float], InnerLoopModel],
+        model: InnerLoopModel,
+        rolloff: Rolloff | None,
+    ):
         def fn(x: float) -> float:
-            d = design_compensator(structure, k_lc, vary(model, x), sample_rate_hz, **design)
-            return score(d)[0]
+            return score(build(vary(model, x), rolloff))[0]
 
         return fn
 
+    scored: list[ScoredDesign] = []
+    searches: dict[str, DelaySearch] = {}
     for cand in candidates:
-        search = search_delay(scorer(with_delay, cand), cand.tau_s)
-        cand = with_delay(cand, search.tau_s)
-        gain = search_gain(scorer(with_gain, cand), cand.gain)
-        if gain.error < search.error:
-            cand = with_gain(cand, gain.x)
-            search = search_delay(scorer(with_delay, cand), cand.tau_s, span=0.05)
-            cand = with_delay(cand, search.tau_s)
-        searches[cand.kind] = search
-        errors[cand.kind] = search.error
-        d = design_compensator(structure, k_lc, cand, sample_rate_hz, **design)
-        value, tracking = score(d)
-        if best is None or value < best[0]:
-            best = (value, InternalModelChoice(d, tracking))
-    assert best is not None
-    return InternalModelChoice(best[1].design, best[1].tracking, searches, errors)
+        if isinstance(cand, InnerLoopModel):
+            cand = Candidate(cand.kind, cand)
+        model, search, gain = cand.inner_loop, None, None
+        if cand.searched:
+            search = search_delay(scorer(with_delay, model, cand.rolloff), model.tau_s)
+            model = with_delay(model, search.tau_s)
+            gain = search_gain(scorer(with_gain, model, cand.rolloff), model.gain)
+            if gain.error < search.error:
+                model = with_gain(model, gain.x)
+                search = search_delay(
+                    scorer(with_delay, model, cand.rolloff), model.tau_s, span=0.05
+                )
+                model = with_delay(model, search.tau_s)
+            searches[cand.label] = search
+        d = build(model, cand.rolloff)
+        value, margin, tracking = score(d)
+        gain_peak = command_gain(d.g_r, k_lc, sample_rate_hz, f_hz)
+        cond = d.conditioning(f_hz)["double"]
+        scored.append(ScoredDesign(cand, d, value, margin, tracking, gain_peak, search, gain, cond))
+    chosen, reason = _select(scored, max_command_gain)
+    errors = {s.candidate.label: s.value for s in scored}
+    return InternalModelChoice(
+        chosen.design, chosen.tracking, searches, errors, scored, chosen, reason
+    )
+
+
+def _select(scored: list[ScoredDesign], max_command_gain: float) -> tuple[ScoredDesign, str]:
+    """The rule of :func:`choose_internal_model`."""
+    if not scored:
+        raise InputError("no candidate compensator to choose from")
+    scored = [s for s in scored if s.realisable] or scored
+    feasible = [s for s in scored if s.command_gain <= max_command_gain * (1 + 1e-9)]
+    if not feasible:
+        best = min(scored, key=lambda s: s.command_gain)
+        return best, (
+            f"no candidate within the command-gain limit {max_command_gain:g}: the one needing"
+            f" the least ({best.command_gain:.3g})"
+        )
+    good = [s for s in feasible if s.margin <= MARGIN]
+    if good:
+        best = min(good, key=lambda s: (round(s.tracking.designed_delay_s, 7), s.value))
+        return best, (
+            f"the least designed delay ({1e3 * best.tracking.designed_delay_s:.3g} ms) of the"
+            f" candidates within the command-gain limit that use at most {MARGIN:g} of the spec"
+        )
+    best = min(feasible, key=lambda s: s.value)
+    return best, "the best predicted tracking within the command-gain limit"

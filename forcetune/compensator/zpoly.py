@@ -86,6 +86,49 @@ def warped_frequency(
     return k * np.tan(w / (2 * sample_rate_hz)) / (2 * np.pi)
 
 
+def bilinear_polynomial(
+    p_s: np.ndarray, degree: int, sample_rate_hz: float, prewarp_hz: float | None = None
+) -> np.ndarray:
+    """Bilinear image of a polynomial in ``s``, cleared of its denominator ``(1 + z^-1)^n``.
+
+    ``p(K (1 - z^-1) / (1 + z^-1)) (1 + z^-1)^n``, a polynomial in ``z^-1``.  The quotient
+    of two such images of the same ``n`` (at least the larger degree) is the bilinear
+    transform of ``num(s) / den(s)``; because the map is a substitution, the image of a
+    product is the product of the images, so filters can be assembled from the images of
+    their factors and added over a common ``n``.
+
+    Parameters
+    ----------
+    p_s : array_like
+        Coefficients in ``s``, highest power first.
+    degree : int
+        ``n``, at least ``deg p``.
+    sample_rate_hz : float
+        Rate of the discrete filter, Hz.
+    prewarp_hz : float, optional
+        Frequency at which the discrete and continuous responses agree exactly, Hz.
+
+    Returns
+    -------
+    ndarray, shape (degree + 1,)
+        Coefficients in ascending powers of ``z^-1``.
+    """
+    p_s = np.trim_zeros(np.atleast_1d(np.asarray(p_s, dtype=float)), "f")
+    n = int(degree)
+    if p_s.size - 1 > n:
+        raise ValueError(f"bilinear: a polynomial of degree {p_s.size - 1} needs n >= it, got {n}")
+    k = bilinear_constant(sample_rate_hz, prewarp_hz)
+    minus = [np.array([1.0])]
+    plus = [np.array([1.0])]
+    for _ in range(n):
+        minus.append(np.convolve(minus[-1], [1.0, -1.0]))
+        plus.append(np.convolve(plus[-1], [1.0, 1.0]))
+    out = np.zeros(n + 1)
+    for i, c in enumerate(p_s[::-1]):  # c = coefficient of s^i
+        out += c * k**i * np.convolve(minus[i], plus[n - i])
+    return out
+
+
 def bilinear(
     num_s: np.ndarray,
     den_s: np.ndarray,
@@ -115,21 +158,9 @@ def bilinear(
         raise ValueError("bilinear: improper transfer function (deg num > deg den)")
     if den_s.size == 1:
         return np.array([num_s[-1] / den_s[0] if num_s.size else 0.0]), np.array([1.0])
-    k = bilinear_constant(sample_rate_hz, prewarp_hz)
     n = den_s.size - 1
-    # p(s) (1 + z^-1)^n = sum_i p_i K^i (1 - z^-1)^i (1 + z^-1)^(n - i)
-    minus = [np.array([1.0])]
-    plus = [np.array([1.0])]
-    for _ in range(n):
-        minus.append(np.convolve(minus[-1], [1.0, -1.0]))
-        plus.append(np.convolve(plus[-1], [1.0, 1.0]))
-    basis = [k**i * np.convolve(minus[i], plus[n - i]) for i in range(n + 1)]
-
-    def transform(p: np.ndarray) -> np.ndarray:
-        asc = p[::-1]  # p_0, p_1, ... (ascending powers of s)
-        return sum((c * basis[i] for i, c in enumerate(asc)), np.zeros(n + 1))
-
-    b, a = transform(num_s), transform(den_s)
+    b = bilinear_polynomial(num_s, n, sample_rate_hz, prewarp_hz)
+    a = bilinear_polynomial(den_s, n, sample_rate_hz, prewarp_hz)
     return b / a[0], a / a[0]
 
 

@@ -33,7 +33,7 @@ from forcetune.pipeline.excite import ExciteResult, excite
 from forcetune.pipeline.identify import IdentifyResult, identify, read_logs
 from forcetune.pipeline.report import ReportResult, report
 from forcetune.pipeline.simulate import SimulateRun, simulate_to_log
-from forcetune.pipeline.tune import TuneResult, tune
+from forcetune.pipeline.tune import SpecNotMet, TuneResult, tune
 from forcetune.pipeline.verify import LOG_FILES, VerifyResult, verify
 from forcetune.rig import DEFAULT_RIG, Rig, load_rig
 from forcetune.simulator.response import true_parameters
@@ -99,6 +99,8 @@ class DemoResult:
         The results of the steps.
     files : dict of str to Path
         The artefacts by role (see :func:`output_paths`), plus the verify logs.
+    notes : list of str
+        What the chain decided on its own (a band narrowed to what the rig can track).
     step_s : dict of str to float
         Wall time of each step, s.
     wall_s : float
@@ -115,6 +117,7 @@ class DemoResult:
     verified: VerifyResult
     reported: ReportResult | None
     files: dict[str, Path] = field(default_factory=dict)
+    notes: list[str] = field(default_factory=list)
     step_s: dict[str, float] = field(default_factory=dict)
     wall_s: float = float("nan")
 
@@ -179,6 +182,7 @@ class DemoResult:
                 "designed_delay_s": t["designed_delay_s"],
             },
             "reasons": v["reasons"],
+            "notes": list(self.notes),
             "warnings": list(self.identified.model.warnings) + list(v["warnings"]),
             "report_bytes": None if self.reported is None else self.reported.size_bytes,
             "steps_s": dict(self.step_s),
@@ -261,19 +265,29 @@ def demo(
         "identify",
         lambda: identify(read_logs([run.path]), out=files["model"], force=force),
     )
-    tuned = step(
-        "tune",
-        lambda: tune(
-            files["model"],
-            files["coefficients"],
+    notes: list[str] = []
+
+    def run_tune() -> TuneResult:
+        kwargs = dict(
             baseline_out=files["baseline_coefficients"],
             header=files["c_header"],
             rig=rig,
             spec=spec,
             seed=seed,
-            force=force,
-        ),
-    )
+            replace=force,
+        )
+        try:
+            return tune(files["model"], files["coefficients"], **kwargs)
+        except SpecNotMet as exc:
+            band = exc.attainability.attainable_band_hz
+            if band is None:
+                raise
+            # What a test engineer does next: tune for the band the rig can track.
+            lo, hi = band
+            notes.append(f"tune: {exc.attainability.message()}; tuned over {lo:g}-{hi:g} Hz")
+            return tune(files["model"], files["coefficients"], band_hz=band, **kwargs)
+
+    tuned = step("tune", run_tune)
     ver = step(
         "verify",
         lambda: verify(
@@ -316,6 +330,7 @@ def demo(
         verified=ver,
         reported=rep,
         files=files,
+        notes=notes,
         step_s=step_s,
         wall_s=time.perf_counter() - t_all,
     )

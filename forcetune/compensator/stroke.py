@@ -1,0 +1,167 @@
+"""The stroke and velocity a force test needs with a compensator, against the rig's limits.
+
+With ``f = r f_des`` (``r`` the predicted force ratio), the piston must move
+``x_p = (1/k_lc + S) f`` and the command is ``x_cmd = x_p / IL``: an inner loop that
+droops asks for more command than piston travel, and an equaliser that makes up for it
+asks for exactly that.  Both are checked for a force excitation (line by line, peaks of
+the oversampled reconstruction with the fades) or for the worst steady sine of a peak
+force.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from forcetune.compensator.prediction import force_ratio, stroke_ratio
+from forcetune.compensator.predictor import CompensatorDesign
+from forcetune.errors import InputError
+from forcetune.excitation import Multisine, response_extremes
+from forcetune.sysid.model import IdentifiedModel, InnerLoopModel
+
+
+@dataclass(frozen=True)
+class StrokeCheck:
+    """The stroke (and piston velocity) a force test will need against the rig's limits.
+
+    Attributes
+    ----------
+    source : str
+        What was checked (an excitation id, or a peak force).
+    x_p_peak_m, x_cmd_peak_m : float
+        Largest piston displacement and position command, m (from mid-stroke).
+    required_m : float
+        The larger of the two, m.
+    limit_m : float or None
+        The rig's stroke limit (displacement from mid-stroke), m.
+    worst_hz : float or None
+        For a peak force: the line where a sine of that peak needs the most stroke.
+    velocity_peak_m_per_s : float or None
+        Largest piston velocity, m/s.
+    velocity_limit_m_per_s : float or None
+        The rig's velocity limit, m/s.
+    """
+
+    source: str
+    x_p_peak_m: float
+    x_cmd_peak_m: float
+    required_m: float
+    limit_m: float | None
+    worst_hz: float | None = None
+    velocity_peak_m_per_s: float | None = None
+    velocity_limit_m_per_s: float | None = None
+
+    @property
+    def stroke_ok(self) -> bool | None:
+        """Within the stroke limit (None when no limit was given)."""
+        return None if self.limit_m is None else self.required_m <= self.limit_m
+
+    @property
+    def velocity_ok(self) -> bool | None:
+        """Within the velocity limit (None when there is no limit or no figure)."""
+        if self.velocity_limit_m_per_s is None or self.velocity_peak_m_per_s is None:
+            return None
+        return self.velocity_peak_m_per_s <= self.velocity_limit_m_per_s
+
+    @property
+    def ok(self) -> bool | None:
+        """Within every limit given (None when no limit was given)."""
+        checks = [c for c in (self.stroke_ok, self.velocity_ok) if c is not None]
+        return None if not checks else all(checks)
+
+    def describe(self) -> str:
+        """One line for messages."""
+        s = f"{self.source} needs {1e3 * self.required_m:.4g} mm of stroke"
+        if self.limit_m is not None:
+            s += f" against a limit of {1e3 * self.limit_m:.4g} mm"
+        if self.velocity_peak_m_per_s is not None:
+            s += f" and {self.velocity_peak_m_per_s:.3g} m/s of piston velocity"
+            if self.velocity_limit_m_per_s is not None:
+                s += f" against {self.velocity_limit_m_per_s:.3g} m/s"
+        return s
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready form."""
+        d = dataclasses.asdict(self)
+        d["ok"] = self.ok
+        d["stroke_ok"] = self.stroke_ok
+        d["velocity_ok"] = self.velocity_ok
+        return d
+
+
+def command_ratios(
+    design: CompensatorDesign, model: IdentifiedModel, f_hz: np.ndarray, il: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """``x_p / f_des`` and ``x_cmd / f_des`` predicted at ``f_hz`` (m/N)."""
+    k = model.compliance.k_lc
+    sc = model.structure.compliance(f_hz)
+    g_r, g_y = design.response(f_hz)
+    ratio = force_ratio(g_r, g_y, sc, k, il)
+    x_p = stroke_ratio(sc, k, ratio)
+    return x_p, x_p / il
+
+
+def stroke_check(
+    design: CompensatorDesign,
+    model: IdentifiedModel,
+    f_hz: np.ndarray,
+    inner_loop_measured: np.ndarray,
+    *,
+    excitation: Multisine | None = None,
+    peak_force: float | None = None,
+    limit_m: float | None = None,
+    velocity_limit: float | None = None,
+    inner_loop_model: InnerLoopModel | None = None,
+) -> StrokeCheck | None:
+    """The stroke and velocity a force test needs with this compensator.
+
+    For an ``excitation`` (a force multisine) the steady-state piston displacement and
+    command are built line by line from the predicted ``x_p / f_des`` and
+    ``x_cmd / f_des`` (the inner loop from ``inner_loop_model``, default the identified
+    model's best, at the excitation's lines) and their peaks taken on the 16x oversampled
+    reconstruction with the fades (:func:`~forcetune.excitation.response_extremes`).  For
+    a ``peak_force`` it is the stroke of a steady sine of that amplitude at the measured
+    line that needs the most (on a lightly damped structure, the resonance): a broadband
+    force of the same peak spreads its power over the band and needs much less, which
+    ``excitation`` checks exactly.  The velocity is the piston's (``x_p`` differentiated).
+
+    Returns None when neither is given.
+    """
+    if excitation is not None:
+        if excitation.kind != "force":
+            raise InputError(
+                f"excitation {excitation.id} drives {excitation.signal_name}; the stroke check"
+                " needs a force excitation (kind force, f_des)"
+            )
+        fe = excitation.frequencies_hz
+        il_model = inner_loop_model or model.inner_loop_dynamic or model.inner_loop
+        il = il_model.response(fe)
+        x_p, x_cmd = command_ratios(design, model, fe, il)
+        xp_ext = response_extremes(excitation, x_p)
+        peaks = [xp_ext["value"], response_extremes(excitation, x_cmd)["value"]]
+        source = f"force excitation {excitation.id} (peak {excitation.peak_intersample:.4g} N)"
+        return StrokeCheck(
+            source, peaks[0], peaks[1], max(peaks), limit_m, None, xp_ext["rate"], velocity_limit
+        )
+    if peak_force is not None:
+        if not (math.isfinite(peak_force) and peak_force > 0):
+            raise InputError(f"peak force must be positive, got {peak_force!r} N")
+        x_p, x_cmd = command_ratios(design, model, f_hz, inner_loop_measured)
+        worst = np.maximum(np.abs(x_p), np.abs(x_cmd))
+        i = int(np.argmax(worst))
+        velocity = float(peak_force * np.max(2 * np.pi * f_hz * np.abs(x_p)))
+        return StrokeCheck(
+            f"a {peak_force:g} N sine at {f_hz[i]:g} Hz (the line of the band needing most stroke)",
+            float(peak_force * np.abs(x_p[i])),
+            float(peak_force * np.abs(x_cmd[i])),
+            float(peak_force * worst[i]),
+            limit_m,
+            float(f_hz[i]),
+            velocity,
+            velocity_limit,
+        )
+    return None

@@ -1,0 +1,406 @@
+"""The inner-loop equaliser, its internal model, and the tuner on rigs far from a delay.
+
+Rigs: the bundled ``peaking-loop`` (x_p/x_cmd up to 1.19 at 17.4 Hz) and ``lagging-loop``
+(0.31 at 20 Hz), and the paper rigs, each as identification would see it without noise
+(:func:`linear_rig.simulated_model`); the "truth" is the simulator's exact linear
+response of the coefficient file (:func:`forcetune.simulator.response.force_frf`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+
+import linear_rig as lr
+import numpy as np
+import pytest
+
+from forcetune.compensator.design import SpecNotMet, design, rolloff_grid
+from forcetune.compensator.equaliser import (
+    LOAD_ZERO_TOLERANCE,
+    MIN_ZERO_DAMPING,
+    Rolloff,
+    design_equaliser,
+    split_zeros,
+    structure_on_spring,
+)
+from forcetune.compensator.prediction import Spec, force_ratio, tracking_error
+from forcetune.compensator.predictor import design_compensator
+from forcetune.compensator.robustness import vary_inner_loop
+from forcetune.compensator.stability import closed_loop_poles, rig_plant
+from forcetune.errors import InputError
+from forcetune.rig import load_rig
+from forcetune.simulator.response import force_frf, force_loop_poles, inner_loop_frf
+from forcetune.sysid.loaded_inner_loop import fit_loaded_inner_loop
+from forcetune.sysid.model import InnerLoopModel, StructureModel
+
+F = lr.LINES_HZ
+
+
+@functools.cache
+def model(name: str):
+    return lr.simulated_model(name)
+
+
+@functools.cache
+def tuned(name: str, **kw):
+    return design(model(name), rig=name, mc_draws=100, **kw)
+
+
+def true_tracking(name: str, coefficients, spec: Spec | None = None, tau_d=None):
+    """What the simulated rig does with the coefficients, at the lines."""
+    h = force_frf(load_rig(name), coefficients, F)["f"]
+    return tracking_error(F, h, tau_d, spec or Spec())
+
+
+# -- the pieces ------------------------------------------------------------------------
+@pytest.mark.parametrize("order", [1, 2, 3, 4])
+def test_rolloff_is_a_butterworth_low_pass(order):
+    r = Rolloff(order, 50.0)
+    assert abs(r.response(np.array([0.0]))[0]) == pytest.approx(1.0)
+    assert abs(r.response(np.array([50.0]))[0]) == pytest.approx(1 / math.sqrt(2))
+    f = np.array([200.0, 400.0])
+    # -20 dB/decade per order well above the corner.
+    ratio = np.abs(r.response(f[1:]) / r.response(f[:1]))[0]
+    assert ratio == pytest.approx(2.0**-order, rel=0.05)
+    # Group delay at DC from the polynomial against the numerical phase slope.
+    df = 1e-3
+    slope = -np.angle(r.response(np.array([df]))[0]) / (2 * np.pi * df)
+    assert r.group_delay_s() == pytest.approx(slope, rel=1e-5)
+
+
+def test_rolloff_and_zero_checks():
+    with pytest.raises(InputError, match="roll-off order"):
+        Rolloff(-1, 50.0)
+    with pytest.raises(InputError, match="roll-off corner"):
+        Rolloff(2, 0.0)
+    with pytest.raises(InputError, match="vanishes at s = 0"):
+        split_zeros(np.array([1.0, 0.0]))
+
+
+def test_right_half_plane_zeros_are_mirrored_into_an_all_pass():
+    # (1 - s/a): a non-minimum-phase zero at +a, and a lightly damped pair.
+    a = 2 * np.pi * 40
+    num = np.polymul([-1 / a, 1.0], [1 / (2 * np.pi * 30) ** 2, 0.0, 1.0])
+    z = split_zeros(num)
+    assert not z.load and z.mirrored == 1 and z.damped == 2
+    assert np.all(np.roots(z.other_eq).real < 0)
+    il = InnerLoopModel(
+        "delay-rational", 1e-3, 0, 1.0, 0, (0.5, 20), 0, tuple(num), (1.0, 1.0, 1.0, 1.0)
+    )
+    eq = design_equaliser(il, Rolloff(3, 100.0))
+    f = np.array([1.0, 5.0, 10.0])
+    allpass = np.polyval(z.other, 2j * np.pi * f) / np.polyval(z.other_eq, 2j * np.pi * f)
+    # Magnitude 1 away from the damped pair; its phase is a delay at low frequency.
+    assert np.abs(allpass) == pytest.approx(1.0, rel=0.01)
+    # 2/a from the mirrored zero, 2 zeta/w from the damping given to the undamped pair.
+    w30 = 2 * np.pi * 30
+    assert eq.allpass_delay_s() == pytest.approx(2 / a + 2 * MIN_ZERO_DAMPING / w30, rel=1e-6)
+    assert any("mirrored" in n for n in eq.notes)
+
+
+def test_load_zeros_are_the_structure_on_its_spring():
+    m = model("peaking-loop")
+    st, k = m.structure, m.compliance.k_lc
+    dyn = m.inner_loop_dynamic
+    z = split_zeros(np.asarray(dyn.num), st, k)
+    assert z.load and z.other.size == 1  # the free pair was the load pair
+    n_p = structure_on_spring(st, k)
+    assert np.sqrt(n_p[2] / n_p[0]) / (2 * np.pi) == pytest.approx(
+        dyn.params["pair.f_z_hz"], rel=1e-3
+    )
+    # A structure 3 % stiffer than the load pair: no longer within the tolerance?
+    off = StructureModel(
+        st.m_st, st.c_st, st.k_st * (1 + 4 * LOAD_ZERO_TOLERANCE), st.covariance, st.band_hz
+    )
+    assert not split_zeros(np.asarray(dyn.num), off, k).load
+
+
+@pytest.mark.parametrize("name", ["peaking-loop", "lagging-loop", "paper-case1", "paper-case2"])
+def test_refit_with_load_zeros_fits_the_simulated_inner_loop(name):
+    m = model(name)
+    fit = fit_loaded_inner_loop(
+        m.frf["inner_loop"], m.structure, m.compliance.k_lc, m.inner_loop_dynamic
+    )
+    n_p = structure_on_spring(m.structure, m.compliance.k_lc)
+    assert np.allclose(fit.model.num, n_p / n_p[-1], rtol=1e-12)
+    # Two fewer parameters than the free fit, and still within 0.05 % / 0.05 deg of the
+    # simulator's own loop (whose oil column and hold no low-order model holds exactly).
+    assert fit.model.max_magnitude_error < 5e-4 and fit.model.max_phase_error_deg < 0.05
+
+
+# -- the equalised design --------------------------------------------------------------
+@pytest.mark.parametrize("name", ["peaking-loop", "lagging-loop", "paper-case2"])
+def test_equalised_force_is_the_designed_delay_with_exact_models(name):
+    """With the internal model as the rig's inner loop, f/f_des = exp(-s tau) R exactly (the
+    continuous formulas), and the discrete filters equal them up to the delay element."""
+    m = model(name)
+    fit = fit_loaded_inner_loop(
+        m.frf["inner_loop"], m.structure, m.compliance.k_lc, m.inner_loop_dynamic
+    )
+    ro = Rolloff(3, 60.0)
+    d = design_compensator(
+        m.structure, m.compliance.k_lc, fit.model, 1024.0, rolloff=ro, predictor_corner_hz=40.0
+    )
+    il = d.inner_loop.response(F)
+    g_r, g_y = d.continuous_response(F, warp=False)
+    ratio = force_ratio(g_r, g_y, m.structure.compliance(F), m.compliance.k_lc, il)
+    target = np.exp(-2j * np.pi * F * d.inner_loop.tau_s) * ro.response(F)
+    assert np.max(np.abs(ratio / target - 1)) < 1e-9
+    # Discrete against continuous (bilinear warping of the rational parts, with the ideal
+    # delay replaced by the delay element's response): the same to 1e-6.
+    fd = d.delay.response(F, 1024.0)
+    gc_r, gc_y = d.continuous_response(
+        F, warp=True, delay_response=d.inner_loop.gain * fd / d.inner_loop.gain
+    )
+    g_d_r, g_d_y = d.response(F)
+    assert np.max(np.abs(g_d_r / gc_r - 1)) < 1e-6 and np.max(np.abs(g_d_y / gc_y - 1)) < 1e-6
+
+
+@pytest.mark.parametrize("name", ["peaking-loop", "paper-case1"])
+def test_equalised_g_r_holds_only_well_conditioned_poles(name):
+    """The structure-on-spring pair cancels analytically: G_r's poles are the structure's,
+    the predictor's, the roll-off's and the delay element's, and the direct form
+    reproduces the design to 1e-5 in double precision on these lightly damped rigs (the
+    unequalised G_r times the equaliser holds both pairs and is off by 0.2 % and more)."""
+    m = model(name)
+    fit = fit_loaded_inner_loop(
+        m.frf["inner_loop"], m.structure, m.compliance.k_lc, m.inner_loop_dynamic
+    )
+    d = design_compensator(
+        m.structure,
+        m.compliance.k_lc,
+        fit.model,
+        1024.0,
+        rolloff=Rolloff(3, 60.0),
+        predictor_corner_hz=40.0,
+    )
+    assert d.g_r.den.size - 1 == 2 + 3 + 3 + d.delay.order  # M, Q, R, delay element
+    assert d.conditioning(F)["double"] < 1e-5
+    # The load pair (its zeros) is not among G_r's poles.
+    n_p = structure_on_spring(m.structure, m.compliance.k_lc)
+    z_load = np.exp(np.roots(n_p) / 1024.0)
+    poles = d.g_r.poles()
+    assert np.min(np.abs(poles[:, None] - z_load[None, :])) > 1e-3
+    assert d.is_stable()
+
+
+def test_peaking_rig_is_tracked_to_the_spec_from_identified_models():
+    r = tuned("peaking-loop")
+    assert r.design.equaliser is not None and r.spec_met
+    t = true_tracking("peaking-loop", r.coefficients, tau_d=r.chosen.tracking.designed_delay_s)
+    assert 0.98 < t.magnitude_min and t.magnitude_max < 1.02 and t.phase_error_max_deg < 3.0
+    # Today's compensator (no equaliser) follows the inner loop's peak.
+    plain = r.predictions["unequalised"].tracking
+    assert plain.magnitude_max > 1.10
+    assert r.costs["command_gain"] <= 4.0 + 1e-9
+    assert r.monte_carlo.stable_fraction == 1.0 and r.monte_carlo.corners_stable
+
+
+def test_lagging_rig_is_refused_over_the_band_and_tracked_over_the_attainable_one():
+    with pytest.raises(SpecNotMet) as err:
+        design(model("lagging-loop"), rig="lagging-loop", mc_draws=0)
+    a = err.value.attainability
+    assert a.limiting == "inner-loop droop" and not a.met
+    assert "0.307 at 20 Hz" in str(err.value) and "--max-command-gain" in str(err.value)
+    lo, hi = a.attainable_band_hz
+    assert lo == 0.5 and 12.0 < hi < 20.0
+    # The band it names is what a rerun with --band delivers, on the simulated rig too.
+    again = design(model("lagging-loop"), rig="lagging-loop", mc_draws=0, band_hz=(lo, hi))
+    assert again.spec_met
+    f = F[F <= hi]
+    h = force_frf(load_rig("lagging-loop"), again.coefficients, f)["f"]
+    t = tracking_error(f, h, again.chosen.tracking.designed_delay_s)
+    assert 0.98 < t.magnitude_min and t.magnitude_max < 1.02 and t.phase_error_max_deg < 3.0
+    # A higher command-gain limit buys the whole band.
+    wide = design(model("lagging-loop"), rig="lagging-loop", mc_draws=0, max_command_gain=8.0)
+    assert wide.spec_met and wide.costs["command_gain"] > 4.0
+    # --force writes the design optimised over the attainable part, and says so.
+    forced = design(model("lagging-loop"), rig="lagging-loop", mc_draws=0, force=True)
+    assert not forced.spec_met and any("written despite: the spec" in w for w in forced.warnings)
+
+
+@pytest.mark.parametrize(
+    ("name", "spec"), [("paper-case1", Spec(0.02, 3.0)), ("paper-case2", Spec(0.01, 2.0))]
+)
+def test_paper_rigs_are_no_worse_than_without_the_equaliser(name, spec):
+    r = design(model(name), rig=name, mc_draws=0, spec=spec)
+    plain = design(model(name), rig=name, mc_draws=0, spec=spec, equalise="off")
+    t = true_tracking(name, r.coefficients, spec, r.chosen.tracking.designed_delay_s)
+    t0 = true_tracking(name, plain.coefficients, spec, plain.chosen.tracking.designed_delay_s)
+    assert t.spec_ratio <= t0.spec_ratio + 1e-3 and t.spec_ratio < 0.5
+    assert r.chosen.tracking.designed_delay_s <= plain.chosen.tracking.designed_delay_s + 1e-4
+
+
+def test_equalise_off_on_and_the_rolloff_option():
+    m = model("peaking-loop")
+    off = design(m, rig="peaking-loop", mc_draws=0, equalise="off", force=True)
+    assert off.design.equaliser is None and not off.spec_met
+    on = design(m, rig="peaking-loop", mc_draws=0, equalise="on", rolloff=Rolloff(3, 50.0))
+    assert on.design.equaliser.rolloff == Rolloff(3, 50.0)
+    assert all(c.design.equaliser is not None for c in on.candidates)
+    with pytest.raises(InputError, match="equalise"):
+        design(m, mc_draws=0, equalise="maybe")
+    with pytest.raises(InputError, match="command-gain limit"):
+        design(m, mc_draws=0, max_command_gain=0.5)
+    with pytest.raises(InputError, match="predictive form"):
+        design_compensator(
+            m.structure,
+            m.compliance.k_lc,
+            m.inner_loop,
+            1024.0,
+            form="smith",
+            rolloff=Rolloff(2, 50.0),
+        )
+
+
+def test_rolloff_grid_is_nested_across_bands():
+    il = model("lagging-loop").inner_loop_dynamic
+    wide = {(r.order, round(r.corner_hz, 9)) for r in rolloff_grid(il, 20.0, 1024.0)}
+    narrow = {(r.order, round(r.corner_hz, 9)) for r in rolloff_grid(il, 15.0, 1024.0)}
+    assert wide < narrow and min(c for _, c in narrow) >= 1.25 * 15.0 - 1e-9
+
+
+# -- rig variation ---------------------------------------------------------------------
+@pytest.mark.parametrize("name", ["peaking-loop", "lagging-loop", "paper-case1"])
+@pytest.mark.parametrize(
+    "change",
+    [("valve", -0.1), ("valve", 0.1), ("delay", -1), ("delay", 1), ("gain", -0.03), ("gain", 0.03)],
+)
+def test_open_loop_proxy_reproduces_the_simulated_rig_change(name, change):
+    """Valve bandwidth, transport delay and loop gain changed in the rig file against the
+    same changes applied to the measured loop's open loop (IL / (1 - IL)): within 7 % of
+    the change itself (1-6 % measured on the bundled rigs)."""
+    rig = load_rig(name)
+    what, amount = change
+    if what == "valve":
+        other = dataclasses.replace(
+            rig,
+            servovalve=dataclasses.replace(
+                rig.servovalve, bandwidth_hz=rig.servovalve.bandwidth_hz * (1 + amount)
+            ),
+        )
+        ch = [amount, 0.0, 0.0]
+    elif what == "delay":
+        c = rig.controller
+        other = dataclasses.replace(
+            rig,
+            controller=dataclasses.replace(
+                c, transport_delay_samples=c.transport_delay_samples + amount
+            ),
+        )
+        ch = [0.0, amount / c.inner_rate_hz, 0.0]
+    else:
+        other = dataclasses.replace(
+            rig, controller=dataclasses.replace(rig.controller, kp=rig.controller.kp * (1 + amount))
+        )
+        ch = [0.0, 0.0, amount]
+    h0, h1 = inner_loop_frf(rig, F), inner_loop_frf(other, F)
+    proxy = vary_inner_loop(h0[None, :], F, rig.servovalve.bandwidth_hz, np.array([ch]))[0]
+    sim_change = h1 / h0 - 1
+    assert np.max(np.abs(proxy / h0 - 1 - sim_change)) <= 0.07 * np.max(np.abs(sim_change))
+
+
+def test_discrete_varied_plant_is_the_proxy_on_the_model():
+    m = model("peaking-loop")
+    fit = fit_loaded_inner_loop(
+        m.frf["inner_loop"], m.structure, m.compliance.k_lc, m.inner_loop_dynamic
+    ).model
+    st, k = m.structure, m.compliance.k_lc
+    f = np.array([1.0, 5.0, 10.0, 17.5])
+    base = rig_plant(st.m_st, st.c_st, st.k_st, k, fit, 1024.0).frequency_response(f, 1024.0)
+    for change in ([0.1, 0.0, 0.0], [-0.1, 1 / 8192, 0.03]):
+        varied = rig_plant(
+            st.m_st, st.c_st, st.k_st, k, fit, 1024.0, "thiran", 3, 30.0, np.array(change)
+        )
+        discrete = varied.frequency_response(f, 1024.0) / base
+        il = fit.response(f)
+        proxy = vary_inner_loop(il[None, :], f, 30.0, np.array([change]))[0] / il
+        assert np.max(np.abs(discrete - proxy)) < 2e-3
+
+
+@pytest.mark.parametrize("name", ["peaking-loop", "lagging-loop", "paper-case1", "paper-case2"])
+def test_loop_poles_are_the_simulated_rigs(name):
+    """The state-space loop of compensator and identified model has the poles of the
+    simulator's own force loop (its physics, at 4096 or 8192 Hz inside), also with the
+    valve bandwidth or the transport delay changed."""
+    m, rig = model(name), load_rig(name)
+    r = design(m, rig=name, mc_draws=0, force=True)
+    st, k = m.structure, m.compliance.k_lc
+    for dv, dd in ((0, 0), (-1, 1), (1, -1)):
+        valve = dataclasses.replace(
+            rig.servovalve, bandwidth_hz=rig.servovalve.bandwidth_hz * (1 + 0.1 * dv)
+        )
+        ctl = dataclasses.replace(
+            rig.controller, transport_delay_samples=rig.controller.transport_delay_samples + dd
+        )
+        sim = force_loop_poles(
+            dataclasses.replace(rig, servovalve=valve, controller=ctl), r.coefficients
+        )
+        change = np.array([0.1 * dv, dd / rig.controller.inner_rate_hz, 0.0])
+        plant = rig_plant(
+            st.m_st,
+            st.c_st,
+            st.k_st,
+            k,
+            r.internal_fit.model,
+            1024.0,
+            r.design.delay.method,
+            max(r.design.delay.order, 1),
+            rig.servovalve.bandwidth_hz,
+            change,
+        )
+        assert np.max(np.abs(closed_loop_poles(r.design.g_y, plant))) == pytest.approx(
+            np.max(np.abs(sim)), abs=2e-5
+        )
+
+
+def test_monte_carlo_judges_stability_on_the_inner_loop_model_not_a_pure_delay():
+    """Issue 11's bug: the draws' plants were built from the pure delay (gain 0.61 on the
+    lagging rig) instead of the model of the nominal check, so a design stable on the
+    identified model could be reported unstable on every draw."""
+    m = model("lagging-loop")
+    assert m.inner_loop.gain < 0.7
+    tight = dataclasses.replace(m, covariance=1e-6 * m.covariance)  # draws ~ the nominal
+    still = {"valve_range": 0.0, "gain_range": 0.0, "delay_range_s": 0.0}
+    r = design(
+        tight,
+        rig="lagging-loop",
+        mc_draws=40,
+        band_hz=(0.5, 10.0),
+        equalise="off",
+        force=True,
+        **still,
+    )
+    assert r.stability.stable and r.monte_carlo.stable_fraction == 1.0
+    # The draws' loop is the nominal check's: the same poles for the nominal parameters.
+    st = m.structure
+    nominal = rig_plant(st.m_st, st.c_st, st.k_st, m.compliance.k_lc, r.internal_fit.model, 1024.0)
+    radius = np.max(np.abs(closed_loop_poles(r.design.g_y, nominal)))
+    assert radius == pytest.approx(r.stability.closed_loop_max_pole_radius, abs=1e-12)
+
+
+def test_robustness_on_the_new_rigs_valve_and_delay():
+    """The issue's target: valve bandwidth +-10 % and transport delay +-1 inner sample keep
+    95 % of the draws stable and within +-5 % (and the robust spec's 7.5 deg)."""
+    for name, band in (("peaking-loop", None), ("lagging-loop", "attainable")):
+        m = model(name)
+        kw = {"gain_range": 0.0, "mc_draws": 200}
+        if band == "attainable":
+            kw["band_hz"] = design(
+                m, rig=name, mc_draws=0, force=True
+            ).attainability.attainable_band_hz
+        r = design(m, rig=name, **kw)
+        mc = r.monte_carlo
+        assert mc.variation.valve_hz == load_rig(name).servovalve.bandwidth_hz
+        assert mc.corners_stable and mc.within_fraction >= 0.95, (name, mc.within_fraction)
+
+
+def test_loop_gain_changes_are_named_as_the_main_cause():
+    r = tuned("paper-case1")
+    dom = r.monte_carlo.dominant()
+    assert dom is not None and dom[0] == "loop_gain"
+    # It hits at the structure's resonance (3 Hz), where x_st feedback amplifies it.
+    assert dom[1]["at_hz"] == pytest.approx(3.0, abs=0.1)
+    assert any("loop gain change of 3 %" in w for w in r.warnings)
