@@ -1,13 +1,21 @@
-"""Safe output files: atomic writes and no silent overwrites.
+"""Safe output files: atomic writes, no silent overwrites, and never an input replaced.
 
 Every file forcetune writes goes through :func:`atomic_write` (or
 :func:`write_outputs`), so a run that fails midway never leaves a half-written file
 under the final name, and an existing file is only replaced when the caller says so.
+
+One rule, here and nowhere else (:func:`check_new`): before anything is written, every
+output of a command is compared with every input of that command by identity of the
+file (device and inode, so a hard link or a symbolic link to an input is the input), and
+a match is refused even with ``force``.  A command's inputs are those it passes to
+:func:`check_new` and those declared for the whole command with :func:`command_inputs`
+(the command line declares every option that names a file it reads).
 """
 
 from __future__ import annotations
 
 import contextlib
+import contextvars
 import functools
 import json
 import math
@@ -21,41 +29,98 @@ import numpy as np
 
 from forcetune.errors import InputError
 
+#: Inputs of the command being run (see :func:`command_inputs`).
+_COMMAND_INPUTS: contextvars.ContextVar[tuple[Path, ...]] = contextvars.ContextVar(
+    "forcetune_command_inputs", default=()
+)
+
+
+@contextlib.contextmanager
+def command_inputs(paths: Iterable[str | os.PathLike | None]) -> Iterator[None]:
+    """Declare files a command reads: no write inside the block may replace one of them.
+
+    Every :func:`check_new` (and so every :func:`atomic_write` and :func:`write_outputs`)
+    inside the block treats ``paths`` as inputs, in addition to those it is given.
+
+    Parameters
+    ----------
+    paths : iterable of path-like
+        Files the command reads (None entries, and names that are not files, such as a
+        bundled rig's name, are skipped when outputs are checked).
+    """
+    declared = tuple(Path(p) for p in paths if p is not None)
+    token = _COMMAND_INPUTS.set(_COMMAND_INPUTS.get() + declared)
+    try:
+        yield
+    finally:
+        _COMMAND_INPUTS.reset(token)
+
+
+def file_identity(path: str | os.PathLike) -> tuple[int, int] | None:
+    """``(st_dev, st_ino)`` of the file ``path`` names (links followed), None if none.
+
+    Two names with the same identity are one file: the same path written two ways, a
+    hard link, or a symbolic link (to any depth).
+    """
+    try:
+        st = os.stat(path)
+    except (OSError, ValueError):  # missing, dangling link, unreadable parent, NUL byte
+        return None
+    return st.st_dev, st.st_ino
+
+
+def _input_identities(inputs: Iterable[str | os.PathLike | None]) -> dict[tuple[int, int], Path]:
+    read: dict[tuple[int, int], Path] = {}
+    for q in (*(q for q in inputs if q is not None), *_COMMAND_INPUTS.get()):
+        ident = file_identity(q)
+        if ident is not None:
+            read.setdefault(ident, Path(q))
+    return read
+
 
 def check_new(
-    paths: Iterable[str | os.PathLike],
+    paths: Iterable[str | os.PathLike | None],
     force: bool = False,
-    inputs: Iterable[str | os.PathLike] = (),
+    inputs: Iterable[str | os.PathLike | None] = (),
 ) -> None:
-    """Refuse to go on if any of ``paths`` exists and ``force`` is false.
+    """Refuse to go on if an output would replace an input, or exists without ``force``.
 
     Parameters
     ----------
     paths : iterable of path-like
         Output files that are about to be written (None entries are skipped).
     force : bool
-        Allow replacing existing files.
+        Allow replacing existing files (never an input).
     inputs : iterable of path-like
-        What the command reads: files among them are never replaced by its outputs,
-        even with ``force`` (None entries and names that are not files are skipped).
+        What the command reads, besides the inputs declared with :func:`command_inputs`:
+        an output that is the same file as one of them (compared by device and inode, so
+        hard and symbolic links count) is refused, even with ``force`` (None entries and
+        names that are not files are skipped).
 
     Raises
     ------
     InputError
-        If a file exists (and ``force`` is false), is a directory, or its parent is a
-        file; if two outputs are the same file; if an output is one of ``inputs``.
+        If an output is one of the inputs; if two outputs are the same file; if a file
+        exists (and ``force`` is false), is a directory, or its parent is a file.
     """
-    seen: dict[Path, Path] = {}
-    read = {Path(q).resolve(): Path(q) for q in inputs if q is not None and Path(q).is_file()}
-    for p in (Path(q) for q in paths if q is not None):
-        key = p.resolve()
-        if key in seen:
+    outputs = [Path(q) for q in paths if q is not None]
+    read = _input_identities(inputs)
+    seen: dict[Path | tuple[int, int], Path] = {}
+    for p in outputs:
+        ident = file_identity(p)
+        if ident is not None and ident in read:
+            q = read[ident]
+            same = "" if os.path.abspath(q) == os.path.abspath(p) else f" (the same file as {q})"
             raise InputError(
-                f"{p} is named for two outputs ({seen[key]} and {p}); give each its own file"
+                f"{p} is an input of this command{same}; an output never replaces an input,"
+                " even with --force"
             )
-        seen[key] = p
-        if key in read:
-            raise InputError(f"{p} is an input of this command; it is not replaced by an output")
+        for key in {p.resolve(), ident} - {None}:
+            if key in seen:
+                raise InputError(
+                    f"{p} is named for two outputs ({seen[key]} and {p}); give each its own file"
+                )
+            seen[key] = p
         if p.is_dir():
             raise InputError(f"{p} is a directory, not a file")
         if p.exists() and not force:

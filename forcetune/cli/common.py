@@ -1,17 +1,21 @@
-"""What every command shares: error handling, JSON summaries and aligned tables."""
+"""What every command shares: error handling, the files it reads and writes, JSON summaries
+and aligned tables."""
 
 from __future__ import annotations
 
 import functools
+import inspect
 import json
+import os
 import sys
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import typer
 
 from forcetune.errors import ForcetuneError
-from forcetune.fileio import jsonable
+from forcetune.fileio import command_inputs, jsonable
 
 
 def handle_errors(func: Callable) -> Callable:
@@ -33,6 +37,64 @@ def handle_errors(func: Callable) -> Callable:
             raise typer.Exit(2) from None
 
     return wrapper
+
+
+@dataclass(frozen=True)
+class FileRoles:
+    """Which parameters of a command name files it reads and files (or stems, directories)
+    it writes.
+
+    Attributes
+    ----------
+    reads : tuple of str
+        Parameter names whose values are input files (a path, a list of paths, or a name
+        that may be a path, such as ``--rig``).
+    writes : tuple of str
+        Parameter names whose values say where outputs go (a file, a stem or a directory).
+    """
+
+    reads: tuple[str, ...] = ()
+    writes: tuple[str, ...] = ()
+
+
+def _paths(value: Any) -> list[str | os.PathLike]:
+    if value is None or isinstance(value, bool):
+        return []
+    if isinstance(value, (str, os.PathLike)):
+        return [value]
+    if isinstance(value, (list, tuple)):
+        return [v for item in value for v in _paths(item)]
+    return []
+
+
+def file_roles(reads: Sequence[str] = (), writes: Sequence[str] = ()) -> Callable:
+    """Declare a command's input and output parameters; run it with its inputs protected.
+
+    The command runs inside :func:`forcetune.fileio.command_inputs` with the values of
+    ``reads``, so no file it writes can be one of them (by device and inode), even with
+    ``--force``.  The declaration is kept as ``func.file_roles`` (a :class:`FileRoles`);
+    the tests enumerate it with every command's parameters, so a new option that names a
+    file has to be declared here.
+    """
+    roles = FileRoles(tuple(reads), tuple(writes))
+
+    def decorate(func: Callable) -> Callable:
+        params = set(inspect.signature(func).parameters)
+        unknown = (set(roles.reads) | set(roles.writes)) - params
+        if unknown:
+            raise TypeError(f"{func.__name__} has no parameter {', '.join(sorted(unknown))}")
+
+        @functools.wraps(func)
+        def wrapper(*args: Any, **kwargs: Any) -> Any:
+            bound = inspect.signature(func).bind_partial(*args, **kwargs)
+            read = [p for name in roles.reads for p in _paths(bound.arguments.get(name))]
+            with command_inputs(read):
+                return func(*args, **kwargs)
+
+        wrapper.file_roles = roles
+        return wrapper
+
+    return decorate
 
 
 def print_json(summary: dict[str, Any]) -> None:

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import typer
 
-from forcetune.cli.common import handle_errors, print_json, print_table
+from forcetune.cli.common import file_roles, handle_errors, print_json, print_table
 from forcetune.compensator.prediction import Spec
 from forcetune.pipeline.demo import STEPS
 from forcetune.pipeline.demo import demo as run_demo
@@ -48,6 +48,7 @@ def _fmt(value: float, unit: str) -> str:
 
 
 @handle_errors
+@file_roles(reads=("rig",), writes=("out",))
 def demo(
     rig: str = typer.Option(DEFAULT_RIG, "--rig", help="Bundled rig name or rig file."),
     out: Path = typer.Option(

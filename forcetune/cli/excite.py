@@ -6,13 +6,13 @@ from pathlib import Path
 
 import typer
 
-from forcetune.cli.common import handle_errors, print_json, print_table
+from forcetune.cli.common import file_roles, handle_errors, print_json, print_table
 from forcetune.excitation import RigLimits
 from forcetune.pipeline.excite import excite as run_excite
-from forcetune.rig import load_rig
 
 
 @handle_errors
+@file_roles(reads=("amplitudes", "rig"), writes=("out",))
 def excite(
     sample_rate: float = typer.Option(
         None, "--fs", help="Sample rate, Hz (default: the rig's outer-loop rate, or 1024)."
@@ -90,7 +90,7 @@ def excite(
     result = run_excite(
         out,
         limits=RigLimits(stroke, max_velocity, max_acceleration, max_force),
-        rig=load_rig(rig) if rig else None,
+        rig=rig or None,
         formats=formats,
         plot=plot,
         force=force,

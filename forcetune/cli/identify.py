@@ -6,10 +6,8 @@ from pathlib import Path
 
 import typer
 
-from forcetune.cli.common import handle_errors, print_json, print_table
-from forcetune.excitation import load_excitation
+from forcetune.cli.common import file_roles, handle_errors, print_json, print_table
 from forcetune.pipeline.identify import identify as run_identify
-from forcetune.pipeline.identify import read_logs
 
 
 def _pm(value: float, std: float, scale: float = 1.0, digits: int = 6) -> str:
@@ -23,6 +21,7 @@ def _chi2(model, key: str) -> str:
 
 
 @handle_errors
+@file_roles(reads=("logs", "excitation", "channel_map"), writes=("out", "plot"))
 def identify(
     logs: list[Path] = typer.Argument(
         ..., help="Logged multisine runs (MCAP); several are fitted together."
@@ -49,11 +48,11 @@ def identify(
     json_out: bool = typer.Option(False, "--json", help="Print a machine-readable summary."),
 ) -> None:
     """Identify the inner-loop delay, the structure and k_LC from multisine test logs."""
-    ms = load_excitation(excitation) if excitation else None
     band_hz = None if band is None or band[0] is None else (band[0], band[1])
     result = run_identify(
-        read_logs(logs, channel_map),
-        excitation=ms,
+        logs,
+        excitation=excitation,
+        channel_map=channel_map,
         band_hz=band_hz,
         dynamic=not no_dynamic,
         out=out,

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from forcetune.cli.common import handle_errors, print_json, print_table
+from forcetune.cli.common import file_roles, handle_errors, print_json, print_table
 from forcetune.errors import InputError
 from forcetune.fileio import check_new, write_text
 from forcetune.logs import open_log
@@ -32,12 +32,13 @@ def _opt(v) -> str:
 
 
 def _suggest(log: Path, target: str, json_out: bool, force: bool) -> None:
+    if target != _STDOUT:
+        check_new([target], force, inputs=[log])  # before the survey
     s = survey(log)
     text = starter_map(s)
     if json_out:
         print_json(s | {"map": text, "map_file": None if target == _STDOUT else target})
     if target != _STDOUT:
-        check_new([target], force, inputs=[log])
         write_text(target, text, force=force)
     if json_out:
         return
@@ -70,6 +71,7 @@ def _suggest(log: Path, target: str, json_out: bool, force: bool) -> None:
 
 
 @handle_errors
+@file_roles(reads=("log", "channel_map"), writes=("map_file",))
 def info(
     log: Path = typer.Argument(..., help="Log file (.mcap or .csv)."),
     map_file: Path | None = typer.Argument(

@@ -6,11 +6,12 @@ from pathlib import Path
 
 import typer
 
-from forcetune.cli.common import handle_errors, print_json
+from forcetune.cli.common import file_roles, handle_errors, print_json
 from forcetune.pipeline.report import report as run_report
 
 
 @handle_errors
+@file_roles(reads=("logs", "model", "coeffs", "verify", "channel_map"), writes=("out",))
 def report(
     logs: list[Path] = typer.Argument(
         None, help="Test logs (MCAP): position and/or force runs, in any number."

@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import typer
 
-from forcetune.cli.common import handle_errors, print_json, print_table
+from forcetune.cli.common import file_roles, handle_errors, print_json, print_table
 from forcetune.rig import DEFAULT_RIG, bundled_rigs, load_rig
 
 
 @handle_errors
+@file_roles(reads=("show",), writes=())
 def rigs(
     show: str = typer.Option(
         None, "--show", help="Print the rig file of this rig (name or path), to copy and edit."

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import typer
 
-from forcetune.cli.common import handle_errors, print_json, print_table
+from forcetune.cli.common import file_roles, handle_errors, print_json, print_table
 from forcetune.pipeline.simulate import simulate_to_log
 from forcetune.rig import DEFAULT_RIG
 
@@ -16,6 +16,7 @@ SHOWN_EVENTS = 12
 
 
 @handle_errors
+@file_roles(reads=("rig", "excitation", "coeffs"), writes=("out",))
 def simulate(
     rig: str = typer.Option(
         DEFAULT_RIG, "--rig", help="Bundled rig name (see `forcetune rigs`) or rig file."

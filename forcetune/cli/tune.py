@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from forcetune.cli.common import handle_errors, print_json, print_table
+from forcetune.cli.common import file_roles, handle_errors, print_json, print_table
 from forcetune.compensator.equaliser import Rolloff
 from forcetune.compensator.prediction import Spec
 from forcetune.pipeline.tune import DEFAULT_MAX_COMMAND_GAIN, DEFAULT_MC_DRAWS, SpecNotMet
@@ -14,6 +14,7 @@ from forcetune.pipeline.tune import tune as run_tune
 
 
 @handle_errors
+@file_roles(reads=("model", "excitation", "rig"), writes=("out", "baseline_out", "header"))
 def tune(
     model: Path = typer.Argument(..., help="Identified model (forcetune.model/1 JSON)."),
     out: Path = typer.Option(

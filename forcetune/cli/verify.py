@@ -7,7 +7,7 @@ from pathlib import Path
 
 import typer
 
-from forcetune.cli.common import handle_errors, print_json, print_table
+from forcetune.cli.common import file_roles, handle_errors, print_json, print_table
 from forcetune.compensator.prediction import Spec
 from forcetune.pipeline.verify import (
     DEFAULT_PERIOD_S,
@@ -55,6 +55,7 @@ def _table(result: VerifyResult) -> None:
 
 
 @handle_errors
+@file_roles(reads=("coeffs", "rig"), writes=("out",))
 def verify(
     coeffs: Path = typer.Argument(..., help="Coefficient file (forcetune.coefficients/1)."),
     rig: str = typer.Option(

@@ -231,8 +231,6 @@ def demo(
         Unknown rig, or an artefact that exists (without ``force``).
     """
     t_all = time.perf_counter()
-    rig = rig if isinstance(rig, Rig) else load_rig(rig)
-    spec = spec or TARGETS.get(rig.name, DEFAULT_SPEC)
     files = output_paths(out_dir)
     if Path(out_dir).exists() and not Path(out_dir).is_dir():
         raise InputError(f"{out_dir} is not a directory")
@@ -240,7 +238,10 @@ def demo(
         [p for k, p in files.items() if write_report or k != "report"]
         + [files["verify"].parent / name for name in LOG_FILES.values()],
         force,
+        inputs=[rig if isinstance(rig, (str, os.PathLike)) else None],
     )
+    rig = rig if isinstance(rig, Rig) else load_rig(rig)
+    spec = spec or TARGETS.get(rig.name, DEFAULT_SPEC)
     step_s: dict[str, float] = {}
 
     def step(name: str, fn: Callable[[], Any]) -> Any:

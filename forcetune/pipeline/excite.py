@@ -23,7 +23,7 @@ from forcetune.excitation import (
 from forcetune.excitation.export import output_paths
 from forcetune.excitation.spectrum import load_amplitudes
 from forcetune.fileio import check_new
-from forcetune.rig import Rig
+from forcetune.rig import Rig, load_rig
 
 #: Sample rate when neither a rate nor a rig is given, Hz.
 DEFAULT_SAMPLE_RATE_HZ = 1024.0
@@ -81,7 +81,7 @@ def excite(
     out: str | os.PathLike,
     *,
     limits: RigLimits | None = None,
-    rig: Rig | None = None,
+    rig: Rig | str | os.PathLike | None = None,
     formats: Iterable[str] = SIGNAL_FORMATS,
     plot: bool = False,
     force: bool = False,
@@ -96,8 +96,8 @@ def excite(
     limits : RigLimits, optional
         Rig limits; a signal over any of them is refused with
         :class:`~forcetune.errors.InputError` before anything is written.
-    rig : Rig, optional
-        A rig whose limits (those that apply to the excitation's kind) are checked, and
+    rig : Rig, str or path-like, optional
+        A rig (or a bundled rig's name, or a rig file) whose limits (those that apply to the excitation's kind) are checked, and
         whose outer-loop rate is the default sample rate; limits given in ``limits``
         override the rig's one by one.
     formats, plot, force
@@ -112,12 +112,17 @@ def excite(
     ExciteResult
     """
     t0 = time.perf_counter()
-    read = []
-    if isinstance(design.get("shape"), os.PathLike):  # a user amplitude file (a str names a shape)
+    read = [rig if isinstance(rig, (str, os.PathLike)) else None]
+    amplitude_file = isinstance(design.get("shape"), os.PathLike)  # a str names a shape
+    if amplitude_file:
         read.append(design["shape"])
-        design["shape"] = load_amplitudes(design["shape"])
-    # Refuse unknown formats and existing files before the (seconds-long) phase search.
+    # Refuse unknown formats, existing files and outputs naming an input before anything
+    # is read, and before the (seconds-long) phase search.
     check_new(output_paths(out, formats, plot).values(), force, inputs=read)
+    if amplitude_file:
+        design["shape"] = load_amplitudes(design["shape"])
+    if rig is not None and not isinstance(rig, Rig):
+        rig = load_rig(rig)
     if design.get("sample_rate_hz") is None:
         design["sample_rate_hz"] = rig.controller.outer_rate_hz if rig else DEFAULT_SAMPLE_RATE_HZ
     if rig is not None:

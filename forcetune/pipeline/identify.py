@@ -23,7 +23,7 @@ import numpy as np
 
 from forcetune import __version__
 from forcetune.errors import InputError
-from forcetune.excitation import Multisine
+from forcetune.excitation import Multisine, load_excitation
 from forcetune.fileio import check_new
 from forcetune.logs import Log, open_log
 from forcetune.sysid.checks import events_in, find_clipping
@@ -277,9 +277,10 @@ def _fit_warning(name: str, what: str, fit: RelationFit, warnings: list[str]) ->
 
 
 def identify(
-    logs: Sequence[Log],
+    logs: Sequence[Log | str | os.PathLike],
     *,
-    excitation: Multisine | None = None,
+    excitation: Multisine | str | os.PathLike | None = None,
+    channel_map: str | os.PathLike | None = None,
     band_hz: tuple[float, float] | None = None,
     dynamic: bool = True,
     out: str | os.PathLike | None = None,
@@ -290,11 +291,14 @@ def identify(
 
     Parameters
     ----------
-    logs : sequence of Log
+    logs : sequence of Log or path-like
         Position- or force-controlled runs of multisine excitations (e.g. a low-level
-        and a high-level run); all are fitted together.
-    excitation : Multisine, optional
-        Definition to use instead of each log's attachment.
+        and a high-level run); all are fitted together.  Paths are read with
+        :func:`read_logs` (after the outputs have been checked).
+    excitation : Multisine or path-like, optional
+        Definition (or its JSON file) to use instead of each log's attachment.
+    channel_map : path-like, optional
+        Channel map for the logs given as paths that come from other loggers.
     band_hz : (float, float), optional
         Band of the fits, Hz (default: every excited line).
     dynamic : bool
@@ -328,7 +332,17 @@ def identify(
     targets = [] if out is None else [Path(out)]
     if plot_dir is not None:
         targets += [Path(plot_dir) / f"{name}.png" for name in PLOTS]
-    check_new(targets, force, inputs=[lg.source for lg in logs])
+    sources = [lg.source if isinstance(lg, Log) else lg for lg in logs]
+    read = [*sources, channel_map]
+    if not isinstance(excitation, Multisine):
+        read.append(excitation)
+    check_new(targets, force, inputs=read)
+    paths = [lg for lg in logs if not isinstance(lg, Log)]
+    if paths:
+        by_path = iter(read_logs(paths, channel_map))
+        logs = [lg if isinstance(lg, Log) else next(by_path) for lg in logs]
+    if excitation is not None and not isinstance(excitation, Multisine):
+        excitation = load_excitation(excitation)
     analyses = [analyse_log(log, excitation, band_hz) for log in logs]
     warnings: list[str] = [w for a in analyses for w in a.warnings]
     names = [a.name for a in analyses]

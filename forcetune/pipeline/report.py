@@ -149,6 +149,8 @@ def report(
     m = load_model(model) if model is not None else None
     c = load_coefficients(coefficients) if coefficients is not None else None
     v = load_verify(verify) if verify is not None else None
+    if v is not None:  # the verify file's force logs are read too: inputs as well
+        check_new(targets, force, inputs=list(v.logs.values()))
     v_logs, notes = _verify_logs(v.logs) if v is not None else ({}, [])
     data = gather(
         read,

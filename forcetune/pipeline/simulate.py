@@ -78,12 +78,12 @@ def simulate_to_log(
     """
     out = Path(out)
     inputs = [x for x in (rig, excitation, coefficients) if isinstance(x, (str, os.PathLike))]
+    check_new([out], force, inputs=inputs)  # before anything is read
     rig = rig if isinstance(rig, Rig) else load_rig(rig)
     if not isinstance(excitation, Multisine):
         excitation = load_excitation(excitation)
     if coefficients is not None and not isinstance(coefficients, Coefficients):
         coefficients = load_coefficients(coefficients)
-    check_new([out], force, inputs=inputs)
     # As a rig's controller would: refuse an excitation over the rig's limits up front.
     enforce_limits(excitation, rig.limits.for_kind(excitation.kind))
     result = simulate(

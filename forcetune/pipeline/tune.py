@@ -88,7 +88,9 @@ def tune(
     baseline_out = Path(baseline_out) if baseline_out is not None else default_base
     header = Path(header) if header is not None else default_header
     # Refuse before any work if an output exists.
-    check_new([out, baseline_out, header], replace, inputs=[model_path, excitation_path])
+    rig = options.get("rig")
+    read = [model_path, excitation_path, rig if isinstance(rig, (str, os.PathLike)) else None]
+    check_new([out, baseline_out, header], replace, inputs=read)
     model = load_model(model_path)
     excitation = load_excitation(excitation_path) if excitation_path is not None else None
     result = design(model, excitation=excitation, force=force, model_source=model_path, **options)

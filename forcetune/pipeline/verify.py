@@ -488,6 +488,12 @@ def verify(
         outputs without ``force``.
     """
     t0 = time.perf_counter()
+    if out_dir is not None:  # before anything is read: no output may replace an input
+        names = [RESULT_FILE, *_log_names(nonlinear).values()]
+        if random_period_s == 0:
+            names = [n for n in names if "random" not in n]
+        read = [x for x in (coefficients, rig) if isinstance(x, (str, os.PathLike))]
+        check_new([Path(out_dir) / n for n in names], force, inputs=read)
     coeffs, source, coeff_file = _load_coefficients(coefficients)
     rig = load_rig(rig) if not isinstance(rig, Rig) else rig
     fs = rig.controller.outer_rate_hz
@@ -500,12 +506,6 @@ def verify(
     _check_options(periods, transient_periods, perturb, perturb_pass, random_period_s)
     ranges = parse_ranges(perturb_ranges)
     band, warnings = verification_band(coeffs, band_hz, fs, source)
-    if out_dir is not None:
-        names = [RESULT_FILE, *_log_names(nonlinear).values()]
-        if random_period_s == 0:
-            names = [n for n in names if "random" not in n]
-        read = [] if isinstance(coefficients, Coefficients) else [coefficients]
-        check_new([Path(out_dir) / n for n in names], force, inputs=read)
     tau_file = designed_delay(coeffs)
     baseline = _baseline(coeffs, rig, source, warnings)
 
