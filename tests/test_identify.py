@@ -155,10 +155,10 @@ def test_bad_logs_are_refused(ms, clean2, log2):
     with pytest.raises(InputError, match="at least 2"):
         identify([log2], excitation=one)
     cut = Log(
-        {k: dataclasses.replace(s, values=s.values[:30000]) for k, s in log2.signals.items()},
+        {k: dataclasses.replace(s, values=s.values[:24000]) for k, s in log2.signals.items()},
         attachments=log2.attachments,
     )
-    with pytest.raises(InputError, match="shorter than"):
+    with pytest.raises(InputError, match="holds 1 whole measured period.*at least 2 are needed"):
         identify([cut])
     # A load cell saturating at 8 N (the signal peaks near 12 N).
     f = log2.signals["f"].values
@@ -171,6 +171,23 @@ def test_bad_logs_are_refused(ms, clean2, log2):
     other_rate = dataclasses.replace(ms, sample_rate_hz=2048.0)
     with pytest.raises(InputError, match="sampled at 1024 Hz but excitation"):
         identify([log2], excitation=other_rate)
+
+
+def test_a_log_cut_short_is_identified_from_its_whole_periods(ms, log2):
+    """The log ends 6.4 s before the excitation's measured periods do: the 3 whole ones are
+    used (not 4 periods starting one period early), and the warning says so."""
+    cut = Log(
+        {k: dataclasses.replace(s, values=s.values[:35000]) for k, s in log2.signals.items()},
+        attachments=log2.attachments,
+    )
+    model = identify([cut], dynamic=False).model
+    (entry,) = model.provenance["logs"]
+    assert entry["excitation"]["start_sample"] == 1024  # 1 s of rest before the file
+    assert (entry["periods_used"], entry["first_period"]) == (3, 0)
+    assert any("holds 3 of the 4 measured periods" in w for w in model.warnings)
+    _within(model, CASE2)
+    full = identify([log2], dynamic=False).model
+    assert abs(model.inner_loop.tau_s - full.inner_loop.tau_s) < 3 * model.inner_loop.tau_std_s
 
 
 def test_low_coherence_and_two_period_warnings(ms, clean2):

@@ -49,15 +49,37 @@ def spectra_of(log, ms):
 def test_excitation_is_located_with_offset_idle_time_and_late_start(ms, clean):
     x = clean[2]["x_cmd"]  # 1 s of rest before the file
     found = locate_excitation(x + 0.01, ms)  # mid-stroke offset of 10 mm
-    assert found.start == 1024
+    assert found.start == 1024 and (found.first_period, found.periods) == (0, 4)
     assert found.correlation > 0.999999 and found.scale == pytest.approx(1, abs=1e-9)
     # A log that starts 3 s into the file (inside the transient period) still works.
-    assert locate_excitation(x[4096:], ms).start == 1024 - 4096
+    late = locate_excitation(x[4096:], ms)
+    assert late.start == 1024 - 4096 and late.periods == 4 and late.missing_start == 3072
     other = excitation(seed=7, band=(0.6, 20.0))
     with pytest.raises(InputError, match="not found in x_cmd"):
         locate_excitation(x, other)
-    with pytest.raises(InputError, match="shorter than the 32 s of measured periods"):
+    # 19.5 s: the file's first measured period (9-17 s) and half of the second.
+    with pytest.raises(InputError, match="holds 1 whole measured period.*ends 18.531 s into"):
         locate_excitation(x[:20000], ms)
+
+
+def test_a_log_shorter_than_its_excitation_is_found_where_it_starts(ms, clean):
+    """Lag 0 and lags that leave the file's end outside the log are tried: a log cut short
+    is never matched one period early (the transient period taken for a measured one)."""
+    x = clean[1]["x_cmd"][1024:]  # the log starts with the file, as a rig logger's does
+    n_per = ms.period_samples
+    cut = locate_excitation(x[:34000], ms)  # head -n 34001 of a CSV export
+    assert cut.start == 0 and (cut.first_period, cut.periods) == (0, 3)
+    assert cut.missing_end == ms.measured_stop - 34000 and cut.missing_start == 0
+    assert "ends 33.203 s into the excitation, 6.797 s before" in cut.describe_missing(ms)
+    # Started late, inside the first measured period: the next three are whole.
+    late = locate_excitation(x[10000:], ms)
+    assert late.start == -10000 and (late.first_period, late.periods) == (1, 3)
+    # Neither end of the file in the log: every whole-period shift fits as well.
+    with pytest.raises(InputError, match="cannot be told from x_cmd: it fits as well"):
+        locate_excitation(x[11000:32000], ms)
+    with pytest.raises(InputError, match="is 15.625 s long: 2 whole measured periods"):
+        locate_excitation(x[:16000], ms)
+    assert locate_excitation(x[: 2 * n_per + ms.measured_start], ms).periods == 2
 
 
 def test_noise_free_frfs_equal_the_true_responses(ms, clean):

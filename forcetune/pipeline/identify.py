@@ -29,10 +29,8 @@ from forcetune.logs import Log, open_log
 from forcetune.sysid.checks import events_in, find_clipping
 from forcetune.sysid.compliance import fit_compliance
 from forcetune.sysid.frf import (
-    ExcitationMatch,
     PeriodicSpectra,
     TransientCheck,
-    locate_excitation,
     noise_variance,
     nonlinear_distortion,
     periodic_spectra,
@@ -46,6 +44,7 @@ from forcetune.sysid.inner_loop import (
     fit_pure_delay,
     pure_delay_valid_to_hz,
 )
+from forcetune.sysid.locate import ExcitationMatch, locate_excitation
 from forcetune.sysid.model import FRF, IdentifiedModel
 from forcetune.sysid.plot import PLOTS, write_plots
 from forcetune.sysid.relation import RelationFit, joint_covariance, relation_data
@@ -98,13 +97,17 @@ def analyse_log(
     band_hz : (float, float), optional
         Lines kept, Hz (default: all excited lines).
 
+    A log that ends before the excitation does (or starts after its measured periods
+    begin) is analysed from the whole measured periods it holds, with a warning saying
+    how many; with fewer than 2 it is refused.
+
     Raises
     ------
     InputError
         Missing excitation or channel, another sample rate than the excitation's, an
-        excitation not found in the command, a log shorter than the excitation, fewer
-        than 2 measured periods, no excited line in the band, clipped signals or limit
-        events in the measured periods.
+        excitation not found in the command (or found as well a whole number of periods
+        away), fewer than 2 whole measured periods in the log or in the excitation, no
+        excited line in the band, clipped signals or limit events in the measured periods.
     """
     ms = excitation if excitation is not None else log.excitation()
     if ms is None:
@@ -128,7 +131,14 @@ def analyse_log(
         )
     signals = dict(zip(names, values, strict=True))
     match = locate_excitation(signals[ms.signal_name], ms, source=log.name)
-    ps = periodic_spectra(signals, ms, match.start, source=log.name)
+    ps = periodic_spectra(
+        signals,
+        ms,
+        match.start,
+        drop_periods=match.first_period,
+        periods=match.periods,
+        source=log.name,
+    )
     lo, hi = ps.start, ps.start + ps.periods * ms.period_samples
     window = {k: v[lo:hi] for k, v in signals.items()}
     measured = [c for c in names if c != ms.signal_name]
@@ -152,6 +162,19 @@ def analyse_log(
             f" {len(hits)} such event(s)"
         )
     warnings = [f"{log.name}: reader: {w}" for w in log.warnings]
+    missing = match.describe_missing(ms)
+    if match.periods < ms.periods:
+        last = match.first_period + match.periods
+        warnings.append(
+            f"{log.name}: the log holds {match.periods} of the {ms.periods} measured periods"
+            f" of excitation {ms.id} ({missing}): identified from those {match.periods}"
+            f" (measured periods {match.first_period + 1} to {last})"
+        )
+    elif missing:
+        warnings.append(
+            f"{log.name}: the log does not hold the start of excitation {ms.id} ({missing});"
+            f" all {ms.periods} measured periods are in it"
+        )
     outside = events_in(log.events, -(2**62), 2**62)
     if outside:
         warnings.append(

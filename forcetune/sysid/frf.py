@@ -3,7 +3,8 @@
 The excitation definition says which DFT lines are excited and how the file is laid out
 (transient periods, measured periods, fades).  From aligned sample arrays this module
 
-1. finds where the excitation starts in the command channel (:func:`locate_excitation`);
+1. finds where the excitation starts in the command channel, and which of its measured
+   periods the log holds (:func:`~forcetune.sysid.locate.locate_excitation`);
 2. cuts the measured periods and takes one DFT per period at the excited lines
    (:func:`periodic_spectra`), keeping the per-period spectra so that noise can be
    estimated from their scatter (Pintelon & Schoukens, *System Identification: A
@@ -32,130 +33,25 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 
 import numpy as np
-from scipy.fft import irfft, next_fast_len, rfft
+from scipy.fft import rfft
 from scipy.ndimage import median_filter
 from scipy.sparse import csr_matrix
 from scipy.stats import chi2
 
 from forcetune.errors import InputError
 from forcetune.excitation import Multisine, detection_lines
-from forcetune.sysid.model import FRF
 
-#: Correlation between the command channel and the definition below which the excitation
-#: is "not found": the command is a recorded copy of the file, so anything but a near-exact
-#: match means the wrong file or a corrupted command channel.
-MIN_CORRELATION = 0.95
+# Where the excitation is in a log: re-exported (callers import them from here too).
+from forcetune.sysid.locate import (  # noqa: F401
+    MIN_CORRELATION,
+    ExcitationMatch,
+    locate_excitation,
+)
+from forcetune.sysid.model import FRF
 
 #: Lines of the local polynomial (degree 2) that separates transient leakage from noise.
 LPM_WINDOW = 7
 LPM_DEGREE = 2
-
-
-@dataclass(frozen=True)
-class ExcitationMatch:
-    """Where a multisine definition was found in a command channel.
-
-    Attributes
-    ----------
-    start : int
-        Index, in the searched array, of the excitation file's first sample (negative
-        if the array begins after it).
-    correlation : float
-        Normalised correlation of the array with the definition over their overlap.
-    scale : float
-        Least-squares gain from the definition to the recorded command (1 when the rig
-        played the file as written).
-    """
-
-    start: int
-    correlation: float
-    scale: float
-
-    def to_dict(self, sample_rate_hz: float) -> dict[str, float]:
-        """JSON-ready form with the start also in seconds."""
-        return {
-            "start_sample": self.start,
-            "start_s": self.start / sample_rate_hz,
-            "correlation": self.correlation,
-            "scale": self.scale,
-        }
-
-
-def locate_excitation(
-    command: np.ndarray,
-    excitation: Multisine,
-    *,
-    min_correlation: float = MIN_CORRELATION,
-    source: str = "log",
-) -> ExcitationMatch:
-    """Find the excitation file in a recorded command channel.
-
-    The array is correlated (by FFT) with the definition's signal at every lag that
-    keeps the measured periods inside the array; each lag's correlation is normalised by
-    the energies of the overlapping parts, so a log may start before or after the file
-    does.  A constant offset of the command (mid-stroke position) is removed with the
-    median.
-
-    Parameters
-    ----------
-    command : ndarray, shape (n,)
-        The recorded command (``x_cmd`` for position runs, ``f_des`` for force runs).
-    excitation : Multisine
-    min_correlation : float
-        Smallest normalised correlation accepted.
-    source : str
-        Name used in messages (the log file).
-
-    Returns
-    -------
-    ExcitationMatch
-
-    Raises
-    ------
-    InputError
-        If the array cannot hold the measured periods, or no lag reaches
-        ``min_correlation``.
-    """
-    x = np.asarray(command, dtype=float)
-    ref = excitation.signal()
-    fs = excitation.sample_rate_hz
-    name = excitation.signal_name
-    # Gaps (NaN, see Log.aligned) do not correlate; the measured periods are checked later.
-    x = np.where(np.isfinite(x), x, 0.0)
-    need = excitation.measured_stop - excitation.measured_start
-    if x.size < need:
-        raise InputError(
-            f"{source}: {name} is {x.size / fs:.3f} s long, shorter than the"
-            f" {need / fs:g} s of measured periods of excitation {excitation.id}"
-        )
-    x = x - np.median(x)
-    x[~np.isfinite(np.asarray(command, dtype=float))] = 0.0
-    n_x, n_r = x.size, ref.size
-    # Lags (start of the file in the array) that keep the measured periods inside.
-    lag_lo = -excitation.measured_start
-    lag_hi = n_x - excitation.measured_stop
-    n_fft = next_fast_len(n_x + n_r, real=True)
-    corr_full = irfft(rfft(x, n_fft) * np.conj(rfft(ref, n_fft)), n_fft)
-    lags = np.arange(lag_lo, lag_hi + 1)
-    corr = corr_full[lags % n_fft]
-    # Energies of the overlapping parts, from cumulative sums.
-    cx = np.concatenate([[0.0], np.cumsum(x**2)])
-    cr = np.concatenate([[0.0], np.cumsum(ref**2)])
-    r_lo = np.maximum(0, -lags)
-    r_hi = np.minimum(n_r, n_x - lags)
-    e_ref = cr[r_hi] - cr[r_lo]
-    e_x = cx[r_hi + lags] - cx[r_lo + lags]
-    with np.errstate(invalid="ignore", divide="ignore"):
-        rho = np.where(e_x > 0, corr / np.sqrt(e_x * e_ref), 0.0)
-    best = int(np.argmax(rho))
-    lag, r = int(lags[best]), float(rho[best])
-    if not r >= min_correlation:
-        raise InputError(
-            f"{source}: excitation {excitation.id} not found in {name}: best correlation"
-            f" {r:.3f} at t = {lag / fs:.3f} s (need >= {min_correlation:g}); wrong"
-            " excitation file? (--excitation)"
-        )
-    return ExcitationMatch(lag, r, float(corr[best] / e_ref[best]))
 
 
 def _combination(expr: str) -> list[tuple[float, str]]:
@@ -296,6 +192,7 @@ def periodic_spectra(
     start: int,
     *,
     drop_periods: int = 0,
+    periods: int | None = None,
     source: str = "log",
 ) -> PeriodicSpectra:
     """Per-period DFTs at the excited lines of the measured periods.
@@ -311,7 +208,12 @@ def periodic_spectra(
         Index of the excitation file's first sample in the arrays (from
         :func:`locate_excitation`).
     drop_periods : int
-        Leading measured periods to leave out (a transient that has not died out).
+        Leading measured periods to leave out (a transient that has not died out, or
+        periods the log does not hold).
+    periods : int, optional
+        Measured periods to analyse from there (default: all the remaining ones); fewer
+        for a log that ends before the excitation does
+        (:attr:`~forcetune.sysid.locate.ExcitationMatch.periods`).
     source : str
         Name used in messages.
 
@@ -327,8 +229,8 @@ def periodic_spectra(
     """
     ms = excitation
     n_per = ms.period_samples
-    periods = ms.periods - drop_periods
-    if drop_periods < 0 or periods < 2:
+    periods = ms.periods - drop_periods if periods is None else int(periods)
+    if drop_periods < 0 or periods < 2 or drop_periods + periods > ms.periods:
         raise InputError(
             f"{source}: {periods} measured period(s) of excitation {ms.id} to analyse;"
             " at least 2 are needed to estimate the noise"
