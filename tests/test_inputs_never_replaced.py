@@ -108,10 +108,21 @@ def _outputs(command: str, param: str, where: Path) -> list[tuple[list, list, Pa
     }[command, param]
 
 
+#: The click group of the command line, built once (``forcetune.cli.main`` builds it on
+#: every call, which is most of the cost of a refused run).
+GROUP = typer.main.get_command(app)
+
+
 def _commands():
-    group = typer.main.get_command(app)
     for info in app.registered_commands:
-        yield info.name, info.callback, group.commands[info.name].params
+        yield info.name, info.callback, GROUP.commands[info.name].params
+
+
+def _run(capsys, argv: list) -> tuple[int, str]:
+    """Exit status and stderr of the command line on ``argv`` (as ``forcetune.cli.main``)."""
+    capsys.readouterr()
+    rv = GROUP.main(args=[str(a) for a in argv], prog_name="forcetune", standalone_mode=False)
+    return (rv if isinstance(rv, int) else 0), capsys.readouterr().err
 
 
 def _names_files(annotation) -> str:
@@ -229,7 +240,7 @@ VARIANTS = ("same", "hard-link", "output-is-symlink", "input-via-symlink")
 
 
 @pytest.mark.parametrize(("command", "read", "write"), PAIRS)
-def test_no_output_replaces_an_input(cli, files, tmp_path, command, read, write):
+def test_no_output_replaces_an_input(capsys, files, tmp_path, command, read, write):
     params = {p.name: p for name, _, ps in _commands() if name == command for p in ps}
     _, kind = INPUTS[command][read]
     content = files[kind].read_bytes()
@@ -247,11 +258,11 @@ def test_no_output_replaces_an_input(cli, files, tmp_path, command, read, write)
                     options += [] if opt is None else [opt, value]
             argv = [command, *positional, *out_positional, *options, *out_options, "--force"]
             before = _snapshot(where)
-            r = cli(*argv)
+            code, err = _run(capsys, argv)
             what = f"{' '.join(map(str, argv))} ({variant})"
-            assert r.code == 2, f"{what}: exit {r.code}\n{r.err}"
-            assert len(r.err.strip().splitlines()) == 1, f"{what}: {r.err}"
-            assert "is an input of this command" in r.err, f"{what}: {r.err}"
+            assert code == 2, f"{what}: exit {code}\n{err}"
+            assert len(err.strip().splitlines()) == 1, f"{what}: {err}"
+            assert "is an input of this command" in err, f"{what}: {err}"
             assert _snapshot(where) == before, f"{what}: files changed"
             assert name.read_bytes() == content
 
