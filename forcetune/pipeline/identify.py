@@ -89,6 +89,10 @@ def analyse_log(
 ) -> LogAnalysis:
     """Locate the excitation in one log, cut its measured periods and check them.
 
+    A log that ends before the excitation does (or starts after its measured periods
+    begin) is analysed from the whole measured periods it holds, with a warning saying
+    how many; with fewer than 2 it is refused.
+
     Parameters
     ----------
     log : Log
@@ -96,10 +100,6 @@ def analyse_log(
         Overrides the definition attached to the log.
     band_hz : (float, float), optional
         Lines kept, Hz (default: all excited lines).
-
-    A log that ends before the excitation does (or starts after its measured periods
-    begin) is analysed from the whole measured periods it holds, with a warning saying
-    how many; with fewer than 2 it is refused.
 
     Raises
     ------
