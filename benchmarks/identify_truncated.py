@@ -9,9 +9,12 @@ Each cut is read (``open_log``) and identified with the excitation given (the na
 log's attachment may be lost with its end) and counted as refused (one-line InputError,
 by reason) or accepted; for accepted models the largest ``|p - p_intact| / std`` over
 ``tau_s, m_st, c_st, k_st, k_lc`` is printed with the model's own standard deviations
-(the claim it makes; the test's criterion is 3) and with the intact model's.
+(the claim it makes; the test's criterion is 3) and with the intact model's, and, for
+models from fewer periods than the intact log's (a subset of its data), the difference in
+units of its own standard deviation ``sqrt(std^2 - std_intact^2)``, which honest
+standard deviations make standard normal.
 
-Run: ``python benchmarks/identify_truncated.py [--cuts 250] [--seeds 2]``.
+Run: ``python benchmarks/identify_truncated.py [--cuts 20] [--seeds 10]`` (cuts per seed and kind).
 """
 
 from __future__ import annotations
@@ -77,8 +80,8 @@ def reason(message: str) -> str:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--cuts", type=int, default=250, help="random cuts per log and format")
-    ap.add_argument("--seeds", type=int, default=2, help="simulated runs per rig")
+    ap.add_argument("--cuts", type=int, default=20, help="random cuts per log and kind")
+    ap.add_argument("--seeds", type=int, default=10, help="simulated runs per rig")
     args = ap.parse_args()
     ms = design_multisine(
         period_s=8.0, band_hz=(0.5, 20.0), periods=4, fade_s=2.0, phase_method="schroeder"
@@ -92,7 +95,7 @@ def main() -> None:
             for cut in ("mcap", "csv-lines", "csv-bytes"):
                 fmt = cut.split("-")[0]
                 refused: collections.Counter[str] = collections.Counter()
-                z_own, z_intact, periods = [], [], collections.Counter()
+                z_own, z_intact, z_nested, periods = [], [], [], collections.Counter()
                 n_cuts, t_id = 0, 0.0
                 for seed in range(args.seeds):
                     log = simulate(rig, ms, seed=seed).log
@@ -123,6 +126,8 @@ def main() -> None:
                         p, s = parameters(m)
                         z_own.append(np.max(np.abs(p - p0) / s))
                         z_intact.append(np.max(np.abs(p - p0) / s0))
+                        if m.provenance["periods"][0] < ms.periods:  # nested: a subset's
+                            z_nested.append((p - p0) / np.sqrt(np.maximum(s**2 - s0**2, 1e-300)))
                         periods[m.provenance["periods"][0]] += 1
                 n_ok = len(z_own)
                 print(
@@ -135,6 +140,13 @@ def main() -> None:
                         f"  max |p - p_intact| / std: {max(z_own):.2f} (own std),"
                         f" {max(z_intact):.2f} (intact model's std); models beyond 3 own std:"
                         f" {sum(z > 3 for z in z_own)}"
+                    )
+                if z_nested:
+                    zn = np.abs(np.array(z_nested))
+                    print(
+                        f"  nested z (p - p_intact) / sqrt(std^2 - std_intact^2), which an honest"
+                        f" std makes N(0, 1): RMS {np.sqrt(np.mean(zn**2)):.2f}, beyond 3 in"
+                        f" {100 * np.mean(zn > 3):.2f} % of {zn.size} values (N(0, 1): 0.27 %)"
                     )
                 for why, count in refused.most_common(6):
                     print(f"  refused {count:4d}: {why}")
