@@ -123,7 +123,7 @@ def locate_excitation(
     excitation: Multisine,
     *,
     min_correlation: float = MIN_CORRELATION,
-    min_periods: int = MIN_PERIODS,
+    min_periods: int | None = None,
     source: str = "log",
 ) -> ExcitationMatch:
     """Find the excitation file in a recorded command channel.
@@ -142,8 +142,9 @@ def locate_excitation(
     excitation : Multisine
     min_correlation : float
         Smallest normalised correlation accepted.
-    min_periods : int
-        Whole measured periods the array must hold.
+    min_periods : int, optional
+        Whole measured periods the array must hold (default :data:`MIN_PERIODS`, or all
+        of them for an excitation with fewer, such as one random-force record).
     source : str
         Name used in messages (the log file).
 
@@ -165,6 +166,8 @@ def locate_excitation(
     fs = excitation.sample_rate_hz
     name = excitation.signal_name
     n_per = excitation.period_samples
+    if min_periods is None:
+        min_periods = min(MIN_PERIODS, excitation.periods)
     need = min_periods * n_per
     if raw.size < need:
         raise InputError(
