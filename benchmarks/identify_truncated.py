@@ -12,7 +12,9 @@ by reason) or accepted; for accepted models the largest ``|p - p_intact| / std``
 (the claim it makes; the test's criterion is 3) and with the intact model's, and, for
 models from fewer periods than the intact log's (a subset of its data), the difference in
 units of its own standard deviation ``sqrt(std^2 - std_intact^2)``, which honest
-standard deviations make standard normal.
+standard deviations make standard normal (for the parameters whose standard deviation
+grows as periods are dropped: not ``tau_s``, whose standard deviation is the pure delay's
+misfit, scaled by ``sqrt(chi2)``).
 
 Run: ``python benchmarks/identify_truncated.py [--cuts 20] [--seeds 10]`` (cuts per seed and kind).
 """
@@ -126,8 +128,13 @@ def main() -> None:
                         p, s = parameters(m)
                         z_own.append(np.max(np.abs(p - p0) / s))
                         z_intact.append(np.max(np.abs(p - p0) / s0))
-                        if m.provenance["periods"][0] < ms.periods:  # nested: a subset's
-                            z_nested.append((p - p0) / np.sqrt(np.maximum(s**2 - s0**2, 1e-300)))
+                        # Nested (a subset of the intact data): where the std is the
+                        # noise's (it grows as periods are dropped; tau's is the pure
+                        # delay's misfit and does not), the difference has std
+                        # sqrt(std^2 - std_intact^2).
+                        grew = s > 1.05 * s0
+                        if m.provenance["periods"][0] < ms.periods and grew.any():
+                            z_nested += list((p - p0)[grew] / np.sqrt(s**2 - s0**2)[grew])
                         periods[m.provenance["periods"][0]] += 1
                 n_ok = len(z_own)
                 print(
@@ -144,9 +151,9 @@ def main() -> None:
                 if z_nested:
                     zn = np.abs(np.array(z_nested))
                     print(
-                        f"  nested z (p - p_intact) / sqrt(std^2 - std_intact^2), which an honest"
-                        f" std makes N(0, 1): RMS {np.sqrt(np.mean(zn**2)):.2f}, beyond 3 in"
-                        f" {100 * np.mean(zn > 3):.2f} % of {zn.size} values (N(0, 1): 0.27 %)"
+                        f"  nested (p - p_intact) / sqrt(std^2 - std_intact^2) (honest std: N(0, 1)):"
+                        f" RMS {np.sqrt(np.mean(zn**2)):.2f}, beyond 3 in {100 * np.mean(zn > 3):.2f} %"
+                        f" of {zn.size} values (N(0, 1): 0.27 %)"
                     )
                 for why, count in refused.most_common(6):
                     print(f"  refused {count:4d}: {why}")
