@@ -9,6 +9,7 @@ Tests run short force tests (4 s periods, 2 + 4 of them, an 8 s random record) t
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import json
 
@@ -389,3 +390,21 @@ def test_library_bad_input():
         verify(coefficients(2), lr.rig(2), periods=1)
     with pytest.raises(InputError, match="--perturb-pass must be a fraction"):
         verify(coefficients(2), lr.rig(2), perturb=1, perturb_pass=1.5)
+
+
+def test_a_rig_other_than_the_model_is_named():
+    """verify simulates the rig it is given: where that is not the rig the coefficients
+    were designed for (beyond the model's uncertainty), the verdict is about another rig."""
+    from forcetune.verify.model_match import rig_model_mismatch
+
+    own = rig_model_mismatch(lr.rig(1), coefficients(1).model, (0.5, 20.0), "c1.json")
+    assert own == []
+    other = rig_model_mismatch(lr.rig(2), coefficients(1).model, (0.5, 20.0), "c1.json")
+    assert len(other) == 1 and "c_st 493.45 N s/m against 29.027 N s/m" in other[0]
+    assert "inner loop" in other[0]  # case 2's damping flattens the load pair at 3.9 Hz
+    heavier = dataclasses.replace(
+        lr.rig(1), structure=dataclasses.replace(lr.rig(1).structure, m_st=1.02 * lr.M_ST)
+    )
+    w = rig_model_mismatch(heavier, coefficients(1).model, (0.5, 20.0), "c1.json")
+    assert len(w) == 1 and "m_st 78.642 kg against 77.1 kg" in w[0]
+    assert rig_model_mismatch(lr.rig(1), {}, (0.5, 20.0)) == []

@@ -58,6 +58,7 @@ from forcetune.verify.check import (
     measure_random,
     run_force_test,
 )
+from forcetune.verify.model_match import rig_model_mismatch
 from forcetune.verify.perturb import EnsembleCheck, parse_ranges, perturbed_rigs
 from forcetune.verify.plan import LIMIT_FRACTION, ForcePlan, limit_uses, plan_force
 from forcetune.verify.signals import force_multisine, random_force, scaled
@@ -508,6 +509,7 @@ def verify(
         check_new([Path(out_dir) / n for n in names], force, inputs=read)
     tau_file = designed_delay(coeffs)
     baseline = _baseline(coeffs, rig, source, warnings)
+    warnings += rig_model_mismatch(rig, coeffs.model, band, source)
 
     # The force histories, scaled within the limits of every rig and compensator run.
     ms = force_multisine(
