@@ -51,7 +51,14 @@ ROBUST_TARGET = 0.95
 
 
 def _range(d: dict) -> str:
+    if d.get("magnitude_min") is None:
+        return "not measured"
     return f"{d['magnitude_min']:.4f}-{d['magnitude_max']:.4f}"
+
+
+def _num(d: dict, key: str, fmt: str, scale: float = 1.0) -> str:
+    v = d.get(key)
+    return "-" if v is None else format(scale * v, fmt)
 
 
 def _row(label: str, *cells: str) -> str:
@@ -120,20 +127,20 @@ def chain(name: str, seed: int, perturb: int, work: Path) -> dict:
     print(
         _row(
             "phase error vs designed delay, deg",
-            f"{s['phase_error_max_deg']:.2f}",
+            _num(s, "phase_error_max_deg", ".2f"),
             f"{ex['compensated']['phase_error_max_deg']:.2f}",
             f"{pred.phase_error_max_deg:.2f}",
-            f"{vt['phase_error_max_deg']:.2f}",
+            _num(vt, "phase_error_max_deg", ".2f"),
             f"<= {spec.phase_deg:g}",
         )
     )
     print(
         _row(
             "fraction of the target spec used",
-            f"{s['spec_ratio']:.2f}",
+            _num(s, "spec_ratio", ".2f"),
             f"{ex['compensated']['spec_ratio']:.2f}",
             f"{pred.spec_ratio:.2f}",
-            f"{vt['spec_ratio']:.2f}",
+            _num(vt, "spec_ratio", ".2f"),
             "<= 1",
         )
     )
@@ -162,10 +169,12 @@ def chain(name: str, seed: int, perturb: int, work: Path) -> dict:
         print(
             _row(
                 f"{label} (tuned / C2 = 1 / today)",
-                f"{format(scale * s[key], fmt)} / {format(scale * b[key], fmt)}"
-                f" / {format(scale * vt[key], fmt)}",
+                f"{_num(s, key, fmt, scale)} / {_num(b, key, fmt, scale)}"
+                f" / {_num(vt, key, fmt, scale)}",
             )
         )
+    for reason in vt["reasons"]:
+        print(f"  today: {reason}")
     if s["perturb"]:
         p = s["perturb"]
         print(_row(f"perturbed rigs ({p['n']}): pass", f"{p['passed']} of {p['n']}"))

@@ -255,11 +255,19 @@ def test_equalise_off_on_and_the_rolloff_option():
         )
 
 
-def test_rolloff_grid_is_nested_across_bands():
+def test_rolloff_grid_is_one_lattice_for_every_band():
+    """Corners on quarter-octaves of 10 Hz from 1.25 to 8 times the band's top: a narrower
+    band tries the wider band's corners that fall in its own range (a rerun with the
+    attainable band reproduces the choice)."""
     il = model("lagging-loop").inner_loop_dynamic
     wide = {(r.order, round(r.corner_hz, 9)) for r in rolloff_grid(il, 20.0, 1024.0)}
     narrow = {(r.order, round(r.corner_hz, 9)) for r in rolloff_grid(il, 15.0, 1024.0)}
-    assert wide < narrow and min(c for _, c in narrow) >= 1.25 * 15.0 - 1e-9
+    for _, c in wide | narrow:
+        k = 4 * math.log2(c / 10.0)
+        assert k == pytest.approx(round(k), abs=1e-9)
+    assert min(c for _, c in narrow) >= 1.25 * 15.0 and max(c for _, c in narrow) <= 8 * 15.0
+    assert {x for x in wide if x[1] <= 8 * 15.0} <= narrow
+    assert {o for o, _ in wide} == {2, 3}  # the relative degree of lowpass2 and one more
 
 
 # -- rig variation ---------------------------------------------------------------------

@@ -96,8 +96,11 @@ EQUALISE_CHOICES = ("auto", "on", "off")
 DEFAULT_MAX_COMMAND_GAIN = 4.0
 #: Direct-form coefficients must reproduce the designed response this well in double.
 CONDITIONING_LIMIT = 1e-6
-#: Lowest roll-off corner of the equaliser tried, as a multiple of the band's top.
+#: Lowest and highest roll-off corner of the equaliser tried, as multiples of the band's
+#: top (above 8 times it the command gain of any inner loop that needs equalising is far
+#: over any sensible limit).
 ROLLOFF_MIN_FACTOR = 1.25
+ROLLOFF_MAX_FACTOR = 8.0
 #: Largest internal-model delay accepted, s (the delay line grows with it).
 MAX_INTERNAL_DELAY_S = 0.25
 #: Default rig variation: valve bandwidth and loop gain (fractions); the transport delay
@@ -331,11 +334,11 @@ def rolloff_grid(inner_loop: InnerLoopModel, band_top_hz: float, fs: float) -> l
 
     Orders ``r`` and ``r + 1`` (``r`` the relative degree of the inner-loop dynamics);
     corners on a fixed grid of quarter-octave steps (``10 2^(k/4)`` Hz) from
-    :data:`ROLLOFF_MIN_FACTOR` times the band's top to 0.4 times the rate.  The grid does
-    not depend on the band, so a narrower band tries a superset of the wider one's corners.
+    :data:`ROLLOFF_MIN_FACTOR` to :data:`ROLLOFF_MAX_FACTOR` times the band's top, below
+    0.4 times the rate.  The grid's points do not depend on the band.
     """
     rel = max(relative_degree(inner_loop), 1)
-    lo, hi = ROLLOFF_MIN_FACTOR * band_top_hz, 0.4 * fs
+    lo, hi = ROLLOFF_MIN_FACTOR * band_top_hz, min(0.4 * fs, ROLLOFF_MAX_FACTOR * band_top_hz)
     k = np.arange(math.ceil(4 * math.log2(lo / 10.0)), math.floor(4 * math.log2(hi / 10.0)) + 1)
     corners = 10.0 * 2.0 ** (k / 4.0)
     return [Rolloff(r, float(fc)) for r in (rel, rel + 1) for fc in corners]
@@ -446,6 +449,7 @@ def design(
     mc_draws: int = DEFAULT_MC_DRAWS,
     seed: int = 0,
     force: bool = False,
+    attainable: bool = True,
     model_source: str | os.PathLike | None = None,
 ) -> TuneResult:
     """Design and check a compensator for an identified rig.
@@ -510,6 +514,10 @@ def design(
     force : bool
         Return an unstable, over-stroke or off-spec design (with warnings) instead of
         refusing it.
+    attainable : bool
+        Where the spec is not met over the band, search the band that meets it and
+        optimise the design over that part (False: keep the design optimised over the
+        whole band, e.g. to compare with it).
     model_source : path-like, optional
         Model file, recorded (name and SHA-256) in the coefficient file.
 
@@ -616,6 +624,19 @@ def design(
     reason = ""
 
     ref_model = internal or model.inner_loop_dynamic or model.inner_loop
+    # The identified rig, x_st / x_cmd with the best inner-loop model: what every design's
+    # loop is checked against.
+    plant_il = ref_model
+    plant = rig_plant(
+        structure.m_st,
+        structure.c_st,
+        structure.k_st,
+        k_lc,
+        plant_il,
+        fs,
+        delay_method,
+        max(delay_order, 1),
+    )
 
     def candidates_for(top: float) -> list[Candidate]:
         """The candidates of a band whose top is ``top`` (Hz): the roll-off grid."""
@@ -628,7 +649,18 @@ def design(
         ens = None if ensemble is None else ensemble.restrict(keep)
         obj = objective if ens is not None else ("spec" if objective == "robust" else objective)
         return choose_internal_model(
-            f[keep], il_meas[keep], structure, k_lc, cands, fs, obj, spec, ens, limit, **options
+            f[keep],
+            il_meas[keep],
+            structure,
+            k_lc,
+            cands,
+            fs,
+            obj,
+            spec,
+            ens,
+            limit,
+            plant,
+            **options,
         )
 
     everything = np.ones(f.size, dtype=bool)
@@ -651,7 +683,7 @@ def design(
         )
         how = "internal model chosen by predicted force tracking"
         full = _tracking(chosen, f, il_meas, model, spec)
-        if full.spec_ratio > 1.0:
+        if full.spec_ratio > 1.0 and attainable:
             searched = {
                 s.candidate.label: s.design.inner_loop
                 for s in choice.scored
@@ -686,18 +718,6 @@ def design(
                     f" {1e3 * srch.tau_s:.4g} ms: the predicted tracking still improves beyond"
                     " it, so the result is set by something the internal model cannot fix"
                 )
-    # Plant for the stability check: the best identified inner-loop model.
-    plant_il = internal or model.inner_loop_dynamic or model.inner_loop
-    plant = rig_plant(
-        structure.m_st,
-        structure.c_st,
-        structure.k_st,
-        k_lc,
-        plant_il,
-        fs,
-        chosen.delay.method,
-        max(chosen.delay.order, 1),
-    )
     stab = loop_stability(chosen.g_r, chosen.g_y, plant, fs)
 
     fit = "complex" if objective == "complex" else "spec"  # how tau_d is fitted
@@ -734,7 +754,12 @@ def design(
         t = predictions["chosen"].tracking
         met = t.spec_ratio <= 1.0
         attain = Attainability(
-            band, spec, met, t, band if met else None, searched=internal_delay_s is None
+            band,
+            spec,
+            met,
+            t,
+            band if met else None,
+            searched=internal_delay_s is None and attainable,
         )
     if variation is None:
         variation = default_variation(

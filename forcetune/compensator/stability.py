@@ -133,7 +133,9 @@ class StateSpace:
         with warnings.catch_warnings():  # leading zeros of a delay are exact, not "bad"
             warnings.simplefilter("ignore", BadCoefficients)
             a, b, c, d = tf2ss(np.pad(num, (0, n - num.size)), np.pad(den, (0, n - den.size)))
-        return cls(np.atleast_2d(a), b.reshape(-1), c.reshape(-1), float(np.atleast_1d(d).ravel()[0]))
+        return cls(
+            np.atleast_2d(a), b.reshape(-1), c.reshape(-1), float(np.atleast_1d(d).ravel()[0])
+        )
 
     @property
     def n(self) -> int:
@@ -176,7 +178,9 @@ class StateSpace:
         out = np.empty(f_hz.shape, dtype=complex)
         for i, f in enumerate(f_hz):
             z = np.exp(2j * np.pi * f / sample_rate_hz)
-            out[i] = self.c @ np.linalg.solve(z * eye - self.a, self.b) + self.d if self.n else self.d
+            out[i] = (
+                self.c @ np.linalg.solve(z * eye - self.a, self.b) + self.d if self.n else self.d
+            )
         return out
 
 
@@ -187,7 +191,9 @@ def _chain(parts: list[StateSpace]) -> StateSpace:
     return out
 
 
-def rational_sections(num_s: np.ndarray, den_s: np.ndarray, sample_rate_hz: float) -> list[StateSpace]:
+def rational_sections(
+    num_s: np.ndarray, den_s: np.ndarray, sample_rate_hz: float
+) -> list[StateSpace]:
     """The bilinear image of ``num(s)/den(s)`` as first- and second-order sections.
 
     The roots are found in ``s`` (well separated there), mapped to ``z`` and grouped by

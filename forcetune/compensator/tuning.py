@@ -59,6 +59,7 @@ from forcetune.compensator.predictor import (
     with_delay,
     with_gain,
 )
+from forcetune.compensator.stability import StateSpace, loop_is_stable
 from forcetune.compensator.uncertainty import RigEnsemble
 from forcetune.errors import InputError
 from forcetune.sysid.model import InnerLoopModel, StructureModel
@@ -249,6 +250,8 @@ class ScoredDesign:
     conditioning : float
         How well the direct-form coefficients reproduce the design in double precision
         (:meth:`~forcetune.compensator.predictor.CompensatorDesign.conditioning`).
+    stable : bool or None
+        Filters and loop with the identified rig stable (None: not checked).
     """
 
     candidate: Candidate
@@ -260,6 +263,7 @@ class ScoredDesign:
     search: DelaySearch | None = None
     gain_search: DelaySearch | None = None
     conditioning: float = 0.0
+    stable: bool | None = None
 
     @property
     def realisable(self) -> bool:
@@ -277,6 +281,7 @@ class ScoredDesign:
             "internal_delay_s": self.design.internal_delay_s,
             "command_gain": self.command_gain,
             "conditioning": self.conditioning,
+            "stable": self.stable,
         }
 
 
@@ -310,6 +315,8 @@ class InternalModelChoice:
     reason: str = ""
 
 
+#: Added to the objective of a design whose loop with the identified rig is unstable.
+UNSTABLE = 1e3
 #: A design whose direct form reproduces it worse than this (relative, double precision)
 #: cannot be run as the coefficient file's single filters: it is not chosen.
 REALISABLE_LIMIT = 1e-4
@@ -345,6 +352,7 @@ def choose_internal_model(
     spec: Spec | None = None,
     ensemble: RigEnsemble | None = None,
     max_command_gain: float = math.inf,
+    plant: StateSpace | None = None,
     **design: Any,
 ) -> InternalModelChoice:
     """Evaluate every candidate compensator and keep the best.
@@ -381,6 +389,10 @@ def choose_internal_model(
         The drawn rigs of the ``robust`` objective (required for it), at ``f_hz``.
     max_command_gain : float
         Largest peak of ``|G_r k_lc|`` accepted.
+    plant : StateSpace, optional
+        ``x_st / x_cmd`` of the identified rig
+        (:func:`~forcetune.compensator.stability.rig_plant`): candidates whose loop with it
+        is unstable are not chosen (unless every one is).
     **design
         Keyword arguments of :func:`~forcetune.compensator.predictor.design_compensator`.
     """
@@ -396,11 +408,13 @@ def choose_internal_model(
         t = predicted_tracking(d, f_hz, inner_loop_measured, compliance, k_lc, None, spec, nominal)[
             1
         ]
+        # An unstable loop tracks nothing: the search must not settle there.
+        penalty = 0.0 if plant is None or loop_is_stable(d.g_r, d.g_y, plant) else UNSTABLE
         if objective != "robust":
-            return t.score(objective), t.spec_ratio, t
+            return t.score(objective) + penalty, t.spec_ratio, t
         g_r, g_y = d.response(f_hz)
         mean = float(np.mean(ensemble.spec_ratios(g_r, g_y, t.designed_delay_s, spec)))
-        return mean, mean, t
+        return mean + penalty, mean, t
 
     def build(model: InnerLoopModel, rolloff: Rolloff | None) -> CompensatorDesign:
         return design_compensator(structure, k_lc, model, sample_rate_hz, **design, rolloff=rolloff)
@@ -436,7 +450,10 @@ def choose_internal_model(
         value, margin, tracking = score(d)
         gain_peak = command_gain(d.g_r, k_lc, sample_rate_hz, f_hz)
         cond = d.conditioning(f_hz)["double"]
-        scored.append(ScoredDesign(cand, d, value, margin, tracking, gain_peak, search, gain, cond))
+        stable = None if plant is None else loop_is_stable(d.g_r, d.g_y, plant)
+        scored.append(
+            ScoredDesign(cand, d, value, margin, tracking, gain_peak, search, gain, cond, stable)
+        )
     chosen, reason = _select(scored, max_command_gain)
     errors = {s.candidate.label: s.value for s in scored}
     return InternalModelChoice(
@@ -449,6 +466,7 @@ def _select(scored: list[ScoredDesign], max_command_gain: float) -> tuple[Scored
     if not scored:
         raise InputError("no candidate compensator to choose from")
     scored = [s for s in scored if s.realisable] or scored
+    scored = [s for s in scored if s.stable is not False] or scored
     feasible = [s for s in scored if s.command_gain <= max_command_gain * (1 + 1e-9)]
     if not feasible:
         best = min(scored, key=lambda s: s.command_gain)

@@ -9,6 +9,7 @@ delay) is never lost.
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -118,15 +119,21 @@ def bilinear_polynomial(
     if p_s.size - 1 > n:
         raise ValueError(f"bilinear: a polynomial of degree {p_s.size - 1} needs n >= it, got {n}")
     k = bilinear_constant(sample_rate_hz, prewarp_hz)
+    asc = p_s[::-1] * k ** np.arange(p_s.size)  # c_i K^i, ascending powers of s
+    return _bilinear_basis(n)[:, : p_s.size] @ asc
+
+
+@functools.lru_cache(maxsize=64)
+def _bilinear_basis(n: int) -> np.ndarray:
+    """Columns ``(1 - z^-1)^i (1 + z^-1)^(n - i)``, ``i = 0 ... n`` (read-only)."""
     minus = [np.array([1.0])]
     plus = [np.array([1.0])]
     for _ in range(n):
         minus.append(np.convolve(minus[-1], [1.0, -1.0]))
         plus.append(np.convolve(plus[-1], [1.0, 1.0]))
-    out = np.zeros(n + 1)
-    for i, c in enumerate(p_s[::-1]):  # c = coefficient of s^i
-        out += c * k**i * np.convolve(minus[i], plus[n - i])
-    return out
+    basis = np.column_stack([np.convolve(minus[i], plus[n - i]) for i in range(n + 1)])
+    basis.setflags(write=False)
+    return basis
 
 
 def bilinear(
