@@ -18,13 +18,13 @@ exactly as a user would run the commands):
 Printed side by side for each rig, in the same run: the measured ``|f/f_des|`` and phase
 error against the target (paper-case1 and the new rigs: +-2 %, +-3 deg; paper-case2:
 +-1 %, +-2 deg), next to the simulator's exact linear response of the same coefficients
-and tune's prediction, and next to **today's compensator** (``--equalise off``: the
-predictive form without the inner-loop equaliser, ``f/f_des = IL``) tuned from the same
-model and verified the same way; ``C2 = 1``; J1-J3; the designed delay and command gain;
-the rig-variation Monte Carlo of tune (the issue's target: valve bandwidth +-10 % and
-transport delay +-1 inner sample, 95 % of 200 draws stable and within +-5 %; and the
-default, which adds loop gain +-3 %); and the wall time of ``tune`` against the 30 s
-target.
+and tune's prediction, and next to **today's compensator** (``--equalise off``, optimised over
+the whole band as before attainability existed: the predictive form without the inner-loop
+equaliser, ``f/f_des = IL``) tuned from the same model and verified the same way;
+``C2 = 1``; J1-J3; the designed delay and command gain; the rig-variation Monte Carlo of
+tune (the issue's target: valve bandwidth +-10 % and transport delay +-1 inner sample, 95 %
+of 200 draws stable and within +-5 %; and the default, which adds loop gain +-3 %); and the
+wall time of ``tune`` against the 30 s target.
 
 Run: ``python benchmarks/chain.py [--seed 0] [--rigs NAME ...] [--perturb 0]``
 """
@@ -98,7 +98,9 @@ def chain(name: str, seed: int, perturb: int, work: Path) -> dict:
     )
     # Today's compensator from the same model, verified over the same band.
     t0 = time.perf_counter()
-    today = design(m, rig=rig, spec=spec, band_hz=band, equalise="off", force=True, seed=seed)
+    today = design(
+        m, rig=rig, spec=spec, band_hz=band, equalise="off", attainable=False, force=True, seed=seed
+    )
     t_today = time.perf_counter() - t0
     vt = verify(today.coefficients, rig, spec=spec, seed=seed + 2).summary()
     ex = s["exact_linear"]

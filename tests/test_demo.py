@@ -57,3 +57,20 @@ def test_demo_cli_json_and_bad_rig(cli, tmp_path):
     r = cli("demo", "--rig", "no-such-rig", "--out", tmp_path / "d", "--json")
     assert r.code == 2 and "no-such-rig" in r.err
     assert not (tmp_path / "d").exists()
+
+
+def test_demo_on_a_lag_dominated_rig_tunes_the_band_it_can_track(tmp_path):
+    """lagging-loop: x_p/x_cmd 0.31 at 20 Hz.  tune says the spec cannot be met up to 20 Hz
+    within the command-gain limit and names the band that can; the demo tunes and verifies
+    over that band, equalised, and passes."""
+    from forcetune.pipeline.demo import demo
+
+    result = demo("lagging-loop", tmp_path / "lag", write_report=False)
+    s = result.summary()
+    assert len(s["notes"]) == 1 and "limited by inner-loop droop" in s["notes"][0]
+    lo, hi = s["band_hz"]
+    assert lo == 0.5 and 12.0 < hi < 20.0 and f"tuned over 0.5-{hi:g} Hz" in s["notes"][0]
+    assert result.tuned.design.equaliser is not None and result.tuned.spec_met
+    assert s["pass"], s["reasons"]
+    ft = s["force_tracking"]["compensated"]
+    assert 0.98 <= ft["magnitude_min"] and ft["magnitude_max"] <= 1.02
