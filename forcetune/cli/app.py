@@ -5,7 +5,19 @@ from __future__ import annotations
 import typer
 
 from forcetune import __version__
-from forcetune.cli import demo, excite, identify, info, report, rigs, simulate, tune, verify
+from forcetune.cli import (
+    demo,
+    drive,
+    excite,
+    identify,
+    info,
+    iterate,
+    report,
+    rigs,
+    simulate,
+    tune,
+    verify,
+)
 
 app = typer.Typer(
     name="forcetune",
@@ -36,9 +48,11 @@ def _root(
 
 
 app.command("demo")(demo.demo)
+app.command("drive")(drive.drive)
 app.command("excite")(excite.excite)
 app.command("identify")(identify.identify)
 app.command("info")(info.info)
+app.command("iterate")(iterate.iterate)
 app.command("report")(report.report)
 app.command("rigs")(rigs.rigs)
 app.command("simulate")(simulate.simulate)

@@ -6,9 +6,8 @@ it did, so the drive file can report it:
 * :func:`remove_baseline`: the least-squares polynomial of order 0 (``mean``), 1
   (``linear``) or 2 (``quadratic``) in time subtracted; a ground-motion record's usual
   correction (a constant or drifting offset of the accelerometer);
-* :func:`resample`: to the rig's outer rate, by polyphase filtering (``scipy.signal.
-  resample_poly``, Kaiser-windowed FIR) when the rates are in a ratio of whole numbers up
-  to :data:`MAX_RATIO_TERM`, else by the FFT (band-limited, periodic);
+* :func:`resample`: to the rig's outer rate, band-limited (by the FFT of the zero-padded
+  record);
 * :func:`taper`: raised-cosine ends (``0.5 (1 - cos(pi t / T))`` over ``T`` at each
   end), so that the record starts and ends at zero with zero slope, as a drive must.
 """
@@ -25,8 +24,10 @@ import numpy as np
 from forcetune.errors import InputError
 
 BASELINES = {"none": None, "mean": 0, "linear": 1, "quadratic": 2}
-#: Largest numerator or denominator of a rate ratio resampled by polyphase filtering.
-MAX_RATIO_TERM = 4096
+#: Largest denominator of the rate ratio (the padded record is a multiple of it).
+MAX_RATIO_TERM = 100_000
+#: Zeros added at each end before resampling, s.
+RESAMPLE_PAD_S = 1.0
 
 
 @dataclass(frozen=True)
@@ -96,31 +97,52 @@ def remove_baseline(
 
 
 def resample(values: np.ndarray, rate_in_hz: float, rate_out_hz: float) -> tuple[np.ndarray, Step]:
-    """Resample from ``rate_in_hz`` to ``rate_out_hz`` (see the module docstring).
+    """Resample from ``rate_in_hz`` to ``rate_out_hz`` (band-limited, by the FFT).
 
-    The output has ``round(n * rate_out / rate_in)`` samples, the first at the input's
-    first sample time.
+    The record is padded with :data:`RESAMPLE_PAD_S` of zeros at each end (to a length
+    whose duration is a whole number of samples at both rates, the rate ratio taken as
+    the nearest fraction with a denominator up to :data:`MAX_RATIO_TERM`), transformed,
+    its spectrum cut or zero-padded to the new rate's Nyquist frequency, transformed
+    back and cut to ``round(n * rate_out / rate_in)`` samples, the first at the input's
+    first sample time.  Exact band-limited interpolation when upsampling; an ideal
+    low-pass at the new Nyquist frequency when downsampling.
     """
     if rate_in_hz == rate_out_hz:
         return values, Step("resample", f"already at {rate_out_hz:g} Hz", 0.0,
                             {"from_hz": rate_in_hz, "to_hz": rate_out_hz, "method": "none"})  # fmt: skip
-    from scipy.signal import resample as fft_resample
-    from scipy.signal import resample_poly
+    from scipy.fft import irfft, rfft
 
     n_out = round(values.size * rate_out_hz / rate_in_hz)
     if n_out < 2:
         raise InputError(f"resampled to {rate_out_hz:g} Hz the record has {n_out} sample(s)")
     ratio = Fraction(rate_out_hz / rate_in_hz).limit_denominator(MAX_RATIO_TERM)
-    exact = abs(float(ratio) * rate_in_hz - rate_out_hz) <= 1e-9 * rate_out_hz
-    if exact and max(ratio.numerator, ratio.denominator) <= MAX_RATIO_TERM:
-        out = resample_poly(values, ratio.numerator, ratio.denominator)
-        method = f"polyphase x{ratio.numerator}/{ratio.denominator} (Kaiser-windowed FIR)"
-    else:
-        out = fft_resample(values, n_out)
-        method = "FFT (band-limited, the record taken as periodic)"
-    out = np.asarray(out[:n_out], dtype=float)
-    if out.size < n_out:
-        out = np.pad(out, (0, n_out - out.size))
+    p, q = ratio.numerator, ratio.denominator
+    pad = math.ceil(RESAMPLE_PAD_S * rate_in_hz)
+    n_pad = math.ceil((values.size + 2 * pad) / q) * q
+    m_pad = n_pad * p // q
+    x = np.zeros(n_pad)
+    x[pad : pad + values.size] = values
+    spec = rfft(x)
+    k_out = m_pad // 2 + 1
+    out_spec = np.zeros(k_out, dtype=complex)
+    k = min(spec.size, k_out)
+    out_spec[:k] = spec[:k]
+    if n_pad % 2 == 0 and m_pad > n_pad:  # the input's Nyquist line: half of it on each side
+        out_spec[spec.size - 1] *= 0.5
+    y = irfft(out_spec, m_pad) * (m_pad / n_pad)
+    start = pad * p // q if (pad * p) % q == 0 else None
+    if start is None:  # the pad is not a whole number of output samples: shift by phase
+        shift = pad * p / q
+        f = np.arange(k_out) / m_pad
+        y = irfft(out_spec * np.exp(2j * np.pi * f * (shift - math.floor(shift))), m_pad) * (
+            m_pad / n_pad
+        )
+        start = math.floor(shift)
+    out = y[start : start + n_out]
+    used = rate_in_hz * p / q
+    method = f"FFT (band-limited), ratio {p}/{q}"
+    if abs(used - rate_out_hz) > 1e-9 * rate_out_hz:
+        method += f" (rate ratio approximated: {used:.12g} Hz)"
     return out, Step(
         "resample",
         f"resampled {rate_in_hz:.6g} Hz -> {rate_out_hz:g} Hz, {method}",
