@@ -96,7 +96,8 @@ def load_history(
     kind: str = "auto",
     columns: ColumnMap | None = None,
     mass_kg: float | None = None,
-    mass_source: str = "given",
+    default_mass_kg: float | None = None,
+    default_mass_source: str = "identified m_st",
     scale: float = 1.0,
     resample_to_rate: bool = True,
     baseline: str | None = None,
@@ -113,9 +114,11 @@ def load_history(
     kind, columns
         See :func:`read_record`.
     mass_kg : float, optional
-        Mass of the effective force (ground motions only; required for them), kg.
-    mass_source : str
-        Where the mass came from, for the report (``given``, ``identified m_st``).
+        Mass of the effective force, kg, as the user gives it (ground motions only).
+    default_mass_kg : float, optional
+        The mass of a ground motion when none is given (the identified ``m_st``), kg.
+    default_mass_source : str
+        Where the default mass comes from, for the report.
     scale : float
         Factor applied to the file's values (an acceleration or a force) before
         anything else, e.g. to scale a record to another PGA.
@@ -142,6 +145,9 @@ def load_history(
         raise InputError(f"scale must be a non-zero number, got {scale!r}")
     rec = read_record(path, kind, columns)
     ground = rec.quantity == "acceleration"
+    mass_source = "given"
+    if ground and mass_kg is None and default_mass_kg is not None:
+        mass_kg, mass_source = default_mass_kg, default_mass_source
     if ground and mass_kg is None:
         raise InputError(
             f"{rec.source}: a ground-motion record needs the mass of the effective force"

@@ -167,13 +167,10 @@ def make_drive(
     if coeffs is not None and not isinstance(coeffs, Coefficients):
         coeffs = load_coefficients(coeffs)
     fs = rig_obj.controller.outer_rate_hz
-    mass_source = "given"
-    hist_kind = kind
-    if mass_kg is None:
-        mass_kg, mass_source = mod.structure.m_st, "identified m_st"
     hist = load_history(
-        history, fs, kind=hist_kind, columns=columns, mass_kg=mass_kg, mass_source=mass_source,
-        scale=scale, resample_to_rate=resample, baseline=baseline, taper_s=taper_s,
+        history, fs, kind=kind, columns=columns, mass_kg=mass_kg,
+        default_mass_kg=mod.structure.m_st, scale=scale, resample_to_rate=resample,
+        baseline=baseline, taper_s=taper_s,
     )  # fmt: skip
     prov = {
         "history": hist.summary(),
