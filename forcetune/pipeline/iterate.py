@@ -331,8 +331,11 @@ def iterate_simulated(
         if step.next is None:
             break
         drive = step.next
+    verdict = steps[-1].verdict.message
+    if steps[-1].next is not None:
+        verdict += f" (after {len(steps)} run(s); the next drive, not played: {directories[-1]})"
     result = SimulatedIteration(
-        steps, directories, logs, steps[-1].verdict.message, rig_obj.name, nonlinear,
+        steps, directories, logs, verdict, rig_obj.name, nonlinear,
         drive_s, step_s, sim_s, time.perf_counter() - t0,
     )  # fmt: skip
     write_text(out / SUMMARY, json.dumps(jsonable(result.summary()), indent=2) + "\n", force=force)
