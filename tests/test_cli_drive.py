@@ -116,3 +116,14 @@ def test_help_documents_exit_codes(cli):
     for cmd in ("drive", "iterate"):
         r = cli(cmd, "--help")
         assert r.code == 0 and "Exit status" in r.out
+
+
+def test_next_drive_directory_names():
+    from forcetune.pipeline.iterate import default_next_directory as nxt
+
+    assert [str(nxt(d, k)) for d, k in (("drive", 1), ("drive-1", 2), ("run-3", 2))] == [
+        "drive-1",
+        "drive-2",
+        "run-3-2",
+    ]
+    assert nxt(".", 1).name.endswith("-1")

@@ -49,6 +49,8 @@ _ITERATION_SUFFIX = re.compile(r"(.*?)-(\d+)")
 def default_next_directory(drive_dir: str | os.PathLike, iteration: int) -> Path:
     """``drive`` -> ``drive-1``, ``drive-1`` -> ``drive-2``: next to the drive directory."""
     d = Path(drive_dir)
+    if not d.name:  # "." or "/": name it after the directory itself
+        d = d.resolve()
     m = _ITERATION_SUFFIX.fullmatch(d.name)
     base = m.group(1) if m and int(m.group(2)) == iteration - 1 else d.name
     return d.with_name(f"{base}-{iteration}")
