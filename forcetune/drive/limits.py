@@ -28,7 +28,7 @@ from forcetune.errors import InputError
 #: Nyquist (40 Hz against 512 Hz by default), so between samples the peaks rise by at
 #: most ``1 - cos(pi f_end / fs)`` (0.8 %) without it and 0.05 % with 4.
 OVERSAMPLE = 4
-#: Quantity, derivative order and unit suffix of each limit.
+#: The derivative of the signal each limit bounds (0: the signal itself).
 LIMIT_QUANTITIES = {"stroke": 0, "velocity": 1, "acceleration": 2, "force": 0}
 
 
