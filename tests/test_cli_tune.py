@@ -44,12 +44,13 @@ def case1_run(models, tmp_path_factory):
     return out, json.loads(buf.getvalue())
 
 
-def test_default_run_writes_three_files_and_the_json_contract(case1_run):
+def test_default_run_writes_four_files_and_the_json_contract(case1_run):
     out, s = case1_run
     assert s["files"] == [
         str(out),
         str(out.with_name("coeffs-c2one.json")),
         str(out.with_suffix(".h")),
+        str(out.with_suffix(".mat")),
     ]
     for key in (
         "internal_delay_s",
@@ -165,6 +166,84 @@ int main(void) {
     # against the size of the response, not sample by sample.
     assert np.max(np.abs(got[:, 0] - ref_r)) < 1e-11 * np.max(np.abs(ref_r))
     assert np.max(np.abs(got[:, 1] - ref_y)) < 1e-11 * np.max(np.abs(ref_y))
+
+
+@pytest.mark.skipif(shutil.which("cc") is None, reason="no C compiler")
+def test_c_step_function_is_forcetunes_filter_bit_for_bit(case1_run, tmp_path):
+    """The header's step function on 30 000 samples of a force run (the simulator's own
+    log: f_des and the measured x_st in, the x_cmd its compensator sent), compiled with the
+    system compiler: the same doubles, bit for bit."""
+    from forcetune.excitation import design_multisine
+    from forcetune.simulator import simulate
+
+    out, _ = case1_run
+    c = load_coefficients(out)
+    ms = design_multisine(
+        kind="force", peak=100.0, period_s=8.0, periods=3, transient_periods=1, starts=2, seed=3
+    )
+    log = simulate(lr.rig(1), ms, mode="force", coefficients=c, seed=5).log
+    n = 30_000
+    f_des, x_st, x_cmd = (log.signal(k).values[:n] for k in ("f_des", "x_st", "x_cmd"))
+    assert f_des.size == n
+    np.stack([f_des, x_st], axis=1).astype("<f8").tofile(tmp_path / "in.bin")
+    prog = tmp_path / "step.c"
+    prog.write_text(
+        f'#include <stdio.h>\n#include "{out.with_suffix(".h")}"\n'
+        """
+int main(void) {
+    FILE *in = fopen("in.bin", "rb"), *out = fopen("out.bin", "wb");
+    forcetune_coeffs_state s;
+    forcetune_coeffs_reset(&s);
+    double u[2];
+    while (fread(u, sizeof(double), 2, in) == 2) {
+        double y = forcetune_coeffs_step(&s, u[0], u[1]);
+        fwrite(&y, sizeof(double), 1, out);
+    }
+    fclose(in);
+    fclose(out);
+    return 0;
+}
+"""
+    )
+    exe = tmp_path / "step"
+    flags = ["-std=c99", "-O2", "-ffp-contract=off", "-Wall", "-Werror"]
+    subprocess.run(["cc", *flags, "-o", str(exe), str(prog)], check=True)
+    subprocess.run([str(exe)], check=True, cwd=tmp_path)
+    got = np.fromfile(tmp_path / "out.bin", dtype="<f8")
+    assert got.size == n
+    assert np.array_equal(got.view(np.uint64), x_cmd.view(np.uint64))  # bit for bit
+    filt = c.filter()
+    ref = np.array([filt.step(a, b) for a, b in zip(f_des[:2000], x_st[:2000], strict=True)])
+    assert np.array_equal(ref.view(np.uint64), got[:2000].view(np.uint64))
+
+
+def test_mat_file_gives_matlab_tf_objects_as_they_are(case1_run):
+    """MATLAB's tf(num, den, Ts, 'Variable', 'z^-1') -- and the plain tf(num, den, Ts) too,
+    the rows being of one length -- reproduce the designed filters (the same rule evaluated
+    here); the model and the designed delay come along."""
+    from scipy.io import loadmat
+
+    from forcetune.compensator.matlab import tf_response
+
+    out, s = case1_run
+    c = load_coefficients(out)
+    m = loadmat(out.with_suffix(".mat"), squeeze_me=False)
+    f = np.array([0.5, 3.0, 10.0, 20.0, 100.0])
+    assert float(m["Ts"][0, 0]) == 1 / 1024.0
+    for name, tf in (("G_r", c.g_r), ("G_y", c.g_y)):
+        num, den = m[f"{name}_num"], m[f"{name}_den"]
+        assert num.shape == den.shape and num.shape[0] == 1  # rows of one length
+        ref = tf.frequency_response(f, 1024.0)
+        for variable in ("z^-1", "z"):
+            h = tf_response(num[0], den[0], f, float(m["Ts"][0, 0]), variable)
+            # (rounding of either evaluation near the structure resonance: 1e-8)
+            assert np.max(np.abs(h / ref - 1)) < 1e-6, (name, variable)
+    # Unpadded rows read as powers of z would be another filter (the issue's 18 %).
+    wrong = tf_response(c.g_r.num, c.g_r.den, f, 1 / 1024.0, "z")
+    assert np.max(np.abs(wrong / c.g_r.frequency_response(f, 1024.0) - 1)) > 0.05
+    model = m["model"][0, 0]
+    assert float(model["k_lc"][0, 0]) == pytest.approx(lr.K_LC)
+    assert float(m["designed_delay_s"][0, 0]) == pytest.approx(s["designed_delay_s"])
 
 
 def test_existing_files_are_not_replaced_without_force(cli, models, tmp_path):

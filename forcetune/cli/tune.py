@@ -23,6 +23,9 @@ def tune(
         None, "--baseline-out", help="C2 = 1 baseline coefficients (default STEM-c2one.json)."
     ),
     header: Path = typer.Option(None, "--header", help="C header (default STEM.h)."),
+    matlab: Path = typer.Option(
+        None, "--mat", help="MATLAB/Simulink .mat file of the filters (default STEM.mat)."
+    ),
     sample_rate: float = typer.Option(
         None, "--fs", help="Compensator rate, Hz (default the model's logging rate, or 1024)."
     ),
@@ -182,6 +185,7 @@ def tune(
             out,
             baseline_out=baseline_out,
             header=header,
+            matlab=matlab,
             excitation_path=excitation,
             force=force,
             **options,

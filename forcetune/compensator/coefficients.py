@@ -71,6 +71,21 @@ class DiscreteTF:
         zi = np.exp(-2j * np.pi * np.asarray(f_hz, dtype=float) / sample_rate_hz)
         return np.polyval(self.num[::-1], zi) / np.polyval(self.den[::-1], zi)
 
+    def to_control(self, sample_rate_hz: float):
+        """The filter as a python-control discrete transfer function at ``sample_rate_hz``.
+
+        ``num`` and ``den`` are padded with trailing zeros to one length, so the powers of
+        ``z`` python-control reads are the powers of ``z^-1`` of the file, shifted alike.
+        """
+        import control  # deferred: python-control takes a second to import
+
+        n = max(self.num.size, self.den.size)
+        return control.tf(
+            np.pad(self.num, (0, n - self.num.size)),
+            np.pad(self.den, (0, n - self.den.size)),
+            1.0 / sample_rate_hz,
+        )
+
     def poles(self) -> np.ndarray:
         """Poles in the z-plane."""
         return np.roots(self.den) if self.den.size > 1 else np.array([], dtype=complex)
@@ -132,6 +147,11 @@ class Coefficients:
     def filter(self) -> CompensatorFilter:
         """A fresh (zero-state) runtime filter of this compensator."""
         return CompensatorFilter(self)
+
+    def to_control(self):
+        """``(G_r, G_y)`` as python-control discrete transfer functions."""
+        fs = self.sample_rate_hz
+        return self.g_r.to_control(fs), self.g_y.to_control(fs)
 
     @classmethod
     def from_dict(cls, d: dict[str, Any], source: str = "coefficients") -> Coefficients:

@@ -1,10 +1,18 @@
 """C header export of a coefficient file, for a real-time controller.
 
 The header holds ``static const double`` arrays of ``G_r`` and ``G_y`` (numerator and
-denominator in powers of ``z^-1``), their lengths, the sample rate, and the difference
-equation in a comment.  The JSON coefficient file stays the reference; the header is
-generated from it and says so.  Numbers are printed as Python's shortest round-trip
-``repr``, so the C compiler reads back exactly the same IEEE doubles.
+denominator in powers of ``z^-1``), their lengths, the sample rate, the difference equation
+in a comment, and a small allocation-free step function: a state struct holding the two
+filters' direct-form-II-transposed delay lines, ``<prefix>_reset(&s)`` and
+``x_cmd = <prefix>_step(&s, f_des, x_st)``, called once per sample.  It performs the same
+floating-point operations in the same order as
+:class:`forcetune.compensator.coefficients.CompensatorFilter` (and the simulator), so with
+IEEE double arithmetic and no contraction into fused multiply-adds (the header asks clang
+and MSVC for that with a pragma; GCC needs ``-ffp-contract=off``, the default of its ISO C
+modes) it gives the same numbers bit for bit.  The JSON coefficient file
+stays the reference; the header is generated from it and says so.  Numbers are printed as
+Python's shortest round-trip ``repr``, so the C compiler reads back exactly the same IEEE
+doubles.
 """
 
 from __future__ import annotations
@@ -75,6 +83,9 @@ def c_header(coefficients: Coefficients, prefix: str = "forcetune", source: str 
         " *   y[k] = sum_{i=0}^{nb-1} b[i] u[k-i] - sum_{i=1}^{na-1} a[i] y[k-i].",
         " * Run both filters in double precision (e.g. direct form II transposed), from zero",
         " * state; x_st[k] and f_des[k] are the samples of the same instant.",
+        f" * {p}_step() below does exactly that, once per sample:",
+        f" *   {p}_state s; {p}_reset(&s);",
+        f" *   every sample: x_cmd = {p}_step(&s, f_des, x_st);",
         " *",
         f" * Delay element: {delay.get('method')} of order {delay.get('order')}.",
         *design,
@@ -94,5 +105,58 @@ def c_header(coefficients: Coefficients, prefix: str = "forcetune", source: str 
         lines.append(_c_array(f"{p}_{name}_num", tf.num))
         lines.append(_c_array(f"{p}_{name}_den", tf.den))
         lines.append("")
+    lines += _step_function(p, up, tfs)
     lines.append(f"#endif /* {up}_COEFFICIENTS_H */")
     return "\n".join(lines) + "\n"
+
+
+def _step_function(p: str, up: str, tfs: list[tuple[str, DiscreteTF]]) -> list[str]:
+    """The state struct, reset and step of both filters (direct form II transposed)."""
+    sizes = {name: max(tf.num.size, tf.den.size) for name, tf in tfs}
+    out = [
+        "/* Direct form II transposed, the operations in the order forcetune's own filter",
+        " * (forcetune.compensator.CompensatorFilter) performs them: bit for bit the same",
+        " * output in IEEE double without fused multiply-adds (GCC: -ffp-contract=off, the",
+        " * default of its ISO C modes such as -std=c99). */",
+        "#if defined(__clang__)",
+        "#pragma STDC FP_CONTRACT OFF",
+        "#elif defined(_MSC_VER)",
+        "#pragma fp_contract(off)",
+        "#endif",
+        "",
+        "typedef struct {",
+    ]
+    for name, _ in tfs:
+        out.append(f"    double {name.lower()}[{max(sizes[name] - 1, 1)}]; /* {name}'s delay line */")
+    out += [
+        f"}} {p}_state;",
+        "",
+        f"static inline void {p}_reset({p}_state *s) {{",
+    ]
+    for name, _ in tfs:
+        out += [
+            f"    for (int i = 0; i < {max(sizes[name] - 1, 1)}; i++) s->{name.lower()}[i] = 0.0;"
+        ]
+    out += ["}", ""]
+    for name, tf in tfs:
+        n = sizes[name]
+        z = f"s->{name.lower()}"
+        b = [f"{p}_{name}_num[{i}]" if i < tf.num.size else "0.0" for i in range(n)]
+        a = [f"{p}_{name}_den[{i}]" if i < tf.den.size else "0.0" for i in range(n)]
+        out.append(f"static inline double {p}_{name}_step({p}_state *s, double x) {{")
+        if n == 1:
+            out += ["    (void)s;", f"    return {b[0]} * x;", "}", ""]
+            continue
+        out.append(f"    const double y = {b[0]} * x + {z}[0];")
+        for i in range(n - 2):
+            out.append(f"    {z}[{i}] = {b[i + 1]} * x - {a[i + 1]} * y + {z}[{i + 1}];")
+        out.append(f"    {z}[{n - 2}] = {b[n - 1]} * x - {a[n - 1]} * y;")
+        out += ["    return y;", "}", ""]
+    out += [
+        "/* One sample of the law: f_des (N) and the measured x_st (m) in, x_cmd (m) out. */",
+        f"static inline double {p}_step({p}_state *s, double f_des, double x_st) {{",
+        f"    return {p}_G_r_step(s, f_des) + {p}_G_y_step(s, x_st);",
+        "}",
+        "",
+    ]
+    return out

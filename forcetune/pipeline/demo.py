@@ -9,7 +9,7 @@ directory::
     position.mcap                      its simulated log
     model.json                         the identified model
     coeffs.json, coeffs-c2one.json     compensator coefficients and the C2 = 1 baseline
-    coeffs.h                           the coefficients as a C header
+    coeffs.h, coeffs.mat               the coefficients as a C header and for MATLAB
     verify/verify.json, verify/*.mcap  the closed-loop check and its force-run logs
     report.html                        the post-test report
 
@@ -79,6 +79,7 @@ def output_paths(out_dir: str | os.PathLike) -> dict[str, Path]:
         "coefficients": d / "coeffs.json",
         "baseline_coefficients": d / "coeffs-c2one.json",
         "c_header": d / "coeffs.h",
+        "matlab": d / "coeffs.mat",
         "verify": d / "verify" / "verify.json",
         "report": d / "report.html",
     }
@@ -271,6 +272,7 @@ def demo(
         kwargs = dict(
             baseline_out=files["baseline_coefficients"],
             header=files["c_header"],
+            matlab=files["matlab"],
             rig=rig,
             spec=spec,
             seed=seed,

@@ -23,6 +23,7 @@ from forcetune.compensator.design import (
     model_record,
 )
 from forcetune.compensator.export import c_header
+from forcetune.compensator.matlab import mat_bytes
 from forcetune.excitation import load_excitation
 from forcetune.fileio import check_new, write_outputs
 from forcetune.sysid.model import load_model
@@ -40,14 +41,19 @@ __all__ = [
 ]
 
 
-def default_outputs(out: str | os.PathLike) -> tuple[Path, Path, Path]:
-    """Default baseline and header names next to the coefficient file ``out``.
+def default_outputs(out: str | os.PathLike) -> tuple[Path, Path, Path, Path]:
+    """Default baseline, header and MATLAB names next to the coefficient file ``out``.
 
-    ``coeffs.json`` -> ``coeffs.json``, ``coeffs-c2one.json``, ``coeffs.h``.
+    ``coeffs.json`` -> ``coeffs.json``, ``coeffs-c2one.json``, ``coeffs.h``, ``coeffs.mat``.
     """
     out = Path(out)
     stem = out.name[: -len(out.suffix)] if out.suffix else out.name
-    return out, out.with_name(f"{stem}-c2one.json"), out.with_name(f"{stem}.h")
+    return (
+        out,
+        out.with_name(f"{stem}-c2one.json"),
+        out.with_name(f"{stem}.h"),
+        out.with_name(f"{stem}.mat"),
+    )
 
 
 def tune(
@@ -56,6 +62,7 @@ def tune(
     *,
     baseline_out: str | os.PathLike | None = None,
     header: str | os.PathLike | None = None,
+    matlab: str | os.PathLike | None = None,
     excitation_path: str | os.PathLike | None = None,
     force: bool = False,
     replace: bool | None = None,
@@ -69,9 +76,10 @@ def tune(
         ``forcetune.model/1`` file.
     out : path-like
         Coefficient file (``forcetune.coefficients/1``).
-    baseline_out, header : path-like, optional
-        ``C2 = 1`` coefficient file and C header; default ``STEM-c2one.json`` and
-        ``STEM.h`` next to ``out``.
+    baseline_out, header, matlab : path-like, optional
+        ``C2 = 1`` coefficient file, C header and MATLAB file
+        (:mod:`forcetune.compensator.matlab`); default ``STEM-c2one.json``, ``STEM.h`` and
+        ``STEM.mat`` next to ``out``.
     excitation_path : path-like, optional
         Force excitation definition whose stroke is checked.
     force : bool
@@ -84,22 +92,27 @@ def tune(
     """
     t0 = time.perf_counter()
     replace = force if replace is None else replace
-    out, default_base, default_header = default_outputs(out)
+    out, default_base, default_header, default_mat = default_outputs(out)
     baseline_out = Path(baseline_out) if baseline_out is not None else default_base
     header = Path(header) if header is not None else default_header
+    matlab = Path(matlab) if matlab is not None else default_mat
     # Refuse before any work if an output exists.
-    check_new([out, baseline_out, header], replace, inputs=[model_path, excitation_path])
+    check_new(
+        [out, baseline_out, header, matlab], replace, inputs=[model_path, excitation_path]
+    )
     model = load_model(model_path)
     excitation = load_excitation(excitation_path) if excitation_path is not None else None
     result = design(model, excitation=excitation, force=force, model_source=model_path, **options)
     text = result.coefficients.to_json().encode()
     base_text = result.baseline.to_json().encode()
     h_text = c_header(result.coefficients, prefix=_prefix(out), source=out.name).encode()
+    mat = mat_bytes(result.coefficients, source=out.name)
     files = write_outputs(
         {
             out: lambda fh: fh.write(text),
             baseline_out: lambda fh: fh.write(base_text),
             header: lambda fh: fh.write(h_text),
+            matlab: lambda fh: fh.write(mat),
         },
         force=replace,
     )

@@ -201,6 +201,50 @@ class InnerLoopModel:
             h = h * np.polyval(self.num, s) / np.polyval(self.den, s)
         return h
 
+    def to_control(
+        self,
+        sample_rate_hz: float | None = None,
+        delay_method: str = "thiran",
+        delay_order: int = 3,
+        pade_order: int = 6,
+    ):
+        """The model as a python-control transfer function.
+
+        Parameters
+        ----------
+        sample_rate_hz : float, optional
+            Discrete at this rate: the rational factor by the bilinear transform and the
+            delay by ``z^-n`` times a fractional-delay element (the same discrete model
+            forcetune's compensator and stability check use, and its frequency response
+            to rounding).  Default: continuous, the delay as a Pade approximant.
+        delay_method, delay_order : str, int
+            The fractional-delay element (discrete).
+        pade_order : int
+            Order of the Pade approximant of ``exp(-s tau)`` (continuous; its phase error
+            at ``2 pi f tau = 2`` rad, 60 degrees of delay, is below 1e-7 at order 6).
+
+        Returns
+        -------
+        control.TransferFunction
+        """
+        import control  # deferred: python-control takes a second to import
+
+        num = np.asarray(self.num if self.kind == "delay-rational" else (1.0,), dtype=float)
+        den = np.asarray(self.den if self.kind == "delay-rational" else (1.0,), dtype=float)
+        if sample_rate_hz is None:
+            rational = control.tf(self.gain * num, den)
+            if self.tau_s == 0:
+                return rational
+            pn, pd = control.pade(self.tau_s, int(pade_order))
+            return rational * control.tf(pn, pd)
+        from forcetune.compensator.predictor import discretise_inner_loop
+
+        zn, zd, _ = discretise_inner_loop(self, float(sample_rate_hz), delay_method, delay_order)
+        n = max(zn.size, zd.size)
+        return control.tf(
+            np.pad(zn, (0, n - zn.size)), np.pad(zd, (0, n - zd.size)), 1.0 / sample_rate_hz
+        )
+
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready form."""
         d = {
