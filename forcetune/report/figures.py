@@ -1,198 +1,590 @@
-"""The report's own figures: force tracking, time histories, the perturbation spread.
+"""The report's figures as :class:`~forcetune.report.charts.Chart` s, in the page's units.
 
-The excitation and FRF figures are those of :mod:`forcetune.excitation` and
-:mod:`forcetune.sysid.plot` (one implementation for ``excite --plot``,
-``identify --plot`` and the report).  Long time histories are drawn through their
-min/max envelope (:func:`forcetune.plotting.envelope`) so that the vector figures stay
-small whatever the log's length.
+Field conventions: frequency responses on a log-frequency axis, magnitude in dB (or
+linear, a switch in the page), phase in degrees; where a delay is the target (the
+inner loop's identified delay, the compensator's designed delay ``tau_d``) its phase
+``-w tau`` is drawn next to the measured phase and the phase error ``phase + w tau`` has
+a panel of its own.  Measured lines carry their 2-sigma bands and, for identified
+relations, their coherence.  Time histories are carried at full resolution and drawn
+through a min/max envelope (every peak kept).
+
+Each builder takes the gathered data and the page's units (:mod:`forcetune.report.units`)
+and returns charts; :class:`forcetune.report.markup.Figures` draws each twice (live and
+static).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from forcetune.plotting import envelope, new_figure
-from forcetune.report.gather import C2_ONE, ForceTracking, LogReport
+from forcetune.errors import InputError
+from forcetune.report.charts import (
+    COLOURS,
+    GREY,
+    Chart,
+    FrequencyAxis,
+    Line,
+    Panel,
+    Region,
+    TimeAxis,
+    log_grid,
+    on_grid,
+    union_frequencies,
+)
+from forcetune.report.gather import C2_ONE, COMPENSATED, ForceTracking, LogReport
+from forcetune.report.units import PageUnits
 from forcetune.report.verify_record import VerifyRecord
+from forcetune.sysid.model import FRF, IdentifiedModel
 
 #: Length of the zoomed window of a force run's time history, s.
 ZOOM_S = 0.5
 
-_COLOURS = {"compensated": "C0", C2_ONE: "C3", None: "C4"}
+#: Points of a model curve between the measured lines.
+MODEL_POINTS = 300
+
+_CURVE_COLOURS = {COMPENSATED: COLOURS[0], C2_ONE: COLOURS[3], None: COLOURS[4]}
 
 
-def _spec_band(ax, band, centre: float, half: float, label: str | None) -> None:
-    lo, hi = band
-    ax.fill_between(
-        [lo, hi], centre - half, centre + half, color="C2", alpha=0.15, lw=0, label=label
+def _deg(h: np.ndarray) -> np.ndarray:
+    return np.degrees(np.unwrap(np.angle(h)))
+
+
+def _align(p: np.ndarray, ref: float) -> np.ndarray:
+    """``p`` (deg) moved by whole turns so that its first value is near ``ref``."""
+    return p + 360 * np.round((ref - p[0]) / 360)
+
+
+def _measured_lines(
+    grid, frf: FRF, label: str, colour: str, scale: float = 1.0, ref: np.ndarray | None = None
+):
+    """Magnitude (2-sigma band), phase (deg, 2-sigma band) and coherence lines of an FRF."""
+    f, h = frf.f_hz, frf.h
+    r = np.ones(f.size) if ref is None else np.abs(ref)
+    mag = np.abs(h) * scale / r
+    rel = 2 * frf.std / np.maximum(np.abs(h), 1e-300)
+    ph = _deg(h)
+    mag_line = Line(
+        label,
+        on_grid(grid, f, mag),
+        colour,
+        "points",
+        on_grid(grid, f, mag * (1 - rel)),
+        on_grid(grid, f, mag * (1 + rel)),
+    )
+    band = np.degrees(np.minimum(rel, np.pi))
+    ph_line = Line(
+        label,
+        on_grid(grid, f, ph),
+        colour,
+        "points",
+        on_grid(grid, f, ph - band),
+        on_grid(grid, f, ph + band),
+    )
+    coh = None
+    if frf.coherence is not None:
+        coh = Line(label, on_grid(grid, f, frf.coherence), colour, "points")
+    return mag_line, ph_line, coh, ph
+
+
+def _coherence_panel(coh: Line | None) -> tuple[Panel, ...]:
+    if coh is None:
+        return ()
+    return (Panel("coherence", "", (coh,), height=0.6),)
+
+
+# -- excitation -------------------------------------------------------------------------
+def excitation_charts(ms, units: PageUnits, key: str) -> list[Chart]:
+    """The excitation's time signal (measured periods shaded) and the amplitude spectrum
+    of one measured period (excited lines against the other bins)."""
+    q = units.signal(ms.signal_name)
+    scale, unit = units.scale(q), units.symbol(q)
+    x = ms.signal() * scale
+    fs = ms.sample_rate_hz
+    time = Chart(
+        f"{key}-time",
+        f"{ms.id}: {ms.lines.size} lines, crest factor {ms.crest_factor:.3f}"
+        f" (inter-sample {ms.crest_factor_intersample:.3f})",
+        TimeAxis(0.0, fs, x.size),
+        (Panel(ms.signal_name, unit, (Line(ms.signal_name, x, COLOURS[0]),)),),
+        spans=((ms.measured_start / fs, ms.measured_stop / fs),),
+        height_in=3.2,
+    )
+    one = x[ms.measured_start : ms.measured_start + ms.period_samples]
+    spec = np.abs(np.fft.rfft(one)) * 2 / ms.period_samples
+    f = np.arange(spec.size) * ms.frequency_resolution_hz
+    keep = (f > 0) & (f <= min(f[-1], 2.5 * ms.frequencies_hz[-1]))
+    floor = spec.max() * 1e-12
+    amp = np.maximum(spec, floor)
+    grid = f[keep]
+    excited = on_grid(grid, ms.frequencies_hz, amp[ms.lines])
+    other = amp[keep].copy()
+    other[np.isin(grid, ms.frequencies_hz)] = np.nan
+    spectrum = Chart(
+        f"{key}-spectrum",
+        f"{ms.id}: amplitude spectrum of one measured period",
+        FrequencyAxis(grid),
+        (
+            Panel(
+                f"amplitude of {ms.signal_name}",
+                unit,
+                (
+                    Line("other bins", other, "#999999", "points"),
+                    Line("excited lines", excited, COLOURS[1], "points"),
+                ),
+                log_y=True,
+            ),
+        ),
+        height_in=3.2,
+    )
+    return [time, spectrum]
+
+
+# -- identified relations ---------------------------------------------------------------
+def inner_loop_chart(model: IdentifiedModel) -> Chart:
+    """``x_p/x_cmd``: magnitude, phase with the identified delay's phase ``-w tau``, the
+    phase error against that delay, coherence; the pure-delay and delay-rational models."""
+    frf = model.frf["inner_loop"]
+    f = frf.f_hz
+    grid = union_frequencies(f, log_grid(f.min(), f.max(), MODEL_POINTS))
+    tau = model.inner_loop.tau_s
+    mag, ph, coh, ph_meas = _measured_lines(grid, frf, "measured", COLOURS[0])
+    w = 2 * np.pi * grid
+    err_meas = on_grid(
+        grid, f, np.degrees(np.unwrap(np.angle(frf.h * np.exp(2j * np.pi * f * tau))))
+    )
+    err_meas = err_meas - 360 * np.round(np.nanmean(err_meas) / 360)
+    mags, phs, errs = [mag], [ph], [Line("measured", err_meas, COLOURS[0], "points")]
+    models = [("pure delay", model.inner_loop, COLOURS[1])]
+    if model.inner_loop_dynamic is not None:
+        models.append(("delay-rational", model.inner_loop_dynamic, COLOURS[2]))
+    for name, m, colour in models:
+        label = f"{name}, tau {1e3 * m.tau_s:.4g} ms"
+        h = m.response(grid)
+        p = _align(_deg(h), float(np.interp(grid[0], f, ph_meas)))
+        e = np.degrees(np.unwrap(np.angle(h * np.exp(1j * w * tau))))
+        e -= 360 * np.round(np.mean(e) / 360)
+        style = "dashed" if name == "pure delay" else "line"
+        mags.append(Line(label, np.abs(h), colour, style))
+        phs.append(Line(label, p, colour, style))
+        errs.append(Line(label, e, colour, style))
+    panels = (
+        Panel("|x_p / x_cmd|", "", tuple(mags), magnitude=True),
+        Panel("phase", "deg", tuple(phs)),
+        Panel("phase error", "deg", tuple(errs)),
+        *_coherence_panel(coh),
+    )
+    return Chart("frf-inner_loop", "inner loop x_p / x_cmd", FrequencyAxis(grid), panels)
+
+
+def structure_chart(model: IdentifiedModel, units: PageUnits) -> Chart:
+    """``x_st/f``: magnitude (compliance unit), phase and coherence, measured and the
+    fitted mass-spring-damper."""
+    frf = model.frf["structure"]
+    f = frf.f_hz
+    st = model.structure
+    grid = union_frequencies(f, log_grid(f.min(), f.max(), 2 * MODEL_POINTS))
+    scale = units.scale("compliance")
+    mag, ph, coh, ph_meas = _measured_lines(grid, frf, "measured", COLOURS[0], scale)
+    h = st.compliance(grid)
+    label = f"m-c-k: f_n {st.f_n_hz:.4g} Hz, zeta {st.zeta:.3g}"
+    panels = (
+        Panel(
+            "|x_st / f|",
+            units.symbol("compliance"),
+            (mag, Line(label, np.abs(h) * scale, COLOURS[1])),
+            magnitude=True,
+        ),
+        Panel(
+            "phase",
+            "deg",
+            (ph, Line(label, _align(_deg(h), float(np.interp(grid[0], f, ph_meas))), COLOURS[1])),
+        ),
+        *_coherence_panel(coh),
+    )
+    return Chart("frf-structure", "structure x_st / f", FrequencyAxis(grid), panels)
+
+
+def compliance_chart(model: IdentifiedModel, units: PageUnits) -> Chart:
+    """``f/(x_p - x_st)`` relative to the fitted ``k_lc``: magnitude, phase, coherence."""
+    frf = model.frf["compliance"]
+    k = model.compliance.k_lc
+    grid = frf.f_hz
+    mag, ph, coh, _ = _measured_lines(grid, frf, "measured", COLOURS[0], 1.0 / k)
+    s = units.scale("stiffness")
+    label = f"k_lc = {k * s:.5g} ± {model.compliance.k_lc_std * s:.3g} {units.symbol('stiffness')}"
+    one = np.ones(grid.size)
+    panels = (
+        Panel("|f / (x_p - x_st)| / k_lc", "", (mag, Line(label, one, COLOURS[1])), magnitude=True),
+        Panel("phase", "deg", (ph, Line(label, 0 * one, COLOURS[1]))),
+        *_coherence_panel(coh),
+    )
+    return Chart("frf-compliance", "added compliance f / (x_p - x_st)", FrequencyAxis(grid), panels)
+
+
+def residual_chart(model: IdentifiedModel) -> Chart | None:
+    """Relative residual ``|H_measured / H_model - 1|`` of each model, with the 2-sigma
+    noise of the measurement (a model within the noise stays under the grey line)."""
+    from forcetune.sysid.plot import residuals
+
+    res = residuals(model)
+    if not res:
+        return None
+    grid = union_frequencies(*(rows[0][1] for rows in res.values()))
+    titles = {
+        "inner_loop": "x_p/x_cmd",
+        "structure": "x_st/f",
+        "compliance": "f/(x_p - x_st)",
+    }
+    panels = []
+    for name, rows in res.items():
+        *fits, (_, f, noise) = rows
+        lines = [
+            Line(
+                "2 sigma noise",
+                on_grid(grid, f, 100 * np.maximum(noise, 1e-6)),
+                GREY,
+                "line",
+                on_grid(grid, f, np.full(f.size, 1e-6)),
+                on_grid(grid, f, 100 * np.maximum(noise, 1e-6)),
+            )
+        ]
+        for i, (label, f_m, r) in enumerate(fits):
+            lines.append(
+                Line(
+                    label,
+                    on_grid(grid, f_m, 100 * np.maximum(r, 1e-6)),
+                    COLOURS[i + 1],
+                    "linepoints",
+                )
+            )
+        panels.append(Panel(f"residual {titles[name]}", "%", tuple(lines), log_y=True))
+    return Chart(
+        "residuals", "relative residual of each fitted model", FrequencyAxis(grid), tuple(panels)
     )
 
 
-def plot_force_tracking(ft: ForceTracking):
-    """``|f/f_des|`` over the band, zoomed on the spec, and the phase error.
+def _frf_unit(unit: str, units: PageUnits) -> tuple[str, float]:
+    """Display unit and scale of an FRF whose SI unit is ``unit``."""
+    q = {"m/m": "ratio", "N/N": "ratio", "m/N": "compliance", "N/m": "stiffness"}.get(unit)
+    if q is None:
+        return unit, 1.0
+    return units.symbol(q), units.scale(q)
 
-    Panel 1: every curve over its full range (the ``C2 = 1`` drop at the structure's
-    resonance); panel 2: magnitude within three spec widths of 1, the spec band shaded;
-    panel 3: phase error against the designed delay (each curve's own minimax delay when
-    none is known), the spec band shaded.  Measured curves carry their 2-sigma bands,
-    predictions are dashed.
-    """
-    fig, (ax_a, ax_m, ax_p) = new_figure((9, 9), 3, 1, sharex=True, height_ratios=[2.4, 2, 2])
-    tol_m, tol_p = ft.spec.magnitude, ft.spec.phase_deg
-    lo = min(float(c.frf.f_hz[0]) for c in ft.curves)
-    hi = max(float(c.frf.f_hz[-1]) for c in ft.curves)
+
+def measured_frf_chart(frf: FRF, title: str, key: str, units: PageUnits) -> Chart:
+    """A measured FRF alone (no model): magnitude, phase and coherence, 2-sigma bands."""
+    unit, scale = _frf_unit(frf.unit, units)
+    grid = frf.f_hz
+    mag, ph, coh, _ = _measured_lines(grid, frf, "measured", COLOURS[0], scale)
+    panels = (
+        Panel(f"|{frf.output} / {frf.input}|", unit, (mag,), magnitude=True),
+        Panel("phase", "deg", (ph,)),
+        *_coherence_panel(coh),
+    )
+    return Chart(key, title, FrequencyAxis(grid), panels)
+
+
+def distortion_chart(ps, channel: str, units: PageUnits, key: str) -> Chart:
+    """A channel's averaged spectrum at the excited and the detection lines of an odd or
+    random-odd grid, with each set's noise level (distortion: detection lines above it)."""
+    from forcetune.sysid.plot import distortion_spectrum
+
+    q = units.signal(channel)
+    scale = units.scale(q)
+    d = distortion_spectrum(ps, channel)
+    grid = union_frequencies(*(v[0] for v in d.values()))
+    floor = max(float(np.max(d["excited"][1])) * 1e-9, 1e-300)
+    colours = {"excited": COLOURS[0], "odd": COLOURS[3], "even": COLOURS[2]}
+    names = {
+        "excited": "excited lines",
+        "odd": "odd detection lines",
+        "even": "even detection lines",
+    }
+    lines = []
+    for kind, (f, amp, noise) in d.items():
+        lines.append(
+            Line(
+                names[kind],
+                on_grid(grid, f, np.maximum(amp, floor) * scale),
+                colours[kind],
+                "points",
+            )
+        )
+        lines.append(
+            Line(
+                f"noise std, {kind}",
+                on_grid(grid, f, np.maximum(noise, floor) * scale),
+                colours[kind],
+                "line",
+                width=0.6,
+            )
+        )
+    return Chart(
+        key,
+        f"{channel}: excited and detection lines",
+        FrequencyAxis(grid),
+        (Panel(f"|{channel}|", units.symbol(q), tuple(lines), log_y=True),),
+        height_in=3.4,
+    )
+
+
+# -- force tracking -------------------------------------------------------------------
+def force_tracking_chart(ft: ForceTracking) -> Chart:
+    """``f/f_des``: magnitude (spec band), magnitude error in %, phase with the designed
+    delay's phase ``-w tau_d``, and the phase error against it (spec band).  Measured
+    curves carry their 2-sigma bands; predictions from the model are dashed."""
+    grid = union_frequencies(*(c.frf.f_hz for c in ft.curves))
+    lo = float(grid[0])
+    hi = float(grid[-1])
     band = ft.band_hz or (lo, hi)
-    _spec_band(ax_a, band, 1.0, tol_m, None)
-    _spec_band(ax_m, band, 1.0, tol_m, f"spec +-{100 * tol_m:g} %")
-    _spec_band(ax_p, band, 0.0, tol_p, f"spec +-{tol_p:g} deg")
-    for i, c in enumerate(ft.curves):
+    tol_m, tol_p = ft.spec.magnitude, ft.spec.phase_deg
+    mags, errs, phs, perrs = [], [], [], []
+    used: set[str] = set()
+    for c in ft.curves:
         f, h = c.frf.f_hz, c.frf.h
-        colour = _COLOURS.get(c.compensation, f"C{5 + i % 4}")
-        if c.kind == "predicted":
-            style = {"ls": "--", "lw": 1.0, "color": colour, "alpha": 0.8}
-        else:
-            style = {"ls": "-", "lw": 0.8, "marker": ".", "ms": 3, "color": colour}
-            if i and any(
-                o.kind == "measured" and o.compensation == c.compensation for o in ft.curves[:i]
-            ):
-                style["color"] = f"C{5 + i % 4}"
+        colour = _CURVE_COLOURS.get(c.compensation, COLOURS[4])
+        if c.kind == "measured" and colour in used:
+            colour = COLOURS[5 + len(used) % 4]
+        used.add(colour)
+        style = "dashed" if c.kind == "predicted" else "linepoints"
         mag = np.abs(h)
-        w = 2 * np.pi * f
-        ph = np.degrees(np.angle(h * np.exp(1j * w * c.tracking.designed_delay_s)))
+        tau = c.tracking.designed_delay_s
+        perr = np.degrees(np.angle(h * np.exp(2j * np.pi * f * tau)))
+        ph = _deg(h)
+        lower = upper = elo = ehi = plo = phi = None
         if c.kind == "measured" and np.any(c.frf.std > 0):
             rel = 2 * c.frf.std / np.maximum(mag, 1e-300)
-            for ax, centre, half in (
-                (ax_a, mag, rel * mag),
-                (ax_m, mag, rel * mag),
-                (ax_p, ph, np.degrees(rel)),
-            ):
-                ax.fill_between(
-                    f, centre - half, centre + half, color=style["color"], alpha=0.2, lw=0
-                )
-        ax_a.plot(f, mag, label=c.label, **style)
-        ax_m.plot(f, mag, **style)
-        ax_p.plot(f, ph, **style)
-    ax_m.set_ylim(1 - 3 * tol_m, 1 + 3 * tol_m)
-    ax_p.set_ylim(-3 * tol_p, 3 * tol_p)
-    ax_a.set_ylabel("|f / f_des|")
-    ax_m.set_ylabel("|f / f_des| (zoom)")
-    tau = ft.designed_delay_s
-    ax_p.set_ylabel("phase error (deg)")
-    ax_p.set_title(
-        "phase + w tau_d"
-        + (f", tau_d = {1e3 * tau:.4g} ms" if tau is not None else ", tau_d: each curve's own"),
-        fontsize=8,
-        loc="left",
+            lower, upper = on_grid(grid, f, mag * (1 - rel)), on_grid(grid, f, mag * (1 + rel))
+            elo = on_grid(grid, f, 100 * (mag * (1 - rel) - 1))
+            ehi = on_grid(grid, f, 100 * (mag * (1 + rel) - 1))
+            d = np.degrees(np.minimum(rel, np.pi))
+            plo, phi = on_grid(grid, f, perr - d), on_grid(grid, f, perr + d)
+        mags.append(Line(c.label, on_grid(grid, f, mag), colour, style, lower, upper))
+        errs.append(Line(c.label, on_grid(grid, f, 100 * (mag - 1)), colour, style, elo, ehi))
+        phs.append(Line(c.label, on_grid(grid, f, ph), colour, style))
+        perrs.append(Line(c.label, on_grid(grid, f, perr), colour, style, plo, phi))
+    tau_d = ft.designed_delay_s
+    if tau_d is not None:
+        phs.append(
+            Line(
+                f"designed delay -w tau_d, tau_d = {1e3 * tau_d:.4g} ms",
+                np.degrees(-2 * np.pi * grid * tau_d),
+                GREY,
+                "dashed",
+            )
+        )
+    spec_m = f"spec ±{100 * tol_m:g} %"
+    spec_p = f"spec ±{tol_p:g} deg"
+    panels = (
+        Panel(
+            "|f / f_des|",
+            "",
+            tuple(mags),
+            magnitude=True,
+            height=1.3,
+            regions=(Region(band[0], band[1], 1 - tol_m, 1 + tol_m, spec_m),),
+        ),
+        Panel(
+            "|f / f_des| - 1",
+            "%",
+            tuple(errs),
+            regions=(Region(band[0], band[1], -100 * tol_m, 100 * tol_m, spec_m),),
+        ),
+        Panel("phase", "deg", tuple(phs)),
+        Panel(
+            "phase error",
+            "deg",
+            tuple(perrs),
+            regions=(Region(band[0], band[1], -tol_p, tol_p, spec_p),),
+        ),
     )
-    ax_p.set_xlabel("frequency (Hz)")
-    ax_a.set_title("force tracking f / f_des (shaded: spec band)")
-    ax_a.legend(loc="lower left", fontsize=7)
-    ax_m.legend(loc="lower left", fontsize=7)
-    ax_p.legend(loc="lower left", fontsize=7)
-    return fig
+    return Chart(
+        "force-tracking",
+        "force tracking f / f_des (shaded: spec band)",
+        FrequencyAxis(grid),
+        panels,
+    )
 
 
-def _mark_events(axes, entry: LogReport, origin_ns: int) -> None:
-    times = [(e.time_ns - origin_ns) * 1e-9 for e in entry.log.events]
-    for ax in axes:
-        for t in times:
-            ax.axvline(t, color="red", lw=0.7, alpha=0.7)
+def perturbation_charts(verify: VerifyRecord) -> list[Chart]:
+    """Share of the perturbed rigs of ``verify --perturb`` whose worst-case error stays
+    at or below each level (empirical distribution), against the spec."""
+    p = verify.perturb or {}
+    out = []
+    for key, name, unit, tol, values in (
+        (
+            "magnitude",
+            "worst |f/f_des| error",
+            "%",
+            100 * float(verify.spec["magnitude_tolerance"]),
+            100 * np.abs(np.asarray(p.get("worst_magnitude_error") or [], dtype=float)),
+        ),
+        (
+            "phase",
+            "worst phase error",
+            "deg",
+            float(verify.spec["phase_tolerance_deg"]),
+            np.abs(np.asarray(p.get("worst_phase_error_deg") or [], dtype=float)),
+        ),
+    ):
+        v = np.sort(values[np.isfinite(values)])
+        if v.size == 0:
+            continue
+        x, counts = np.unique(v, return_counts=True)
+        share = np.cumsum(counts) / v.size
+        out.append(
+            Chart(
+                f"perturbation-{key}",
+                f"{p.get('n', v.size)} perturbed rigs: {name}",
+                FrequencyAxis(x, log=False, label=f"{name} ({unit})"),
+                (
+                    Panel(
+                        "share of rigs at or below",
+                        "",
+                        (Line("perturbed rigs", share, COLOURS[0], "linepoints"),),
+                        regions=(Region(None, tol, None, None, f"within spec ({tol:g} {unit})"),),
+                    ),
+                ),
+                height_in=2.8,
+            )
+        )
+    return out
 
 
-def plot_time_history(entry: LogReport):
+# -- time histories -----------------------------------------------------------------
+def _events(entry: LogReport, origin_ns: int) -> tuple[float, ...]:
+    return tuple((e.time_ns - origin_ns) * 1e-9 for e in entry.log.events)
+
+
+def _spans(entry: LogReport, origin_ns: int) -> tuple[tuple[float, float], ...]:
+    if entry.window is None:
+        return ()
+    s = entry.log.signals[entry.excitation.signal_name]
+    t0 = (s.t0_ns - origin_ns) * 1e-9
+    a, b = entry.window
+    return ((t0 + a / s.sample_rate_hz, t0 + b / s.sample_rate_hz),)
+
+
+def time_history_charts(entry: LogReport, units: PageUnits, key: str) -> list[Chart]:
     """Time histories of a log.
 
-    Force-control run: desired and achieved force, the tracking error ``f - f_des``, and
-    a :data:`ZOOM_S` window around the largest error.  Position run: ``x_cmd`` and
-    ``x_p``, the force ``f`` and ``x_st``.  Limit events are red vertical lines; the
-    measured periods (where the excitation was found) are shaded grey.
+    Force-control run: desired and achieved force and the tracking error ``f - f_des``,
+    and a :data:`ZOOM_S` window around the largest error.  Position run: ``x_cmd`` and
+    ``x_p``, the force ``f`` and ``x_st``.  Limit events are red lines, the measured
+    periods (where the excitation was found) shaded grey.
     """
     log = entry.log
     origin = int(entry.summary.get("start_ns", 0))
-    sig = log.signals
-
-    def series(name: str, scale: float = 1.0):
-        s = sig[name]
-        return s.time_s(origin), s.values * scale
-
-    def shade(axes):
-        if entry.window is None:
-            return
-        fs = sig[entry.excitation.signal_name].sample_rate_hz
-        t0 = (sig[entry.excitation.signal_name].t0_ns - origin) * 1e-9
-        a, b = entry.window
-        for ax in axes:
-            ax.axvspan(t0 + a / fs, t0 + b / fs, color="0.92", lw=0, zorder=0)
-
+    marks, spans = _events(entry, origin), _spans(entry, origin)
+    fu = units.scale("force")
+    f_unit = units.symbol("force")
     if entry.is_force:
-        fig, (ax1, ax2, ax3) = new_figure((9, 7.2), 3, 1, height_ratios=[2.2, 1.6, 2])
         fs, t0_ns, (f_des, f) = log.aligned(["f_des", "f"])
-        t = (t0_ns - origin) * 1e-9 + np.arange(f.size) / fs
-        ax1.plot(*envelope(t, f_des), lw=0.5, color="0.3", label="f_des (desired)")
-        ax1.plot(*envelope(t, f), lw=0.5, color="C0", alpha=0.8, label="f (achieved)")
-        ax1.set_ylabel("force (N)")
-        ax1.legend(loc="upper right", fontsize=7)
+        axis = TimeAxis((t0_ns - origin) * 1e-9, fs, f.size)
         err = f - f_des
+        title = f"{entry.name}: force control ({entry.compensation or 'compensator unknown'})"
+        main = Chart(
+            key,
+            title,
+            axis,
+            (
+                Panel(
+                    "force",
+                    f_unit,
+                    (
+                        Line("f_des (desired)", f_des * fu, GREY),
+                        Line("f (achieved)", f * fu, COLOURS[0]),
+                    ),
+                ),
+                Panel(
+                    "f - f_des",
+                    f_unit,
+                    (
+                        Line(
+                            "f - f_des",
+                            err * fu,
+                            COLOURS[3],
+                            difference_of=("f (achieved)", "f_des (desired)"),
+                        ),
+                    ),
+                    height=0.8,
+                ),
+            ),
+            spans=spans,
+            marks=marks,
+        )
+        out = [main]
         n = err.size
-        ax2.plot(*envelope(t, err), lw=0.5, color="C3")
-        ax2.set_ylabel("f - f_des (N)")
-        ax2.sharex(ax1)
-        shade((ax1, ax2))
-        _mark_events((ax1, ax2), entry, origin)
         if n and np.any(np.isfinite(err)):
             lo, hi = entry.window or (0, n)
             lo, hi = min(lo, n - 1), min(hi, n)
             k = lo + int(np.nanargmax(np.abs(err[lo:hi])))
             half = int(ZOOM_S * fs / 2)
             a, b = max(0, k - half), min(n, k + half)
-            ax3.plot(t[a:b], f_des[a:b], lw=1, color="0.3", label="f_des")
-            ax3.plot(t[a:b], f[a:b], lw=1, color="C0", label="f")
-            ax3.plot(t[a:b], err[a:b], lw=0.8, color="C3", label="f - f_des")
-            ax3.legend(loc="upper right", fontsize=7)
-            ax3.set_title(f"zoom: {ZOOM_S:g} s around the largest error", fontsize=8, loc="left")
-        ax3.set_ylabel("force (N)")
-        ax3.set_xlabel("time (s)")
-        ax1.set_title(
-            f"{entry.name}: force control ({entry.compensation or 'compensator unknown'})"
-        )
-        return fig
+            out.append(
+                Chart(
+                    f"{key}-zoom",
+                    f"{entry.name}: {ZOOM_S:g} s around the largest error"
+                    f" ({abs(err[k]) * fu:.4g} {f_unit} at {axis.t0_s + k / fs:.4g} s)",
+                    TimeAxis(axis.t0_s + a / fs, fs, b - a),
+                    (
+                        Panel(
+                            "force",
+                            f_unit,
+                            (
+                                Line("f_des", f_des[a:b] * fu, GREY),
+                                Line("f", f[a:b] * fu, COLOURS[0]),
+                                Line(
+                                    "f - f_des",
+                                    err[a:b] * fu,
+                                    COLOURS[3],
+                                    difference_of=("f", "f_des"),
+                                ),
+                            ),
+                        ),
+                    ),
+                    marks=tuple(t for t in marks if axis.t0_s + a / fs <= t <= axis.t0_s + b / fs),
+                    height_in=3.0,
+                )
+            )
+        return out
+    sig = log.signals
     rows = [
-        [(n, 1e3, "mm") for n in ("x_cmd", "x_p") if n in sig],
-        [(n, 1.0, "N") for n in ("f", "f_des") if n in sig],
-        [(n, 1e3, "mm") for n in ("x_st",) if n in sig],
+        [n for n in ("x_cmd", "x_p") if n in sig],
+        [n for n in ("f", "f_des") if n in sig],
+        [n for n in ("x_st",) if n in sig],
     ]
     rows = [r for r in rows if r]
-    fig, axes = new_figure((9, 2.1 * len(rows) + 0.8), len(rows), 1, sharex=True)
-    axes = np.atleast_1d(axes)
-    for ax, row in zip(axes, rows, strict=True):
-        for j, (name, scale, _) in enumerate(row):
-            ax.plot(*envelope(*series(name, scale)), lw=0.5, color=f"C{j}", label=name)
-        ax.set_ylabel(f"{', '.join(n for n, _, _ in row)} ({row[0][2]})")
-        ax.legend(loc="upper right", fontsize=7)
-    shade(axes)
-    _mark_events(axes, entry, origin)
-    axes[-1].set_xlabel("time (s)")
-    axes[0].set_title(f"{entry.name}: {entry.mode or 'unknown'} mode")
-    return fig
-
-
-def plot_perturbation(verify: VerifyRecord):
-    """Distribution of the worst-case errors over the perturbed rigs of ``verify --perturb``."""
-    p = verify.perturb or {}
-    mag = np.asarray(p.get("worst_magnitude_error") or [], dtype=float)
-    ph = np.asarray(p.get("worst_phase_error_deg") or [], dtype=float)
-    fig, axes = new_figure((9, 3.2), 1, 2)
-    tol_m = float(verify.spec["magnitude_tolerance"])
-    tol_p = float(verify.spec["phase_tolerance_deg"])
-    for ax, x, tol, label in (
-        (axes[0], 100 * np.abs(mag), 100 * tol_m, "worst |f/f_des| error (%)"),
-        (axes[1], np.abs(ph), tol_p, "worst phase error (deg)"),
-    ):
-        if x.size:
-            ax.hist(x, bins=min(20, max(5, x.size // 2)), color="C0", alpha=0.8)
-        ax.axvline(tol, color="C2", lw=1.5, label=f"spec {tol:g}")
-        ax.set_xlabel(label)
-        ax.set_ylabel("rigs")
-        ax.legend(fontsize=7)
-    fig.suptitle(f"{p.get('n', mag.size)} perturbed rigs", fontsize=9)
-    return fig
+    names = [n for r in rows for n in r]
+    try:
+        fs, t0_ns, values = log.aligned(names)
+        groups = [(rows, dict(zip(names, values, strict=True)), fs, t0_ns)]
+    except InputError:  # not on one clock: one chart per signal
+        groups = [([[n]], {n: sig[n].values}, sig[n].sample_rate_hz, sig[n].t0_ns) for n in names]
+    out = []
+    for i, (grows, vals, fs, t0_ns) in enumerate(groups):
+        n = next(iter(vals.values())).size
+        panels = []
+        for row in grows:
+            q = units.signal(row[0])
+            panels.append(
+                Panel(
+                    ", ".join(row),
+                    units.symbol(q),
+                    tuple(
+                        Line(name, vals[name] * units.scale(q), COLOURS[j])
+                        for j, name in enumerate(row)
+                    ),
+                )
+            )
+        out.append(
+            Chart(
+                key if i == 0 else f"{key}-{i}",
+                f"{entry.name}: {entry.mode or 'unknown'} mode",
+                TimeAxis((t0_ns - origin) * 1e-9, fs, n),
+                tuple(panels),
+                spans=spans,
+                marks=marks,
+            )
+        )
+    return out

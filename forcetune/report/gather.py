@@ -244,7 +244,13 @@ class ScoreRow:
     compensation : str or None
     source : str
         ``verify file`` or ``log samples``.
-    delay_ms, nrms_error, peak_error : float
+    delay_ms : float
+        J1, ms.
+    nrms_error, peak_error : float
+        J2 and J3 sample by sample (the delay included).
+    nrms_error_aligned, peak_error_aligned : float or None
+        J2 and J3 after ``f_des`` is delayed by J1 (``None``: a verify file that does not
+        record them).
     window : str
     """
 
@@ -254,7 +260,14 @@ class ScoreRow:
     delay_ms: float
     nrms_error: float
     peak_error: float
+    nrms_error_aligned: float | None = None
+    peak_error_aligned: float | None = None
     window: str = ""
+
+    @property
+    def method(self) -> str:
+        """How the force was commanded: ``tuned``, ``C2 = 1`` or ``unknown compensator``."""
+        return method_name(self.compensation)
 
 
 @dataclass(frozen=True, eq=False)
@@ -340,6 +353,15 @@ class ReportData:
 
 
 # -- small helpers ---------------------------------------------------------------------
+#: How each compensation is called on the page.
+METHOD_NAMES = {COMPENSATED: "tuned", C2_ONE: C2_ONE, None: "unknown compensator"}
+
+
+def method_name(compensation: str | None) -> str:
+    """The page's name of a compensation (``tuned``, ``C2 = 1``, ...)."""
+    return METHOD_NAMES.get(compensation, str(compensation))
+
+
 def is_c2_one(c: Coefficients) -> bool:
     """``G_r`` a constant and ``G_y = 1``: the uncompensated law ``x_cmd = f_des/k + x_st``."""
     g_r, g_y = c.g_r, c.g_y
@@ -772,6 +794,8 @@ def _score_rows(data: ReportData) -> list[ScoreRow]:
                         r.delay_ms,
                         r.nrms_error,
                         r.peak_error,
+                        r.nrms_error_aligned,
+                        r.peak_error_aligned,
                         "random-force run",
                     )
                 )
@@ -786,6 +810,8 @@ def _score_rows(data: ReportData) -> list[ScoreRow]:
                     s.delay_ms,
                     s.nrms_error,
                     s.peak_error,
+                    s.nrms_error_aligned,
+                    s.peak_error_aligned,
                     e.score_window,
                 )
             )

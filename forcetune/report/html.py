@@ -1,9 +1,13 @@
 """The report as one self-contained HTML file.
 
-Everything is inline: the CSS, and the figures as SVG (text kept as text, so it stays
-small and searchable).  There is no script at all, and a Content-Security-Policy of
-``default-src 'none'`` tells the browser to fetch nothing, so the file reads the same
-offline, in a mail client or from an archive in ten years.  Print CSS starts every
+Everything is inline: the CSS, the figures, and the two scripts that make the figures
+interactive (the vendored uPlot and forcetune's ``charts.js``, see
+:mod:`forcetune.report.interactive`).  Every figure is in the file twice: as data the
+script draws (zoom, pan, cursor readout, series toggles) and as a static SVG, which is
+what prints and what a reader without script (a mail client, an archive viewer) sees.
+The Content-Security-Policy allows exactly the page's own script and style blocks, by
+their SHA-256 (:func:`csp`), and nothing else: no fetch, no connection, no other
+script, so the file reads the same offline or in ten years.  Print CSS starts every
 section on a new page and keeps figures and tables whole.
 
 Sections (each only when its data is there, see :data:`SECTIONS`): summary, provenance,
@@ -17,12 +21,15 @@ from pathlib import Path
 from typing import Any
 
 from forcetune.report.gather import ReportData
+from forcetune.report.interactive import asset, csp_hash
 from forcetune.report.markup import Figures, esc
 from forcetune.report.sections import SECTIONS, present_sections, section
+from forcetune.report.units import report_units
 
-__all__ = ["CSP", "CSS", "SECTIONS", "render"]
+__all__ = ["CSS", "SCRIPTS", "SECTIONS", "csp", "render"]
 
-CSP = "default-src 'none'; style-src 'unsafe-inline'; img-src data:"
+#: The page's scripts, in order: the plotting library, then forcetune's charts.
+SCRIPTS = ("uPlot.iife.min.js", "charts.js")
 
 CSS = """
 :root { --fg: #1d232a; --muted: #5b6570; --line: #d5dbe1; --bg2: #f4f6f8;
@@ -56,19 +63,64 @@ ul.warnings .src { color: var(--warn); font-weight: 600; }
 p.note { color: var(--muted); font-size: .9rem; }
 footer { margin-top: 3rem; color: var(--muted); font-size: .8rem; border-top: 1px solid var(--line);
          padding-top: .5rem; }
+.headline { display: flex; flex-wrap: wrap; gap: .6rem; margin: .8rem 0; }
+.hl { flex: 1 1 200px; border: 1px solid var(--line); border-radius: 6px; padding: .5rem .7rem;
+      background: var(--bg2); }
+.hl.ok { border: 2px solid var(--ok); background: #f1f9f3; }
+.hl.bad { border: 2px solid var(--bad); background: #fcf1f0; }
+.hl-k { color: var(--muted); font-size: .8rem; }
+.hl-v { font-size: 1.15rem; font-weight: 600; font-variant-numeric: tabular-nums; }
+.hl-b, .hl-n { font-size: .85rem; font-variant-numeric: tabular-nums; }
+.hl-n { color: var(--muted); }
+p.scores-note { background: var(--bg2); padding: .4rem .7rem; border-radius: 4px; }
+figure.chart .live { display: none; }
+html.js figure.chart .static { display: none; }
+html.js figure.chart.live-failed .static { display: block; }
+figure.chart.live-ready .live { display: block; }
+.chart-bar { display: flex; flex-wrap: wrap; justify-content: space-between; gap: .3rem 1rem;
+             font-size: .8rem; margin-bottom: .2rem; }
+.chart-legend label { margin-right: .8rem; cursor: pointer; white-space: nowrap; }
+.chart-legend input { vertical-align: middle; margin: 0 .25rem 0 0; }
+.swatch { display: inline-block; width: 1.4em; height: 3px; margin-right: .3em;
+          vertical-align: middle; }
+.swatch.points { width: .55em; height: .55em; border-radius: 50%; }
+.chart-tools button { font: inherit; font-size: .78rem; margin-left: .3rem; padding: .05rem .4rem;
+                      border: 1px solid var(--line); border-radius: 3px; background: #fff;
+                      cursor: pointer; }
+.chart-hint { color: var(--muted); margin-left: .5rem; font-size: .75rem; }
+.panel { margin-bottom: .15rem; }
+.readout { font-family: ui-monospace, "DejaVu Sans Mono", monospace; font-size: .74rem;
+           color: var(--muted); min-height: 1.2em; white-space: nowrap; overflow: hidden;
+           text-overflow: ellipsis; }
 @page { size: A4; margin: 14mm 12mm; }
 @media print {
   body { max-width: none; padding: 0; font-size: 10pt; }
   section { break-before: page; }
   section#summary { break-before: auto; }
-  figure, table, .verdict { break-inside: avoid; }
+  figure, table, .verdict, .headline { break-inside: avoid; }
   h2, h3 { break-after: avoid; }
   a { color: inherit; text-decoration: none; }
+  figure.chart .live, figure.chart.live-ready .live { display: none; }
+  figure.chart .static, html.js figure.chart .static { display: block; }
 }
 """
 
 
-# -- formatting helpers ------------------------------------------------------------------
+def csp(scripts: list[str], style: str) -> str:
+    """The page's Content-Security-Policy: its own inline scripts and style, by hash.
+
+    ``default-src 'none'`` forbids every fetch and connection; ``script-src`` and
+    ``style-src`` name the SHA-256 of each inline block, so no other script or style
+    (an injected one, a style attribute) runs; ``img-src data:`` is for nothing the
+    report writes today but keeps an inline image possible; ``base-uri`` and
+    ``form-action`` are closed too.
+    """
+    return (
+        "default-src 'none'; "
+        f"script-src {' '.join(csp_hash(s) for s in scripts)}; "
+        f"style-src {csp_hash(style)}; "
+        "img-src data:; base-uri 'none'; form-action 'none'"
+    )
 
 
 def render(d: ReportData) -> tuple[str, dict[str, Any]]:
@@ -78,24 +130,32 @@ def render(d: ReportData) -> tuple[str, dict[str, Any]]:
     -------
     html : str
     info : dict
-        ``sections`` (ids, in order), ``figures`` (count), ``figure_bytes`` (SVG text).
+        ``sections`` (ids, in order), ``figures`` (count), ``figure_bytes`` (SVG text),
+        ``data_bytes`` (chart JSON), ``script_bytes``, ``charts`` (keys, in order),
+        ``units`` (quantity -> unit symbol).
     """
     fig = Figures()
+    units = report_units(d)
     sections = present_sections(d)
     body = [
-        f'<section id="{k}" data-section="{k}"><h2>{esc(SECTIONS[k])}</h2>{section(k, d, fig)}</section>'
+        f'<section id="{k}" data-section="{k}"><h2>{esc(SECTIONS[k])}</h2>'
+        f"{section(k, d, fig, units)}</section>"
         for k in sections
     ]
+    scripts = [asset(name) for name in SCRIPTS]
+    style = CSS + asset("uPlot.min.css")
     toc = "".join(f'<li><a href="#{k}">{esc(SECTIONS[k])}</a></li>' for k in sections)
     names = ", ".join(e.name for e in d.logs) or (Path(d.verify.source).name if d.verify else "")
     title = f"forcetune report: {names}"
     text = (
         "<!DOCTYPE html>\n"
         '<html lang="en"><head><meta charset="utf-8">'
-        f'<meta http-equiv="Content-Security-Policy" content="{CSP}">'
+        f'<meta http-equiv="Content-Security-Policy" content="{csp(scripts, style)}">'
         '<meta name="viewport" content="width=device-width, initial-scale=1">'
         f'<meta name="generator" content="forcetune {esc(d.toolkit_version)}">'
-        f"<title>{esc(title)}</title><style>{CSS}</style></head><body>"
+        f"<title>{esc(title)}</title><style>{style}</style>"
+        + "".join(f"<script>{s}</script>" for s in scripts)
+        + "</head><body>"
         f"<header><h1>forcetune test report</h1><p>{esc(names)} &middot; made {esc(d.created)}"
         f" by forcetune {esc(d.toolkit_version)}</p></header>"
         f'<nav class="toc"><ol>{toc}</ol></nav>'
@@ -103,4 +163,13 @@ def render(d: ReportData) -> tuple[str, dict[str, Any]]:
         + f"<footer>forcetune {esc(d.toolkit_version)} &middot; {esc(d.created)}</footer>"
         "</body></html>\n"
     )
-    return text, {"sections": sections, "figures": fig.count, "figure_bytes": fig.bytes}
+    info = {
+        "sections": sections,
+        "figures": fig.count,
+        "figure_bytes": fig.bytes,
+        "data_bytes": fig.data_bytes,
+        "script_bytes": sum(len(s) for s in scripts),
+        "charts": fig.keys,
+        "units": {q: units.symbol(q) for q in units.units},
+    }
+    return text, info

@@ -6,7 +6,7 @@ import html
 import io
 import math
 import re
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from typing import Any
 
 
@@ -72,28 +72,107 @@ def scope_ids(svg: str, prefix: str) -> str:
     return svg.replace("url(#", f"url(#{prefix}")
 
 
+_STYLE_ATTR = re.compile(r'\sstyle="([^"]*)"')
+_STYLE_ELEMENT = re.compile(r"<style[^>]*>(.*?)</style>", re.S)
+
+
+def _attributes(css: str) -> str:
+    out = []
+    for decl in css.split(";"):
+        name, sep, value = decl.partition(":")
+        if sep and name.strip():
+            out.append(f' {name.strip()}="{html.escape(value.strip(), quote=True)}"')
+    return "".join(out)
+
+
+def presentation_attributes(svg: str) -> str:
+    """The SVG with every ``style="..."`` attribute and ``<style>`` element turned into
+    SVG presentation attributes (``fill="#fff"``).
+
+    matplotlib styles its SVG elements with ``style`` attributes (fill, stroke, font
+    size, ...), every one of them also an SVG presentation attribute.  The report's
+    Content-Security-Policy allows its own stylesheet only (by hash), which blocks style
+    attributes; presentation attributes are not CSS and draw the same.  The rules of the
+    ``<style>`` element (matplotlib's ``*{stroke-linejoin: round; stroke-linecap: butt}``)
+    become attributes of the root ``<svg>``, inherited by every element that does not
+    set its own, as the rule's lower precedence had it.
+    """
+    rules = ""
+    for body in _STYLE_ELEMENT.findall(svg):
+        rules += ";".join(re.findall(r"\{([^}]*)\}", body)) + ";"
+    svg = _STYLE_ELEMENT.sub("", svg)
+    svg = _STYLE_ATTR.sub(lambda m: _attributes(m.group(1)), svg)
+    if rules:
+        svg = svg.replace("<svg", "<svg" + _attributes(rules), 1)
+    return svg
+
+
+_COORDINATE_ATTR = re.compile(r'(\s(?:d|x|y|transform)=")([^"]*)"')
+_LONG_DECIMAL = re.compile(r"(-?\d+\.\d{2})\d+")
+
+
+def round_coordinates(svg: str) -> str:
+    """The SVG with the coordinates of paths, marks and transforms cut to two decimals.
+
+    matplotlib writes six decimals of a point (1/72 in); two are 3.5 um on paper and a
+    hundredth of a pixel on screen, and cut a figure's text by about a third.  (Cut, not
+    rounded: each value moves by less than 0.01 pt.)
+    """
+
+    def cut(m: re.Match) -> str:
+        return m.group(1) + _LONG_DECIMAL.sub(r"\1", m.group(2)) + '"'
+
+    return _COORDINATE_ATTR.sub(cut, svg)
+
+
 class Figures:
-    """Renders matplotlib figures into inline SVG, each with unique element ids."""
+    """Renders the report's charts: a live (scripted) drawing and a static SVG of each.
+
+    Each :class:`~forcetune.report.charts.Chart` becomes a ``<figure>`` holding its
+    static SVG (:mod:`forcetune.report.static`: shown in print and where script does not
+    run) and its JSON (:mod:`forcetune.report.interactive`), from which the page's script
+    draws the interactive version.
+
+    Attributes
+    ----------
+    count : int
+        Figures rendered.
+    bytes : int
+        Characters of SVG text.
+    data_bytes : int
+        Characters of chart JSON.
+    keys : list of str
+        Chart keys, in order.
+    """
 
     def __init__(self) -> None:
         self.count = 0
         self.bytes = 0
+        self.data_bytes = 0
+        self.keys: list[str] = []
 
-    def __call__(self, make: Callable[[], Any], caption: str, key: str) -> str:
-        """``<figure>`` with the SVG of ``make()`` and a caption; ``key`` names it."""
+    def __call__(self, chart, caption: str) -> str:
+        """``<figure>`` of ``chart`` with a caption (trusted HTML)."""
         import matplotlib
 
-        fig = make()
+        from forcetune.report.interactive import json_block
+        from forcetune.report.static import figure
+
+        fig = figure(chart)
         self.count += 1
+        self.keys.append(chart.key)
         buf = io.StringIO()
         with matplotlib.rc_context({"svg.fonttype": "none"}):
             fig.savefig(buf, format="svg", metadata={"Date": None})
-        text = scope_ids(buf.getvalue(), f"f{self.count}-")
+        text = presentation_attributes(scope_ids(buf.getvalue(), f"f{self.count}-"))
+        text = round_coordinates(text)
+        data = json_block(chart)
         self.bytes += len(text)
+        self.data_bytes += len(data)
+        key = esc(chart.key)
         return (
-            f'<figure id="fig-{esc(key)}" data-figure="{esc(key)}">{text}'
+            f'<figure id="fig-{key}" class="chart" data-figure="{key}">'
+            f'<div class="static">{text}</div><div class="live"></div>'
+            f'<script type="application/json" data-chart="{key}">{data}</script>'
             f"<figcaption>{caption}</figcaption></figure>"
         )
-
-
-# -- sections ---------------------------------------------------------------------------

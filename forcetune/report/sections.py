@@ -1,7 +1,9 @@
 """The sections of the report: each a function of the gathered data giving its HTML.
 
 :data:`SECTIONS` lists them in order; :func:`present_sections` says which a report holds
-(each only when its data is there) and :func:`section` renders one.
+(each only when its data is there) and :func:`section` renders one.  Every number is
+shown in the page's units (:mod:`forcetune.report.units`), stated in the table header or
+the row's label, and every figure is a chart of :mod:`forcetune.report.figures`.
 """
 
 from __future__ import annotations
@@ -13,8 +15,9 @@ from pathlib import Path
 
 import numpy as np
 
-from forcetune.report.gather import C2_ONE, ReportData
+from forcetune.report.gather import C2_ONE, COMPENSATED, ReportData, method_name
 from forcetune.report.markup import Figures, esc, kv, num, pm, table, verdict
+from forcetune.report.units import PageUnits
 
 SECTIONS = {
     "summary": "Summary",
@@ -31,9 +34,114 @@ SECTIONS = {
 
 _PEAK_SIGNAL = {"stroke": "x_p", "force": "f", "valve": "u"}
 
+#: The one-line explanation of the scores, shown with them.
+SCORES_NOTE = (
+    "J2 and J3 after J1 are the error left once f_des is delayed by J1: what compensation"
+    " changes, since the inner loop's delay stays in the force by design (f/f_des ="
+    " e^(-s tau_d)); the raw J2 and J3 include that delay, as the specimen sees it."
+)
 
-def _summary(d: ReportData) -> str:
-    out = []
+
+def _pct(v, digits: int = 3) -> str:
+    """A fraction in percent (a dash when missing)."""
+    return "-" if v is None else num(100 * float(v), digits)
+
+
+# -- the first screen: what the compensation does -------------------------------------
+def _tracking_of(d: ReportData, compensation: str):
+    """The measured ``f/f_des`` tracking of a compensation: the verify file's, else a log's."""
+    ft = d.force
+    if ft is None:
+        return None
+    measured = [c for c in ft.curves if c.kind == "measured" and c.compensation == compensation]
+    return measured[0].tracking if measured else None
+
+
+def _scores_of(d: ReportData, compensation: str):
+    rows = [s for s in d.scores if s.compensation == compensation]
+    from_verify = [s for s in rows if s.source == "verify file"]
+    return (from_verify or rows or [None])[0]
+
+
+def _worst_magnitude(t) -> tuple[float, float]:
+    """``|f/f_des|`` furthest from 1 and its frequency, Hz."""
+    if abs(t.magnitude_min - 1) >= abs(t.magnitude_max - 1):
+        return t.magnitude_min, t.magnitude_min_hz
+    return t.magnitude_max, t.magnitude_max_hz
+
+
+def headline(d: ReportData) -> str:
+    """The verdict and, tuned next to ``C2 = 1``: J2 after J1, the worst ``|f/f_des|`` and
+    the worst phase error (empty when the report has no force-control result)."""
+    tuned = (_tracking_of(d, COMPENSATED), _scores_of(d, COMPENSATED))
+    base = (_tracking_of(d, C2_ONE), _scores_of(d, C2_ONE))
+    if not any(tuned) and not any(base):
+        return ""
+    cells = []
+    v = d.verify
+    if v is not None:
+        cls = "ok" if v.passed else "bad"
+        cells.append(
+            f'<div class="hl {cls}" data-headline="verdict"><div class="hl-k">verify</div>'
+            f'<div class="hl-v">{verdict(v.passed)}</div><div class="hl-b">spec'
+            f" ±{num(100 * float(v.spec['magnitude_tolerance']), 3)} %,"
+            f" ±{num(v.spec['phase_tolerance_deg'], 3)} deg, {num(v.band_hz[0])}-"
+            f"{num(v.band_hz[1])} Hz</div></div>"
+        )
+
+    def cell(key, title, tuned_text, base_text, note=""):
+        base_html = f"<div class='hl-b'>{C2_ONE}: {base_text}</div>" if base_text else ""
+        note_html = f"<div class='hl-n'>{note}</div>" if note else ""
+        return (
+            f'<div class="hl" data-headline="{key}"><div class="hl-k">{title}</div>'
+            f'<div class="hl-v">tuned: {tuned_text}</div>{base_html}{note_html}</div>'
+        )
+
+    st, sb = tuned[1], base[1]
+    if st is not None or sb is not None:
+        cells.append(
+            cell(
+                "j2-aligned",
+                "J2 after J1 (RMS error, delay removed)",
+                f"{_pct(st.nrms_error_aligned if st else None)} %" if st else "-",
+                f"{_pct(sb.nrms_error_aligned)} %" if sb else "",
+                "raw J2 (delay kept): "
+                + " / ".join(f"{_pct(s.nrms_error)} %" for s in (st, sb) if s is not None),
+            )
+        )
+    tt, tb = tuned[0], base[0]
+    if tt is not None or tb is not None:
+
+        def worst(t):
+            if t is None:
+                return "-"
+            m, f = _worst_magnitude(t)
+            return f"{num(m, 4)} at {num(f, 4)} Hz"
+
+        cells.append(
+            cell(
+                "magnitude",
+                "worst |f/f_des| over the band",
+                worst(tt),
+                worst(tb) if tb is not None else "",
+            )
+        )
+        cells.append(
+            cell(
+                "phase",
+                "worst phase error vs the designed delay",
+                f"{num(tt.phase_error_max_deg, 3)} deg" if tt else "-",
+                f"{num(tb.phase_error_max_deg, 3)} deg" if tb else "",
+                f"tau_d = {num(1e3 * d.force.designed_delay_s, 4)} ms"
+                if d.force is not None and d.force.designed_delay_s is not None
+                else "",
+            )
+        )
+    return f'<div class="headline" id="headline">{"".join(cells)}</div>'
+
+
+def _summary(d: ReportData, u: PageUnits) -> str:
+    out = [headline(d)]
     v = d.verify
     if v is not None:
         c = v.compensated
@@ -60,40 +168,40 @@ def _summary(d: ReportData) -> str:
     rows.append(("rig", esc(", ".join(rigs)) or "-"))
     m = d.model
     if m is not None:
-        sd = m.structure.std
         origin = "--model" if d.model_origin == "file" else "identified by the report from the logs"
-        rows += [
-            ("model", esc(origin)),
-            (
-                "inner-loop delay tau",
-                pm(m.inner_loop.tau_s, m.inner_loop.tau_std_s, 5, 1e3) + " ms",
-            ),
-            ("m_st", pm(m.structure.m_st, sd["m_st"]) + " kg"),
-            ("c_st", pm(m.structure.c_st, sd["c_st"]) + " N s/m"),
-            ("k_st", pm(m.structure.k_st, sd["k_st"]) + " N/m"),
-            (
-                "f_n, zeta",
-                f"{pm(m.structure.f_n_hz, sd['f_n_hz'])} Hz, {pm(m.structure.zeta, sd['zeta'], 4)}",
-            ),
-            ("k_lc", pm(m.compliance.k_lc, m.compliance.k_lc_std) + " N/m"),
-        ]
-    # J1-J3 of the compensated runs: the verify file's if given, else each force log's.
-    from_verify = [s for s in d.scores if s.source == "verify file"]
-    for s in from_verify or d.scores:
-        if s.compensation != C2_ONE:
-            rows.append(
-                (
-                    f"J1 / J2 / J3 ({s.run})",
-                    f"{num(s.delay_ms)} ms / {num(s.nrms_error)} / {num(s.peak_error)}",
-                )
-            )
+        rows.append(("model", esc(origin)))
+        rows += _parameter_rows(m, u, with_ci=False)
     n_events = sum(len(e.log.events) for e in d.all_logs)
     rows += [("limit events", str(n_events)), ("warnings", str(len(d.warnings)))]
     out.append(kv(rows))
     return "".join(out)
 
 
-def _provenance(d: ReportData) -> str:
+def _parameter_rows(m, u: PageUnits, with_ci: bool):
+    """Rows ``(label with unit, value ± std[, 95 % half-width])`` of the model's parameters."""
+    il, st, co = m.inner_loop, m.structure, m.compliance
+    sd = st.std
+    items = [
+        ("inner-loop delay tau", "delay", il.tau_s, il.tau_std_s),
+        ("inner-loop gain", "ratio", il.gain, il.gain_std),
+        ("m_st", "mass", st.m_st, sd["m_st"]),
+        ("c_st", "damping", st.c_st, sd["c_st"]),
+        ("k_st", "stiffness", st.k_st, sd["k_st"]),
+        ("f_n", "frequency", st.f_n_hz, sd["f_n_hz"]),
+        ("zeta", "ratio", st.zeta, sd["zeta"]),
+        ("k_lc", "stiffness", co.k_lc, co.k_lc_std),
+    ]
+    rows = []
+    for label, q, value, std in items:
+        k = u.scale(q)
+        row = [u.label(label, q), pm(value, std, 5, k)]
+        if with_ci:
+            row.append(num(1.96 * std, 3, k))
+        rows.append(row if with_ci else tuple(row))
+    return rows
+
+
+def _provenance(d: ReportData, u: PageUnits) -> str:
     out = [
         kv(
             [
@@ -128,7 +236,7 @@ def _provenance(d: ReportData) -> str:
                     num(ref.size_bytes, 12),
                 ]
             )
-    out.append("<h3>Files</h3>" + table(["role", "file", "SHA-256", "bytes"], files, (3,)))
+    out.append("<h3>Files</h3>" + table(["role", "file", "SHA-256", "size (bytes)"], files, (3,)))
     out.append("<h3>Logs</h3>" + _log_table(d.all_logs))
     out.append("<h3>Channels</h3>" + _channel_table(d.all_logs))
     m = d.model
@@ -147,16 +255,14 @@ def _provenance(d: ReportData) -> str:
             for x in prov.get("logs", [])
         ]
         title = "Model" if d.model_origin == "file" else "Model (identified by the report)"
+        band = prov.get("band_hz") or [None, None]
         out.append(f"<h3>{title}</h3>")
         out.append(
             kv(
                 [
                     ("rig", esc(prov.get("rig"))),
-                    (
-                        "band",
-                        f"{num((prov.get('band_hz') or [None])[0])}-{num((prov.get('band_hz') or [None, None])[1])} Hz",
-                    ),
-                    ("sample rate", f"{num(prov.get('sample_rate_hz'))} Hz"),
+                    ("band (Hz)", f"{num(band[0])}-{num(band[1] if len(band) > 1 else None)}"),
+                    ("sample rate (Hz)", num(prov.get("sample_rate_hz"))),
                     ("created", esc(prov.get("created"))),
                     ("toolkit version", esc(prov.get("toolkit_version"))),
                 ]
@@ -179,7 +285,7 @@ def _provenance(d: ReportData) -> str:
                     ("designed from", esc(src.get("file"))),
                     ("model SHA-256", f'<span class="hash">{esc(src.get("sha256"))}</span>'),
                     ("rig of the model", esc(((c.model or {}).get("provenance") or {}).get("rig"))),
-                    ("sample rate", f"{num(c.sample_rate_hz)} Hz"),
+                    ("sample rate (Hz)", num(c.sample_rate_hz)),
                 ]
             )
         )
@@ -197,7 +303,7 @@ def _provenance(d: ReportData) -> str:
                         "coefficients SHA-256",
                         f'<span class="hash">{esc(v.coefficients.get("sha256"))}</span>',
                     ),
-                    ("sample rate", f"{num(v.sample_rate_hz)} Hz"),
+                    ("sample rate (Hz)", num(v.sample_rate_hz)),
                     ("created", esc(v.created)),
                     ("toolkit version", esc(v.toolkit_version)),
                 ]
@@ -274,8 +380,15 @@ def _channel_table(entries) -> str:
                     num(sum(len(c["gaps"]) for c in chans), 6),
                 ]
             )
-    header = ["log", "signals [unit]", "rate (Hz)", "samples", "start (s)", "duration (s)"]
-    return table([*header, "NaN", "gaps"], rows, (2, 3, 4, 5, 6, 7))
+    header = [
+        "log",
+        "signals [unit in the log]",
+        "rate (Hz)",
+        "samples",
+        "start (s)",
+        "duration (s)",
+    ]
+    return table([*header, "NaN samples", "gaps"], rows, (2, 3, 4, 5, 6, 7))
 
 
 def _rate(e) -> float | None:
@@ -284,33 +397,47 @@ def _rate(e) -> float | None:
     return log_rate(e.log)
 
 
-def _excitation(d: ReportData, fig: Figures) -> str:
-    from forcetune.excitation import plot_excitation
+def _check_rows(checks, u: PageUnits):
+    """Limit checks as rows ``limit (unit), reaches, limit, margin, verdict``."""
+    rows = []
+    for c in checks:
+        q = u.of_si(c.unit)
+        rows.append(
+            [
+                esc(u.label(c.quantity, q)),
+                num(c.value, 4, u.scale(q)),
+                num(c.limit, 4, u.scale(q)),
+                num(100 * c.margin, 3),
+                verdict(c.ok),
+            ]
+        )
+    return rows
+
+
+def _excitation(d: ReportData, fig: Figures, u: PageUnits) -> str:
+    from forcetune.report.figures import excitation_charts
 
     out = []
     for i, x in enumerate(d.excitations):
         ms = x.excitation
+        q = u.signal(ms.signal_name)
+        k, unit = u.scale(q), u.symbol(q)
         out.append(f"<h3>{esc(ms.id)}: {esc(ms.kind)} multisine ({esc(', '.join(x.logs))})</h3>")
-        out.append(
-            fig(
-                lambda ms=ms: plot_excitation(ms),
-                "Time signal (dashed: measured"
-                " periods) and the amplitude spectrum of one measured period.",
-                f"excitation-{i}",
-            )
-        )
+        time, spectrum = excitation_charts(ms, u, f"excitation-{i}")
+        out.append(fig(time, "Time signal (grey: the measured periods)."))
+        out.append(fig(spectrum, "Amplitude spectrum of one measured period."))
         out.append(
             kv(
                 [
-                    ("signal", f"{esc(ms.signal_name)} ({esc(ms.unit)})"),
+                    ("signal", f"{esc(ms.signal_name)} ({esc(unit)})"),
                     (
                         "lines",
                         f"{ms.lines.size}, {num(ms.frequencies_hz[0])}-{num(ms.frequencies_hz[-1])} Hz,"
                         f" {esc(ms.grid)} grid, {num(ms.frequency_resolution_hz)} Hz spacing",
                     ),
                     (
-                        "period",
-                        f"{num(ms.period_s)} s; {ms.transient_periods} transient +"
+                        "period (s)",
+                        f"{num(ms.period_s)}; {ms.transient_periods} transient +"
                         f" {ms.periods} measured periods; {num(ms.duration_s)} s in all",
                     ),
                     (
@@ -318,57 +445,49 @@ def _excitation(d: ReportData, fig: Figures) -> str:
                         f"{num(ms.crest_factor)} (inter-sample {num(ms.crest_factor_intersample)})",
                     ),
                     (
-                        "peak, RMS",
-                        f"{num(ms.peak)} {esc(ms.unit)} (inter-sample {num(ms.peak_intersample)}),"
-                        f" RMS {num(ms.rms)} {esc(ms.unit)}",
+                        u.label("peak, RMS", q),
+                        f"{num(ms.peak, 4, k)} (inter-sample {num(ms.peak_intersample, 4, k)}),"
+                        f" RMS {num(ms.rms, 4, k)}",
                     ),
                     ("phases", f"{esc(ms.phase_method)}, seed {esc(ms.seed)}"),
                 ]
             )
         )
-        rows = [
-            [
-                esc(c.quantity),
-                f"{num(c.value)} {esc(c.unit)}",
-                f"{num(c.limit)} {esc(c.unit)}",
-                f"{num(100 * c.margin, 3)} %",
-                verdict(c.ok),
-            ]
-            for c in x.checks
-        ]
+        header = ["limit (unit)", "signal reaches", "rig limit", "margin (%)", ""]
+        rows = _check_rows(x.checks, u)
         if rows:
             out.append(
                 f"<p>Limit margins against rig {esc(x.rig)} (continuous signal, 16x"
                 " oversampled, fades included):</p>"
             )
-            out.append(
-                table(["limit", "signal reaches", "rig limit", "margin", ""], rows, (1, 2, 3))
-            )
-        recorded = [
-            [
-                esc(q),
-                f"{num(r.get('value'))} {esc(r.get('unit'))}",
-                f"{num(r.get('limit'))} {esc(r.get('unit'))}",
-                f"{num(100 * r['margin'], 3)} %",
-            ]
-            for q, r in (ms.limits or {}).items()
-            if isinstance(r, dict) and "margin" in r
-        ]
+            out.append(table(header, rows, (1, 2, 3)))
+        recorded = []
+        for name, r in (ms.limits or {}).items():
+            if isinstance(r, dict) and "margin" in r:
+                qq = u.of_si(r.get("unit"))
+                recorded.append(
+                    [
+                        esc(u.label(name, qq)),
+                        num(r.get("value"), 4, u.scale(qq)),
+                        num(r.get("limit"), 4, u.scale(qq)),
+                        num(100 * r["margin"], 3),
+                    ]
+                )
         if recorded:
             out.append("<p>Limit margins recorded when the file was designed:</p>")
-            out.append(table(["limit", "signal reaches", "limit", "margin"], recorded, (1, 2, 3)))
+            out.append(table(header[:4], recorded, (1, 2, 3)))
         if not rows and not recorded:
             out.append("<p class='note'>No rig limits known for this excitation.</p>")
     return "".join(out)
 
 
-def _frf(d: ReportData, fig: Figures) -> str:
-    from forcetune.sysid.plot import (
-        plot_compliance,
-        plot_frf,
-        plot_inner_loop,
-        plot_residuals,
-        plot_structure,
+def _frf(d: ReportData, fig: Figures, u: PageUnits) -> str:
+    from forcetune.report.figures import (
+        compliance_chart,
+        inner_loop_chart,
+        measured_frf_chart,
+        residual_chart,
+        structure_chart,
     )
 
     out = []
@@ -379,49 +498,41 @@ def _frf(d: ReportData, fig: Figures) -> str:
             if d.model_file
             else "identified by the report from the position-mode logs (no --model given)"
         )
-        out.append(f"<p>Model {origin}. Measured lines with 2-sigma bands; coherence per line.</p>")
-        il, st, co = m.inner_loop, m.structure, m.compliance
-        sd = st.std
-        rows = [
-            [
-                "tau (pure delay)",
-                pm(il.tau_s, il.tau_std_s, 5, 1e3) + " ms",
-                num(1.96e3 * il.tau_std_s, 3) + " ms",
-            ],
-            ["inner-loop gain", pm(il.gain, il.gain_std, 5), num(1.96 * il.gain_std, 3)],
-            ["m_st", pm(st.m_st, sd["m_st"]) + " kg", num(1.96 * sd["m_st"], 3) + " kg"],
-            ["c_st", pm(st.c_st, sd["c_st"]) + " N s/m", num(1.96 * sd["c_st"], 3) + " N s/m"],
-            ["k_st", pm(st.k_st, sd["k_st"]) + " N/m", num(1.96 * sd["k_st"], 3) + " N/m"],
-            ["f_n", pm(st.f_n_hz, sd["f_n_hz"]) + " Hz", num(1.96 * sd["f_n_hz"], 3) + " Hz"],
-            ["zeta", pm(st.zeta, sd["zeta"], 4), num(1.96 * sd["zeta"], 3)],
-            ["k_lc", pm(co.k_lc, co.k_lc_std) + " N/m", num(1.96 * co.k_lc_std, 3) + " N/m"],
-        ]
-        out.append(table(["parameter", "value ± std", "95 % half-width"], rows, (1, 2)))
-        fits = [
-            [
-                "pure delay",
-                num(1e3 * il.tau_s, 5) + " ms",
-                num(100 * il.residual, 3) + " %",
-                num(100 * il.max_magnitude_error, 3) + " %",
-                num(il.max_phase_error_deg, 3) + " deg",
-            ]
-        ]
-        dyn = m.inner_loop_dynamic
-        if dyn is not None:
-            fits.append(
-                [
-                    "delay-rational",
-                    num(1e3 * dyn.tau_s, 5) + " ms",
-                    num(100 * dyn.residual, 3) + " %",
-                    num(100 * dyn.max_magnitude_error, 3) + " %",
-                    num(dyn.max_phase_error_deg, 3) + " deg",
-                ]
+        out.append(
+            f"<p>Model {origin}. Measured lines with 2-sigma bands; coherence per line;"
+            " log-frequency axes, magnitude in dB (switch to linear above each figure).</p>"
+        )
+        il = m.inner_loop
+        out.append(
+            table(
+                ["parameter (unit)", "value ± std", "95 % half-width"],
+                _parameter_rows(m, u, with_ci=True),
+                (1, 2),
             )
+        )
+        fits = [["pure delay", il]]
+        if m.inner_loop_dynamic is not None:
+            fits.append(["delay-rational", m.inner_loop_dynamic])
         out.append("<h3>Inner-loop models</h3>")
         out.append(
             table(
-                ["model", "delay", "RMS residual", "max |mag| error", "max phase error"],
-                fits,
+                [
+                    "model",
+                    u.label("delay", "delay"),
+                    "RMS residual (%)",
+                    "max |mag| error (%)",
+                    "max phase error (deg)",
+                ],
+                [
+                    [
+                        name,
+                        num(f.tau_s, 5, u.scale("delay")),
+                        num(100 * f.residual, 3),
+                        num(100 * f.max_magnitude_error, 3),
+                        num(f.max_phase_error_deg, 3),
+                    ]
+                    for name, f in fits
+                ],
                 (1, 2, 3, 4),
             )
         )
@@ -439,14 +550,21 @@ def _frf(d: ReportData, fig: Figures) -> str:
                 num(coh.get(k, {}).get("mean")),
                 f"{coh.get(k, {}).get('lines_below', '-')} of {coh.get(k, {}).get('lines', '-')}",
                 num(chi2.get(k), 3),
-                num(100 * res[k], 3) + " %" if k in res else "-",
+                num(100 * res[k], 3) if k in res else "-",
             ]
             for k in ("inner_loop", "structure", "compliance")
         ]
         out.append("<h3>Fit quality</h3>")
         out.append(
             table(
-                ["relation", "coherence min", "mean", "lines below 0.9", "chi2", "RMS residual"],
+                [
+                    "relation",
+                    "coherence min",
+                    "coherence mean",
+                    "lines below 0.9",
+                    "chi2",
+                    "RMS residual (%)",
+                ],
                 qrows,
                 (1, 2, 4, 5),
             )
@@ -454,30 +572,31 @@ def _frf(d: ReportData, fig: Figures) -> str:
         makers = [
             (
                 "inner_loop",
-                plot_inner_loop,
-                "Inner loop x_p/x_cmd: measured, pure delay and delay-rational model (phase with the delay removed).",
+                lambda: inner_loop_chart(m),
+                "Inner loop x_p/x_cmd: measured, the pure delay and the delay-rational model;"
+                " the phase error is the phase with the identified delay's phase -w tau removed.",
             ),
             (
                 "structure",
-                plot_structure,
+                lambda: structure_chart(m, u),
                 "Structure x_st/f: measured and the fitted mass-spring-damper.",
             ),
             (
                 "compliance",
-                plot_compliance,
+                lambda: compliance_chart(m, u),
                 "Added compliance f/(x_p - x_st) relative to the fitted k_lc.",
             ),
         ]
         for key, make, caption in makers:
             if key in m.frf:
-                out.append(fig(lambda make=make: make(m, coherence=True), caption, f"frf-{key}"))
-        if m.frf:
+                out.append(fig(make(), caption))
+        chart = residual_chart(m) if m.frf else None
+        if chart is not None:
             out.append(
                 fig(
-                    lambda: plot_residuals(m),
-                    "Relative residual |H_measured/H_model - 1| of"
-                    " each model; shaded: 2-sigma noise of the measurement.",
-                    "residuals",
+                    chart,
+                    "Relative residual |H_measured/H_model - 1| of each model; grey: the"
+                    " 2-sigma noise of the measurement.",
                 )
             )
     elif d.frfs:
@@ -487,19 +606,15 @@ def _frf(d: ReportData, fig: Figures) -> str:
         )
         titles = {"inner_loop": "inner loop", "structure": "structure", "compliance": "compliance"}
         for i, (log, rel, frf) in enumerate(d.frfs):
+            chart = measured_frf_chart(frf, f"{log}: {titles[rel]}", f"frf-{i}", u)
             out.append(
-                fig(
-                    lambda frf=frf, log=log, rel=rel: plot_frf(frf, f"{log}: {titles[rel]}"),
-                    f"{esc(log)}: {esc(frf.output)}/{esc(frf.input)}, 2-sigma bands.",
-                    f"frf-{i}",
-                )
+                fig(chart, f"{esc(log)}: {esc(frf.output)}/{esc(frf.input)}, 2-sigma bands.")
             )
     return "".join(out)
 
 
-def _distortion(d: ReportData, fig: Figures) -> str:
-    from forcetune.logs import SIGNALS
-    from forcetune.sysid.plot import plot_distortion
+def _distortion(d: ReportData, fig: Figures, u: PageUnits) -> str:
+    from forcetune.report.figures import distortion_chart
 
     rows = d.distortion
     out = [
@@ -539,40 +654,37 @@ def _distortion(d: ReportData, fig: Figures) -> str:
         if not e.distortion or e.spectra is None:
             continue
         channel = "f" if e.is_force else "x_p"
-        unit = SIGNALS[channel][0]
-        out.append(
-            fig(
-                lambda e=e, c=channel, u=unit: plot_distortion(e.spectra, c, u),
-                f"{esc(e.name)}: {channel} at the excited and detection lines.",
-                f"distortion-{i}",
-            )
-        )
+        chart = distortion_chart(e.spectra, channel, u, f"distortion-{i}")
+        out.append(fig(chart, f"{esc(e.name)}: {channel} at the excited and detection lines."))
     return "".join(out)
 
 
-def _compensator(d: ReportData) -> str:
+def _compensator(d: ReportData, u: PageUnits) -> str:
     from forcetune.report.gather import is_c2_one
 
     c = d.coefficients
     g_r, g_y = c.g_r, c.g_y
     delay = c.delay or {}
+    zero = np.array([0.0])
+    k_c = u.scale("compliance")
     rows = [
         ("law", "x_cmd[k] = G_r(z) f_des[k] + G_y(z) x_st[k]"),
         (
             "kind",
             C2_ONE + " (no compensation)" if is_c2_one(c) else "Smith predictor / predictive form",
         ),
-        ("sample rate", f"{num(c.sample_rate_hz)} Hz"),
+        ("sample rate (Hz)", num(c.sample_rate_hz)),
         (
             "G_r",
-            f"{g_r.num.size} num / {g_r.den.size} den coefficients, {esc(g_r.unit)},"
-            f" DC gain {num(g_r.frequency_response(np.array([0.0]), c.sample_rate_hz)[0].real)};"
+            f"{g_r.num.size} num / {g_r.den.size} den coefficients ({esc(g_r.unit)} in the file),"
+            f" DC gain {num(g_r.frequency_response(zero, c.sample_rate_hz)[0].real, 4, k_c)}"
+            f" {esc(u.symbol('compliance'))};"
             f" filter {'stable' if g_r.is_stable() else 'UNSTABLE'}",
         ),
         (
             "G_y",
-            f"{g_y.num.size} num / {g_y.den.size} den coefficients, {esc(g_y.unit)},"
-            f" DC gain {num(g_y.frequency_response(np.array([0.0]), c.sample_rate_hz)[0].real)};"
+            f"{g_y.num.size} num / {g_y.den.size} den coefficients ({esc(g_y.unit)}),"
+            f" DC gain {num(g_y.frequency_response(zero, c.sample_rate_hz)[0].real)};"
             f" filter {'stable' if g_y.is_stable() else 'UNSTABLE'}",
         ),
         ("fractional delay", f"{esc(delay.get('method'))}, order {esc(delay.get('order'))}"),
@@ -582,8 +694,43 @@ def _compensator(d: ReportData) -> str:
         ("designed_delay_s", "designed delay tau_d"),
     ):
         if delay.get(key) is not None:
-            rows.append((label, f"{num(1e3 * float(delay[key]), 5)} ms"))
+            rows.append((u.label(label, "delay"), num(float(delay[key]), 5, u.scale("delay"))))
     design = (c.model or {}).get("design") or {}
+    eq = design.get("equaliser")
+    if isinstance(eq, dict) and eq:
+        parts = [f"order {esc(eq.get('order'))}"]
+        if eq.get("rolloff_hz") is not None:
+            parts.append(
+                f"roll-off {num(eq.get('rolloff_hz'))} Hz (order {esc(eq.get('rolloff_order'))})"
+            )
+        for key in ("inverted_poles", "inverted_zeros", "mirrored_zeros"):
+            if eq.get(key) is not None:
+                parts.append(f"{key.replace('_', ' ')} {esc(eq.get(key))}")
+        rows.append(("inner-loop equaliser", ", ".join(parts)))
+    costs = design.get("costs")
+    if isinstance(costs, dict) and costs:
+        parts = []
+        if costs.get("command_gain") is not None:
+            parts.append(
+                f"peak |G_r k_lc| {num(costs.get('command_gain'), 4)}"
+                + (
+                    f" at {num(costs.get('command_gain_hz'), 4)} Hz"
+                    if costs.get("command_gain_hz")
+                    else ""
+                )
+                + (
+                    f", {num(costs.get('command_gain_band'), 4)} in the band"
+                    if costs.get("command_gain_band")
+                    else ""
+                )
+            )
+        for key, label in (
+            ("x_st_noise_gain", "noise gain from x_st"),
+            ("f_des_noise_gain", "from f_des"),
+        ):
+            if costs.get(key) is not None:
+                parts.append(f"{label} {num(costs.get(key), 4)}")
+        rows.append(("costs of the design", ", ".join(parts)))
     pred = design.get("predicted") or {}
     if pred:
         rows.append(
@@ -596,15 +743,16 @@ def _compensator(d: ReportData) -> str:
     return kv(rows)
 
 
-def _force(d: ReportData, fig: Figures) -> str:
-    from forcetune.report.figures import plot_force_tracking, plot_perturbation
+def _force(d: ReportData, fig: Figures, u: PageUnits) -> str:
+    from forcetune.report.figures import force_tracking_chart, perturbation_charts
 
     ft = d.force
+    k_d = u.scale("delay")
     out = [
         f"<p>Spec: |f/f_des| within ±{num(100 * ft.spec.magnitude, 3)} % of 1 and phase"
         f" within ±{num(ft.spec.phase_deg, 3)} deg of the designed delay"
         + (
-            f" tau_d = {num(1e3 * ft.designed_delay_s, 5)} ms"
+            f" tau_d = {num(ft.designed_delay_s, 5, k_d)} {u.symbol('delay')}"
             if ft.designed_delay_s is not None
             else " (each curve's own minimax phase delay: no designed delay known)"
         )
@@ -613,10 +761,10 @@ def _force(d: ReportData, fig: Figures) -> str:
     ]
     out.append(
         fig(
-            lambda: plot_force_tracking(ft),
-            "Force tracking f/f_des: measured runs (2-sigma"
-            " bands) and predictions from the model (dashed).",
-            "force-tracking",
+            force_tracking_chart(ft),
+            "Force tracking f/f_des: measured runs (2-sigma bands) and predictions from the"
+            " model (dashed); the phase panel shows the designed delay's phase -w tau_d, the"
+            " last panel the phase error against it.",
         )
     )
     rows = []
@@ -626,12 +774,12 @@ def _force(d: ReportData, fig: Figures) -> str:
             [
                 esc(c.label),
                 esc(c.kind),
-                esc(c.compensation or "?"),
+                esc(method_name(c.compensation)),
                 f"{num(t.band_hz[0])}-{num(t.band_hz[1])}",
-                f"{num(t.magnitude_min)} ({num(t.magnitude_min_hz, 3)} Hz)",
-                f"{num(t.magnitude_max)} ({num(t.magnitude_max_hz, 3)} Hz)",
+                f"{num(t.magnitude_min)} ({num(t.magnitude_min_hz, 3)})",
+                f"{num(t.magnitude_max)} ({num(t.magnitude_max_hz, 3)})",
                 num(t.phase_error_max_deg, 3),
-                num(1e3 * t.designed_delay_s, 5),
+                num(t.designed_delay_s, 5, k_d),
                 num(t.spec_ratio, 3),
                 verdict(bool(t.spec_ratio <= 1.0)),
             ]
@@ -643,11 +791,11 @@ def _force(d: ReportData, fig: Figures) -> str:
                 "kind",
                 "compensator",
                 "band (Hz)",
-                "|f/f_des| min",
-                "max",
+                "|f/f_des| min (at Hz)",
+                "|f/f_des| max (at Hz)",
                 "phase error max (deg)",
-                "tau_d (ms)",
-                "spec used",
+                u.label("tau_d", "delay"),
+                "share of the spec used",
                 "spec",
             ],
             rows,
@@ -657,7 +805,7 @@ def _force(d: ReportData, fig: Figures) -> str:
     v = d.verify
     if v is not None:
         rows = []
-        for label, r in (("compensated", v.compensated), (C2_ONE, v.baseline)):
+        for label, r in (("tuned", v.compensated), (C2_ONE, v.baseline)):
             if r is None:
                 continue
             rows.append(
@@ -671,7 +819,11 @@ def _force(d: ReportData, fig: Figures) -> str:
             )
         out.append(f"<h3>Verify result ({esc(Path(v.source).name)}): {verdict(v.passed)}</h3>")
         out.append(
-            table(["run", "pass", "|f/f_des| min", "max", "phase error max (deg)"], rows, (2, 3, 4))
+            table(
+                ["run", "pass", "|f/f_des| min", "|f/f_des| max", "phase error max (deg)"],
+                rows,
+                (2, 3, 4),
+            )
         )
         p = v.perturb
         if p:
@@ -696,76 +848,86 @@ def _force(d: ReportData, fig: Figures) -> str:
                     ]
                 )
             )
-            if p.get("worst_magnitude_error") or p.get("worst_phase_error_deg"):
+            for chart in perturbation_charts(v):
                 out.append(
                     fig(
-                        lambda: plot_perturbation(v),
-                        "Worst-case tracking errors over the perturbed rigs, against the spec.",
-                        "perturbation",
+                        chart,
+                        "Share of the perturbed rigs whose worst-case error is at or below"
+                        " each level; shaded: within the spec.",
                     )
                 )
     return "".join(out)
 
 
-def _time_histories(d: ReportData, fig: Figures) -> str:
-    from forcetune.report.figures import plot_time_history
+def _time_histories(d: ReportData, fig: Figures, u: PageUnits) -> str:
+    from forcetune.report.figures import time_history_charts
 
     out = [
-        "<p>Long records are drawn through their min/max envelope (every peak is kept);"
-        " grey: the measured periods, red: limit events.</p>"
+        "<p>Every sample is in the page: long records are drawn through their min/max"
+        " envelope of the visible window (every peak kept) and zooming in shows the samples"
+        " themselves; the readout gives the sample nearest the cursor. Grey: the measured"
+        " periods, red: limit events.</p>"
     ]
     for i, e in enumerate(d.all_logs):
-        out.append(fig(lambda e=e: plot_time_history(e), esc(e.name), f"time-{i}"))
+        for chart in time_history_charts(e, u, f"time-{i}"):
+            out.append(fig(chart, esc(chart.title)))
     return "".join(out)
 
 
-def _scores(d: ReportData) -> str:
+def _score_cells(s, u: PageUnits) -> list[str]:
+    return [
+        _pct(s.nrms_error_aligned),
+        _pct(s.peak_error_aligned),
+        num(s.delay_ms * 1e-3, 4, u.scale("delay")),
+        _pct(s.nrms_error),
+        _pct(s.peak_error),
+    ]
+
+
+SCORE_HEADER = ("J2 after J1 (%)", "J3 after J1 (%)", "J1 delay (ms)", "J2 raw (%)", "J3 raw (%)")
+
+
+def _scores(d: ReportData, u: PageUnits) -> str:
+    header = [h.replace("(ms)", f"({u.symbol('delay')})") for h in SCORE_HEADER]
+    out = [f'<p class="scores-note">{esc(SCORES_NOTE)}</p>']
+    # Methods side by side: the verify file's figures where given, else each log's.
+    methods: dict[str, object] = {}
+    for s in sorted(d.scores, key=lambda s: s.source != "verify file"):
+        methods.setdefault(s.method, s)
+    order = sorted(methods, key=lambda m: (m != "tuned", m != C2_ONE, m))
+    if methods:
+        cols = [_score_cells(methods[m], u) for m in order]
+        rows = [[esc(h), *(c[i] for c in cols)] for i, h in enumerate(header)]
+        rows.append(["from", *(esc(f"{methods[m].source}: {methods[m].run}") for m in order)])
+        out.append(table(["", *order], rows, tuple(range(1, len(order) + 1))))
     rows = [
-        [
-            esc(s.run),
-            esc(s.compensation or "?"),
-            esc(s.source),
-            num(s.delay_ms, 4),
-            num(s.nrms_error, 4),
-            num(s.peak_error, 4),
-            esc(s.window),
-        ]
+        [esc(s.run), esc(s.method), esc(s.source), *_score_cells(s, u), esc(s.window)]
         for s in d.scores
     ]
-    return (
-        "<p>J1: lag of f behind f_des maximising their cross-correlation; J2: RMS(f - f_des) /"
-        " RMS(f_des); J3: max|f - f_des| / max|f_des| (sample by sample, delay not removed).</p>"
-        + table(
-            [
-                "run",
-                "compensator",
-                "from",
-                "J1 delay (ms)",
-                "J2 nRMS error",
-                "J3 peak error",
-                "samples",
-            ],
-            rows,
-            (3, 4, 5),
-        )
-    )
+    out.append("<h3>Every run</h3>")
+    out.append(table(["run", "compensator", "from", *header, "samples"], rows, (3, 4, 5, 6, 7)))
+    return "".join(out)
 
 
-def _events(d: ReportData) -> str:
+def _events(d: ReportData, u: PageUnits) -> str:
     out = []
-    ev = [
-        [
-            esc(e.name),
-            num(x["t_s"], 5),
-            esc(x["kind"]),
-            esc(x["signal"]),
-            num(x["value"]),
-            num(x["limit"]),
-            esc(x["message"]),
-        ]
-        for e in d.all_logs
-        for x in e.summary.get("events", [])
-    ]
+    ev = []
+    for e in d.all_logs:
+        for x in e.summary.get("events", []):
+            q = u.signal(x["signal"]) if x.get("signal") else "ratio"
+            k = u.scale(q)
+            ev.append(
+                [
+                    esc(e.name),
+                    num(x["t_s"], 5),
+                    esc(x["kind"]),
+                    esc(x["signal"]),
+                    num(x["value"], 4, k),
+                    num(x["limit"], 4, k),
+                    esc(u.symbol(q)),
+                    esc(x["message"]),
+                ]
+            )
     out.append("<h3>Limit events</h3>")
     for e in d.all_logs:
         if e.log.events:
@@ -776,12 +938,28 @@ def _events(d: ReportData) -> str:
                 + "</p>"
             )
     out.append(
-        table(["log", "t (s)", "kind", "signal", "value", "limit", "message"], ev, (1, 4, 5))
+        table(
+            [
+                "log",
+                "t (s)",
+                "kind",
+                "signal",
+                "value",
+                "limit",
+                "unit of value and limit",
+                "message (the log's own units)",
+            ],
+            ev,
+            (1, 4, 5),
+        )
         if ev
         else "<p>No limit events recorded.</p>"
     )
-    quantities = [q for q in ("stroke", "force", "valve") if any(
-        c.quantity == q for e in d.all_logs for c in e.peaks)]  # fmt: skip
+    quantities = [
+        q
+        for q in ("stroke", "force", "valve")
+        if any(c.quantity == q for e in d.all_logs for c in e.peaks)
+    ]
     peaks = []
     for e in d.all_logs:
         if not e.peaks:
@@ -790,16 +968,22 @@ def _events(d: ReportData) -> str:
         row = [esc(e.name)]
         for q in quantities:
             c = by.get(q)
+            if c is None:
+                row.append("-")
+                continue
+            k = u.scale(u.of_si(c.unit))
             row.append(
-                "-"
-                if c is None
-                else f"{num(c.value)} / {num(c.limit)} {esc(c.unit)}: margin"
+                f"{num(c.value, 4, k)} / {num(c.limit, 4, k)}: margin"
                 f" {num(100 * c.margin, 3)} % {verdict(c.ok)}"
             )
         peaks.append(row)
     if peaks:
         out.append("<h3>Measured peaks against the rig's limits (peak / limit)</h3>")
-        out.append(table(["log", *(f"|{_PEAK_SIGNAL[q]}| vs {q}" for q in quantities)], peaks))
+        header = []
+        for q in quantities:
+            unit = next(c.unit for e in d.all_logs for c in e.peaks if c.quantity == q)
+            header.append(u.label(f"|{_PEAK_SIGNAL[q]}| vs {q}", u.of_si(unit)))
+        out.append(table(["log", *header], peaks))
     gaps = [
         [
             esc(e.name),
@@ -844,7 +1028,7 @@ def present_sections(d: ReportData) -> list[str]:
     return [k for k in SECTIONS if have[k]]
 
 
-def section(key: str, d: ReportData, fig: Figures) -> str:
+def section(key: str, d: ReportData, fig: Figures, units: PageUnits) -> str:
     """The HTML body of section ``key`` (its heading aside)."""
     with_figures = {
         "excitation": _excitation,
@@ -853,7 +1037,7 @@ def section(key: str, d: ReportData, fig: Figures) -> str:
         "force-tracking": _force,
         "time-histories": _time_histories,
     }
-    plain: dict[str, Callable[[ReportData], str]] = {
+    plain: dict[str, Callable[[ReportData, PageUnits], str]] = {
         "summary": _summary,
         "provenance": _provenance,
         "compensator": _compensator,
@@ -861,5 +1045,5 @@ def section(key: str, d: ReportData, fig: Figures) -> str:
         "events": _events,
     }
     if key in with_figures:
-        return with_figures[key](d, fig)
-    return plain[key](d)
+        return with_figures[key](d, fig, units)
+    return plain[key](d, units)

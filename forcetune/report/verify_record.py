@@ -48,6 +48,9 @@ RESULT_KEYS = (
     "delay_ms",
 )
 
+#: Figures of one run that older verify files do not hold (read when present).
+OPTIONAL_RESULT_KEYS = ("nrms_error_aligned", "peak_error_aligned")
+
 #: Roles of the force-run logs, in the order the report shows them.
 LOG_ROLES = ("compensated_multisine", "compensated_random", "baseline_multisine", "baseline_random")
 
@@ -68,6 +71,10 @@ class RunResult:
         J2 and J3 of the random-force run.
     delay_ms : float
         J1 of the random-force run, ms.
+    nrms_error_aligned, peak_error_aligned : float or None
+        J2 and J3 after ``f_des`` is delayed by J1 (``None``: not in the file).
+    magnitude_min_hz, magnitude_max_hz : float or None
+        Where the extremes of ``|f/f_des|`` are, Hz (``None``: not in the file).
     """
 
     passed: bool | None
@@ -77,6 +84,10 @@ class RunResult:
     nrms_error: float
     peak_error: float
     delay_ms: float
+    nrms_error_aligned: float | None = None
+    peak_error_aligned: float | None = None
+    magnitude_min_hz: float | None = None
+    magnitude_max_hz: float | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -250,6 +261,11 @@ def _run(d: dict[str, Any], source: str, prefix: str) -> RunResult:
         if key not in d:
             raise KeyError(prefix + key)
         values[key] = _number(d[key], source, prefix + key)
+    for key in (*OPTIONAL_RESULT_KEYS, "magnitude_min_hz", "magnitude_max_hz"):
+        v = d.get(key)
+        # NaN is how verify writes a figure it could not measure.
+        if v is not None and not (isinstance(v, float) and math.isnan(v)):
+            values[key] = _number(v, source, prefix + key)
     passed = d.get("pass")
     return RunResult(
         passed=None if passed is None else _bool(passed, source, prefix + "pass"), **values
