@@ -155,3 +155,37 @@ def build_chain(
     return Chain(
         d, position, model_path, coeffs_path, verify, {k: vdir / v for k, v in logs.items()}
     )
+
+
+#: The demo's size (issue 7's size target; issue 14's open-time target).
+DEMO_SIZE = dict(period_s=8.0, periods=4, random_s=60.0)
+
+
+def demo_sized_report(tmp_path_factory) -> tuple[Chain, Path]:
+    """The chain of a demo-sized test and its full report, built once per test session.
+
+    Both ``test_report.py`` (size) and ``test_report_browser.py`` (open time) need it; it
+    is built into the session's base temporary folder the first time and found there
+    the next, so the suite pays for it once.
+    """
+    from forcetune.pipeline.report import report
+
+    d = tmp_path_factory.getbasetemp() / "demo-sized"
+    out = d / "report.html"
+    if not out.is_file():
+        if d.exists():
+            import shutil
+
+            shutil.rmtree(d)
+        d.mkdir()
+        c = build_chain(d, **DEMO_SIZE)
+        report([c.position], out=out, model=c.model, coefficients=c.coeffs, verify=c.verify)
+    vdir = d / "verify"
+    logs = {
+        f"{p}_{k}": vdir / f"{p}-{k}.mcap"
+        for p in ("compensated", "baseline")
+        for k in ("multisine", "random")
+    }
+    chain = Chain(d, d / "position.mcap", d / "model.json", d / "coeffs.json",
+                  vdir / "verify.json", logs)  # fmt: skip
+    return chain, out

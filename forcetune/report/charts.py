@@ -86,6 +86,14 @@ class FrequencyAxis:
     log: bool = True
     label: str = "frequency (Hz)"
 
+    def __post_init__(self) -> None:
+        f = np.asarray(self.f_hz, dtype=float)
+        object.__setattr__(self, "f_hz", f)
+        if f.ndim != 1 or (f.size > 1 and np.any(np.diff(f) <= 0)):
+            raise ValueError("a chart's x values must increase")
+        if self.log and f.size and f[0] <= 0:
+            raise ValueError(f"a log-frequency axis needs positive frequencies, got {f[0]:g} Hz")
+
 
 @dataclass(frozen=True)
 class Line:

@@ -291,7 +291,8 @@ def distortion_chart(ps, channel: str, units: PageUnits, key: str) -> Chart:
 
     q = units.signal(channel)
     scale = units.scale(q)
-    d = distortion_spectrum(ps, channel)
+    # The DC bin can be a detection line; a log-frequency axis starts above it.
+    d = {k: tuple(a[v[0] > 0] for a in v) for k, v in distortion_spectrum(ps, channel).items()}
     grid = union_frequencies(*(v[0] for v in d.values()))
     floor = max(float(np.max(d["excited"][1])) * 1e-9, 1e-300)
     colours = {"excited": COLOURS[0], "odd": COLOURS[3], "even": COLOURS[2]}

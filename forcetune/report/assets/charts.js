@@ -131,6 +131,22 @@
   }
 
   // -- drawing helpers -----------------------------------------------------------------
+  // y ranges: 5 % padding, and a span even for constant data (uPlot's tick search would
+  // not end on an empty range).
+  function linRange(u, min, max) {
+    if (min === null || max === null || !isFinite(min) || !isFinite(max)) return [0, 1];
+    if (max - min <= 1e-12 * Math.max(Math.abs(min), Math.abs(max))) {
+      var d = Math.abs(min) * 0.01 || 1;
+      return [min - d, max + d];
+    }
+    var pad = 0.05 * (max - min);
+    return [min - pad, max + pad];
+  }
+  function logRange(u, min, max) {
+    if (!(min > 0) || !(max > 0)) return [1e-3, 1];
+    if (max <= min * (1 + 1e-9)) return [min / 10, max * 10];
+    return uPlot.rangeLog(min, max, 10, true);
+  }
   function fullX(st) {
     var x = st.spec.x;
     if (x.kind === "time") return [x.t0, x.t0 + (x.n - 1) / x.fs];
@@ -274,7 +290,7 @@
     // x spans the data exactly (uPlot would round a log axis out to whole decades).
     var exact = function (u, min, max) { return [min, max]; };
     var xScale = !time && st.spec.x.log ? { time: false, distr: 3, log: 10, range: exact } : { time: false, range: exact };
-    var yScale = spec.log && !db ? { distr: 3, log: 10 } : {};
+    var yScale = spec.log && !db ? { distr: 3, log: 10, range: logRange } : { range: linRange };
     var opts = {
       width: api.width,
       height: Math.round(PANEL_PX * spec.height),
@@ -334,16 +350,16 @@
     });
     st.syncing = false;
   }
+  // Show x from min to max, kept inside the data (a pan past an end stops there).
   function setX(st, min, max) {
     var f = fullX(st), log = st.spec.x.kind !== "time" && st.spec.x.log;
-    var span = max - min;
-    if (log) { var lmin = Math.log10(f[0]), lmax = Math.log10(f[1]); min = Math.max(Math.log10(min), lmin); max = Math.min(Math.log10(max), lmax); min = Math.pow(10, min); max = Math.pow(10, max); }
-    else {
-      if (span >= f[1] - f[0]) { min = f[0]; max = f[1]; }
-      else if (min < f[0]) { min = f[0]; max = f[0] + span; }
-      else if (max > f[1]) { max = f[1]; min = f[1] - span; }
-    }
-    st.panels[0].uplot.setScale("x", { min: min, max: max });
+    var tr = log ? Math.log10 : function (v) { return v; };
+    var inv = log ? function (v) { return Math.pow(10, v); } : tr;
+    var a = tr(min), b = tr(max), lo = tr(f[0]), hi = tr(f[1]), span = b - a;
+    if (span >= hi - lo) { a = lo; b = hi; }
+    else if (a < lo) { a = lo; b = lo + span; }
+    else if (b > hi) { b = hi; a = hi - span; }
+    st.panels[0].uplot.setScale("x", { min: inv(a), max: inv(b) });
   }
   function reset(st) {
     st.panels.forEach(function (p) {
