@@ -112,6 +112,8 @@ def build_chain(
             "nrms_error": j.nrms_error,
             "peak_error": j.peak_error,
             "delay_ms": j.delay_ms,
+            "nrms_error_aligned": j.nrms_error_aligned,
+            "peak_error_aligned": j.peak_error_aligned,
         }
     rig_text = rig.to_toml().encode()
     doc = {

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from reportchain import build_chain
+from reportchain import build_chain, demo_sized_report
 
 from forcetune.compensator import c2_one
 from forcetune.errors import InputError
@@ -22,8 +22,12 @@ from forcetune.logs import Event, Log, Signal, read_log, write_log
 from forcetune.pipeline.report import report
 from forcetune.plotting import envelope
 from forcetune.report import gather, load_verify
-from forcetune.report.html import render
-from forcetune.report.markup import scope_ids
+from forcetune.report.charts import Chart, FrequencyAxis, Line, Panel, TimeAxis
+from forcetune.report.encode import pack, unpack
+from forcetune.report.html import SCRIPTS, render
+from forcetune.report.interactive import asset, chart_json, csp_hash
+from forcetune.report.markup import presentation_attributes, round_coordinates, scope_ids
+from forcetune.report.units import choose_units, engineering_power
 from forcetune.rig import load_rig
 from forcetune.simulator.response import inner_loop_frf, position_frf
 from forcetune.verify.tracking import tracking_indices
@@ -72,28 +76,141 @@ def test_full_report_has_every_section_and_the_provenance(chain, full):
     # The verify verdict and the model parameters are in the summary.
     assert 'Verify: <span class="pass">PASS</span>' in text
     m = r.data.model
-    assert f"{m.structure.k_st:.5g}" in text and f"{1e3 * m.inner_loop.tau_s:.5g}" in text
+    # In the page's units: stiffness in kN/m, delays in ms.
+    assert "k_st (kN/m)" in text and f"{m.structure.k_st / 1e3:.5g} ±" in text
+    assert "inner-loop delay tau (ms)" in text and f"{1e3 * m.inner_loop.tau_s:.5g} ±" in text
     assert r.data.model_origin == "file"
+    # One static SVG and one chart description per figure.
     assert r.figures == len(re.findall(r"<figure ", text)) == len(re.findall(r"<svg", text))
+    assert r.figures == len(re.findall(r'<script type="application/json" data-chart=', text))
 
 
 def test_report_file_is_self_contained(full):
     _, text = full
-    assert "<script" not in text.lower()
-    assert "Content-Security-Policy" in text and "default-src 'none'" in text
+    head = text[: text.index("</head>")]
+    # Scripts: only the page's own two, inline, each allowed by its hash and nothing else.
+    scripts = re.findall(r"<script>(.*?)</script>", text, flags=re.S)
+    assert scripts == [asset(name) for name in SCRIPTS]
+    assert not re.search(r"<script[^>]*\bsrc=", text)
+    csp = re.search(r'http-equiv="Content-Security-Policy" content="([^"]+)"', head).group(1)
+    rules = dict(r.strip().split(" ", 1) for r in csp.split(";"))
+    assert rules["default-src"] == "'none'"
+    assert rules["script-src"].split() == [csp_hash(s) for s in scripts]
+    (style,) = re.findall(r"<style>(.*?)</style>", head, flags=re.S)
+    assert rules["style-src"] == csp_hash(style)
+    assert "unsafe" not in csp and "http" not in csp
+    # No style attribute anywhere (the policy would block it): the SVGs use presentation
+    # attributes, and no <style> but the page's own.
+    assert ' style="' not in text and text.count("<style") == 1
+    # Data blocks are data: JSON that parses, with no way to close the block early.
+    for block in re.findall(
+        r'<script type="application/json" data-chart="[^"]+">(.*?)</script>', text, flags=re.S
+    ):
+        json.loads(block)
+        assert "<" not in block
     # Nothing to fetch: every href/src is a fragment of the page itself (the SVG namespace
     # URIs in xmlns attributes are names, never fetched).
     refs = re.findall(r'\b(?:href|src)="([^"]*)"', text)
     assert refs and all(r.startswith("#") for r in refs), [r for r in refs if r[:1] != "#"]
     assert "@import" not in text and "url(http" not in text and "url(//" not in text
+    assert "fetch(" not in scripts[1] and "XMLHttpRequest" not in scripts[1]
     # Element ids are unique across the inline SVGs, and every reference resolves.
     ids = re.findall(r'\bid="([^"]+)"', text)
     assert not [k for k, n in Counter(ids).items() if n > 1]
     targets = {r[1:] for r in refs} | set(re.findall(r"url\(#([^)]+)\)", text))
     assert targets <= set(ids)
-    # Printable: one section per page, figures kept whole.
+    # Printable: one section per page, figures kept whole, the static figures in print.
     assert "section { break-before: page; }" in text
-    assert "figure, table, .verdict { break-inside: avoid; }" in text
+    assert "figure, table, .verdict, .headline { break-inside: avoid; }" in text
+    assert "figure.chart .static, html.js figure.chart .static { display: block; }" in text
+
+
+def test_one_unit_per_quantity_across_the_page(full):
+    """Displacement in mm everywhere (excitation, time histories, limit tables), force in
+    N, stiffness in kN/m; every chart's axes and every table header say so."""
+    _, text = full
+    charts = {
+        m.group(1): json.loads(m.group(2))
+        for m in re.finditer(r'data-chart="([^"]+)">(.*?)</script>', text, flags=re.S)
+    }
+    units = {}
+    for c in charts.values():
+        for p in c["panels"]:
+            for line in p["lines"]:
+                name = line["label"].split(" ")[0]
+                if name in ("x_cmd", "x_p", "x_st", "f", "f_des"):
+                    units.setdefault(name, set()).add(p["unit"])
+    assert units["x_cmd"] == {"mm"} and units["x_p"] == {"mm"} and units["x_st"] == {"mm"}
+    assert units["f"] == {"N"} and units["f_des"] == {"N"}
+    # The excitation's time signal (an x_cmd in m in the excitation file) is in mm too.
+    exc = charts["excitation-0-time"]["panels"][0]
+    assert exc["unit"] == "mm" and exc["axis"] == "x_cmd (mm)"
+    assert "peak, RMS (mm)" in text and "stroke (mm)" in text
+    assert " (m)<" not in text and "(N/m)" not in text  # no second unit for either
+    # Every panel's axis label carries its unit (or is a ratio: |f/f_des|, coherence).
+    for c in charts.values():
+        for p in c["panels"]:
+            assert p["unit"] == "" or p["axis"].endswith(f"({p['unit']})"), p["axis"]
+        assert c["x"]["unit"] in ("s", "Hz", "%", "deg"), c["key"]
+
+
+def test_scores_show_the_aligned_errors_first_next_to_c2_one(chain, full):
+    """J2 and J3 after J1 before the raw ones, explained in one line, tuned next to C2 = 1:
+    the verify file's figures in the comparison, and the headline says the same."""
+    r, text = full
+    v = json.loads(chain.verify.read_text())
+    scores = text[text.index('<section id="scores"') :]
+    scores = scores[: scores.index("</section>")]
+    assert "J2 and J3 after J1 are the error left once f_des is delayed by J1" in scores
+    assert scores.index("J2 after J1 (%)") < scores.index("J2 raw (%)")
+    head = re.search(r"<thead><tr><th></th><th>(.*?)</th><th>(.*?)</th></tr>", scores)
+    assert head.groups() == ("tuned", "C2 = 1")
+    row = re.search(r"<tr><th>J2 after J1 \(%\)</th>(.*?)</tr>", scores) or re.search(
+        r"<tr><td>J2 after J1 \(%\)</td>(.*?)</tr>", scores
+    )
+    cells = re.findall(r'<td class="num">([^<]*)</td>', row.group(1))
+    expected = [100 * v["nrms_error_aligned"], 100 * v["baseline"]["nrms_error_aligned"]]
+    assert [float(c) for c in cells] == pytest.approx(expected, rel=1e-2)
+    # Compensation shows (case 2, a short random run): the aligned error of the tuned loop
+    # is below C2 = 1's.
+    assert expected[0] < expected[1]
+    hl = text[text.index('id="headline"') :]
+    hl = hl[: hl.index('data-headline="magnitude"')]
+    assert f"tuned: {100 * v['nrms_error_aligned']:.3g} %" in hl
+    assert f"C2 = 1: {100 * v['baseline']['nrms_error_aligned']:.3g} %" in hl
+    rows = {s.run: s for s in r.data.scores}
+    assert rows["verify (compensated)"].nrms_error_aligned == v["nrms_error_aligned"]
+    assert rows["compensated-random.mcap"].nrms_error_aligned is not None
+
+
+def test_force_tracking_chart_follows_the_field_conventions(full):
+    """Log-frequency axis, magnitude that switches to dB, phase in degrees with the
+    designed delay's phase, and the phase error against it."""
+    r, text = full
+    ft = r.data.force
+    c = json.loads(
+        re.search(r'data-chart="force-tracking">(.*?)</script>', text, flags=re.S).group(1)
+    )
+    assert c["x"]["kind"] == "frequency" and c["x"]["log"] is True and c["x"]["unit"] == "Hz"
+    mag, err, phase, perr = c["panels"]
+    assert (
+        mag["magnitude"] and mag["axis_db"] == "|f / f_des| (dB)" and mag["axis"] == "|f / f_des|"
+    )
+    assert phase["unit"] == "deg" and perr["unit"] == "deg" and err["unit"] == "%"
+    x = np.array(c["x"]["values"])
+    tau = ft.designed_delay_s
+    delay = next(line for line in phase["lines"] if line["label"].startswith("designed delay"))
+    np.testing.assert_allclose(delay["y"], -360 * x * tau, rtol=1e-6, atol=1e-6)
+    curve = next(cv for cv in ft.curves if cv.label == "verify: compensated")
+    line = next(line for line in perr["lines"] if line["label"] == "verify: compensated")
+    y = np.array([np.nan if v is None else v for v in line["y"]])
+    at = np.searchsorted(x, curve.frf.f_hz)
+    expected = np.degrees(np.angle(curve.frf.h * np.exp(2j * np.pi * curve.frf.f_hz * tau)))
+    np.testing.assert_allclose(y[at], expected, atol=1e-5)
+    assert np.nanmax(np.abs(y)) == pytest.approx(curve.tracking.phase_error_max_deg, abs=1e-5)
+    # The spec band is drawn on the magnitude and the phase error.
+    assert mag["regions"][0]["y0"] == pytest.approx(1 - ft.spec.magnitude)
+    assert perr["regions"][0]["y1"] == pytest.approx(ft.spec.phase_deg)
 
 
 def test_force_tracking_curves_meet_the_physics(full):
@@ -281,6 +398,95 @@ def test_svg_ids_are_scoped():
     assert 'id="figure_1"' not in out
 
 
+def test_svg_styles_become_presentation_attributes():
+    svg = ('<svg><defs><style type="text/css">*{stroke-linejoin: round; stroke-linecap: butt}'
+           '</style></defs><path d="M 1.234567 2.5 L 3.999999 -4.123456" style="fill: none;'
+           ' stroke: #1f77b4; stroke-width: 1.5"/><text style="font-size: 10px; font-family:'
+           " 'DejaVu Sans'\">a</text></svg>")  # fmt: skip
+    out = round_coordinates(presentation_attributes(svg))
+    assert "style" not in out
+    assert out.startswith('<svg stroke-linejoin="round" stroke-linecap="butt">')
+    assert (
+        '<path d="M 1.23 2.5 L 3.99 -4.12" fill="none" stroke="#1f77b4" stroke-width="1.5"/>' in out
+    )
+    assert 'font-family="&#x27;DejaVu Sans&#x27;"' in out and 'font-size="10px"' in out
+
+
+def test_page_units_one_engineering_prefix_per_quantity():
+    assert [engineering_power(v) for v in (4.9e-3, 78.0, 27320.0, 0.0, 1e-4, 999.0)] == [
+        -3, 0, 3, 0, -6, 0,
+    ]  # fmt: skip
+    u = choose_units({"displacement": [4.9e-3, 1e-4], "force": [78.0], "stiffness": [27320.0],
+                      "compliance": [1.8e-3], "pressure": [2.1e6]})  # fmt: skip
+    assert [u.symbol(q) for q in ("displacement", "force", "stiffness", "compliance", "pressure")] == [
+        "mm", "N", "kN/m", "mm/N", "MPa",
+    ]  # fmt: skip
+    assert u.scale("displacement") == 1e3 and u.scale("stiffness") == 1e-3
+    # Fixed by convention whatever the values: delays in ms, time in s, mass in kg.
+    assert (u.symbol("delay"), u.symbol("time"), u.symbol("mass"), u.symbol("frequency")) == (
+        "ms", "s", "kg", "Hz",
+    )  # fmt: skip
+    assert u.label("x_cmd", "displacement") == "x_cmd (mm)" and u.label("zeta", "ratio") == "zeta"
+    # A quantity the page does not show keeps its SI unit.
+    assert u.symbol("velocity") == "m/s"
+
+
+def test_packed_signals_come_back_at_full_resolution():
+    rng = np.random.default_rng(1)
+    q = 20000 / 2**16  # a 16-bit ADC over +-10 kN
+    adc = np.round((50 * np.sin(np.arange(50_000) / 40) + rng.normal(0, 1, 50_000)) / q) * q
+    adc[1000:1010] = np.nan
+    p = pack(adc)
+    assert p.exact and p.step == pytest.approx(q) and p.nan == [(1000, 10)]
+    back = unpack(p.to_json())
+    assert np.array_equal(np.isnan(back), np.isnan(adc))
+    np.testing.assert_allclose(back, adc, rtol=0, atol=1e-9)
+    assert len(p.data) < 1.5 * adc.size  # about 1 byte a sample, against 8
+    smooth = np.cumsum(rng.normal(size=20_000))  # not on any grid
+    p = pack(smooth)
+    assert not p.exact
+    assert p.step == pytest.approx(np.ptp(smooth) / 65534)
+    assert np.max(np.abs(unpack(p) - smooth)) <= p.step / 2 * (1 + 1e-9)
+    assert (
+        unpack(pack(np.full(10, np.nan))).size == 10
+        and np.isnan(unpack(pack(np.full(10, np.nan)))).all()
+    )
+    assert np.array_equal(unpack(pack(np.full(7, 3.5))), np.full(7, 3.5))
+
+
+def test_chart_json_of_a_time_and_a_frequency_chart():
+    t = Chart("t", "t", TimeAxis(0.5, 1024.0, 300),
+              (Panel("force", "N", (Line("f", np.arange(300.0)), Line("e", np.ones(300), difference_of=("f", "f")))),))  # fmt: skip
+    d = chart_json(t)
+    assert d["x"] == {
+        "kind": "time",
+        "t0": 0.5,
+        "fs": 1024.0,
+        "n": 300,
+        "label": "time",
+        "unit": "s",
+    }
+    np.testing.assert_array_equal(unpack(d["panels"][0]["lines"][0]["y"]), np.arange(300.0))
+    assert d["panels"][0]["lines"][1]["y"] == {"difference": ["f", "f"]}
+    f = np.array([0.5, 1.0, 2.0])
+    c = Chart("c", "c", FrequencyAxis(f), (Panel("|H|", "", (Line("m", np.array([1.0, np.nan, 0.5])),), magnitude=True),))  # fmt: skip
+    d = chart_json(c)
+    assert d["x"]["values"] == [0.5, 1.0, 2.0] and d["x"]["log"] is True and d["x"]["unit"] == "Hz"
+    assert d["panels"][0]["lines"][0]["y"] == [1.0, None, 0.5]
+    assert d["panels"][0]["axis_db"] == "|H| (dB)"
+    with pytest.raises(ValueError, match="positive frequencies"):
+        FrequencyAxis(np.array([0.0, 1.0]))
+    with pytest.raises(ValueError, match="points"):
+        Chart("c", "c", FrequencyAxis(f), (Panel("a", "", (Line("m", np.ones(2)),)),))
+    with pytest.raises(ValueError, match="difference"):
+        Chart(
+            "c",
+            "c",
+            FrequencyAxis(f),
+            (Panel("a", "", (Line("m", np.ones(3), difference_of=("x", "m")),)),),
+        )
+
+
 # -- bad input ----------------------------------------------------------------------------
 def test_log_without_usable_signals(cli, tmp_path):
     sig = Signal("u", np.zeros(100), 1024.0, 0, "V")
@@ -368,22 +574,38 @@ def test_pdf_without_chromium_is_a_clear_error(cli, chain, tmp_path, monkeypatch
     assert not out.exists()  # refused before any work
 
 
-def test_demo_sized_report_stays_under_5_mb(tmp_path):
+def test_demo_sized_report_stays_under_5_mb(tmp_path_factory):
     """The issue's size target on a demo-sized test: 8 s periods (157 lines), 4 measured
     periods, a minute of random force, position log + model + coefficients + verify with
-    its 4 force logs."""
-    c = build_chain(tmp_path, period_s=8.0, periods=4, random_s=60.0)
-    r = report([c.position], out=tmp_path / "r.html", model=c.model, coefficients=c.coeffs,
-               verify=c.verify)  # fmt: skip
-    assert r.sections == FULL_SECTIONS
-    assert r.size_bytes < 5e6
-    # Time histories are drawn through their envelope: the 60 s random log's figure is no
-    # bigger than a few hundred kB whatever its length.
-    text = r.path.read_text()
-    figures = re.findall(r'<figure id="fig-(time-\d+)".*?</figure>', text, flags=re.S)
-    assert len(figures) == 5
-    for m in re.finditer(r'<figure id="fig-(time-\d+)"(.*?)</figure>', text, flags=re.S):
-        assert len(m.group(2)) < 400_000, m.group(1)
+    its 4 force logs; every sample of every time history is in it."""
+    c, html = demo_sized_report(tmp_path_factory)
+    size = html.stat().st_size
+    print(f"\ndemo-sized report: {size / 1e6:.2f} MB")
+    assert size < 5e6
+    text = html.read_text()
+    assert re.findall(r'<section id="([^"]+)"', text) == FULL_SECTIONS
+    charts = {
+        m.group(1): json.loads(m.group(2))
+        for m in re.finditer(r'data-chart="([^"]+)">(.*?)</script>', text, flags=re.S)
+    }
+    # The compensated multisine's force at full resolution: exact (the ADC's grid).
+    log = read_log(c.force_logs["compensated_multisine"])
+    _, _, (f_des, f) = log.aligned(["f_des", "f"])
+    main = charts["time-1"]
+    assert main["x"]["n"] == f.size > 40_000  # 5 periods of 8 s
+    lines = {line["label"]: line for line in main["panels"][0]["lines"]}
+    assert lines["f (achieved)"]["y"]["exact"]
+    np.testing.assert_allclose(unpack(lines["f (achieved)"]["y"]), f, rtol=0, atol=1e-9)
+    packed = lines["f_des (desired)"]["y"]
+    assert np.max(np.abs(unpack(packed) - f_des)) <= packed["step"] / 2 * (1 + 1e-9)
+    # The error is carried as f - f_des, not as a third signal.
+    assert main["panels"][1]["lines"][0]["y"] == {"difference": ["f (achieved)", "f_des (desired)"]}
+    # The static (print) figure stays small whatever the run's length: drawn through its
+    # envelope.
+    static = re.search(
+        r'<figure id="fig-time-1".*?<div class="static">(.*?)</div>', text, flags=re.S
+    )
+    assert len(static.group(1)) < 250_000
 
 
 def test_foreign_csv_log_through_a_channel_map(cli, tmp_path):
