@@ -1,11 +1,14 @@
-"""Size and time of the report of a demo-sized test (issue 7's target: under 5 MB).
+"""Size and time of the report of a demo-sized test (issues 7 and 14: under 5 MB).
 
 For each bundled rig: a position multisine (8 s period, 157 lines 0.5-20 Hz, 1 + 4
 periods) is simulated and identified, the compensator tuned, and the four force runs of a
 verify (compensated and C2 = 1, a force multisine of the same grid and a minute of random
 force) simulated into a ``forcetune.verify/1`` file (``tests/reportchain.py`` builds it).
 The report of the position log + model + coefficients + verify is then written, and its
-size printed next to the target, with the share of each section and of the figures.
+size printed next to the target, with the share of each section and of the page's parts:
+the static SVG figures (print), the interactive charts' data (every time-history sample)
+and the scripts (uPlot and charts.js).  The open time in headless Chromium is measured by
+``tests/test_report_browser.py`` (it needs the browser and playwright-core).
 
     python benchmarks/report_size.py [--random-s 60] [--pdf]
 """
@@ -34,7 +37,7 @@ def main() -> None:
     ap.add_argument("--pdf", action="store_true", help="also print the PDF (needs Chromium)")
     args = ap.parse_args()
     print(f"{'rig':<12} {'size (MB)':>10} {'target':>7} {'figures':>8} {'report (s)':>11}"
-          f" {'pdf (MB)':>9}  largest sections")  # fmt: skip
+          f" {'pdf (MB)':>9}  {'svg / data / scripts (MB)':>26}  largest sections")  # fmt: skip
     for rig in ("paper-case1", "paper-case2"):
         with tempfile.TemporaryDirectory() as tmp:
             c = build_chain(Path(tmp), rig, period_s=8.0, periods=4, random_s=args.random_s)
@@ -49,9 +52,13 @@ def main() -> None:
             }
             top = sorted(sizes.items(), key=lambda kv: -kv[1])[:3]
             pdf = f"{r.pdf.stat().st_size / 1e6:9.2f}" if r.pdf else f"{'-':>9}"
+            parts = " / ".join(
+                f"{r.parts[k] / 1e6:.2f}" for k in ("static_svg", "chart_data", "scripts")
+            )
             print(
                 f"{rig:<12} {r.size_bytes / 1e6:10.2f} {TARGET_BYTES / 1e6:7.0f} {r.figures:8d}"
-                f" {wall:11.2f} {pdf}  " + ", ".join(f"{k} {v / 1e6:.2f} MB" for k, v in top)
+                f" {wall:11.2f} {pdf}  {parts:>26}  "
+                + ", ".join(f"{k} {v / 1e6:.2f} MB" for k, v in top)
             )
 
 

@@ -44,6 +44,9 @@ class ReportResult:
         Section ids, in order.
     figures : int
     wall_s : float
+    parts : dict of str to int
+        Characters of the page's static SVG figures (``static_svg``), interactive chart
+        data (``chart_data``) and scripts (``scripts``).
     """
 
     data: ReportData
@@ -53,6 +56,7 @@ class ReportResult:
     sections: list[str] = field(default_factory=list)
     figures: int = 0
     wall_s: float = 0.0
+    parts: dict[str, int] = field(default_factory=dict)
 
     def summary(self) -> dict[str, Any]:
         """JSON-ready summary (the keys of ``forcetune report --json``)."""
@@ -172,4 +176,9 @@ def report(
         sections=info["sections"],
         figures=info["figures"],
         wall_s=time.perf_counter() - t0,
+        parts={
+            "static_svg": info["figure_bytes"],
+            "chart_data": info["data_bytes"],
+            "scripts": info["script_bytes"],
+        },
     )

@@ -238,21 +238,21 @@ def residual_chart(model: IdentifiedModel) -> Chart | None:
     panels = []
     for name, rows in res.items():
         *fits, (_, f, noise) = rows
+        # The shaded noise starts a little below the smallest residual (in %), not at 0.
+        finite = [r[np.isfinite(r) & (r > 0)] for _, _, r in rows]
+        floor = 100 * max(
+            0.3 * min((float(np.min(r)) for r in finite if r.size), default=1e-8), 1e-8
+        )
+        top = np.maximum(100 * noise, floor)
         lines = [
-            Line(
-                "2 sigma noise",
-                on_grid(grid, f, 100 * np.maximum(noise, 1e-6)),
-                GREY,
-                "line",
-                on_grid(grid, f, np.full(f.size, 1e-6)),
-                on_grid(grid, f, 100 * np.maximum(noise, 1e-6)),
-            )
-        ]
+            Line("2 sigma noise", on_grid(grid, f, top), GREY, "line",
+                 on_grid(grid, f, np.full(f.size, floor)), on_grid(grid, f, top))
+        ]  # fmt: skip
         for i, (label, f_m, r) in enumerate(fits):
             lines.append(
                 Line(
                     label,
-                    on_grid(grid, f_m, 100 * np.maximum(r, 1e-6)),
+                    on_grid(grid, f_m, np.maximum(100 * r, floor)),
                     COLOURS[i + 1],
                     "linepoints",
                 )

@@ -57,10 +57,15 @@ def _tracking_of(d: ReportData, compensation: str):
     return measured[0].tracking if measured else None
 
 
+def _best_score(rows):
+    """The row to show for a method: the verify file's, else a log's; one holding the
+    aligned J2/J3 before one that does not (an older verify file)."""
+    rows = sorted(rows, key=lambda s: (s.nrms_error_aligned is None, s.source != "verify file"))
+    return rows[0] if rows else None
+
+
 def _scores_of(d: ReportData, compensation: str):
-    rows = [s for s in d.scores if s.compensation == compensation]
-    from_verify = [s for s in rows if s.source == "verify file"]
-    return (from_verify or rows or [None])[0]
+    return _best_score([s for s in d.scores if s.compensation == compensation])
 
 
 def _worst_magnitude(t) -> tuple[float, float]:
@@ -890,10 +895,9 @@ SCORE_HEADER = ("J2 after J1 (%)", "J3 after J1 (%)", "J1 delay (ms)", "J2 raw (
 def _scores(d: ReportData, u: PageUnits) -> str:
     header = [h.replace("(ms)", f"({u.symbol('delay')})") for h in SCORE_HEADER]
     out = [f'<p class="scores-note">{esc(SCORES_NOTE)}</p>']
-    # Methods side by side: the verify file's figures where given, else each log's.
-    methods: dict[str, object] = {}
-    for s in sorted(d.scores, key=lambda s: s.source != "verify file"):
-        methods.setdefault(s.method, s)
+    # Methods side by side: the verify file's figures where given, else a log's.
+    methods = {m: _best_score([s for s in d.scores if s.method == m]) for m in
+               dict.fromkeys(s.method for s in d.scores)}  # fmt: skip
     order = sorted(methods, key=lambda m: (m != "tuned", m != C2_ONE, m))
     if methods:
         cols = [_score_cells(methods[m], u) for m in order]

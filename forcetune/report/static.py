@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from forcetune.plotting import envelope, new_figure
+from forcetune.plotting import envelope
 from forcetune.report.charts import EVENT, Chart, Line, Panel
 
 
@@ -70,6 +70,37 @@ def _regions(ax, panel: Panel, x_lo: float, x_hi: float) -> None:
             ax.axvspan(a, b, color=r.colour, alpha=0.15, lw=0, label=label)
 
 
+#: Margins of a static figure, in: fixed, so no layout engine has to measure every label
+#: (constrained layout was three quarters of the report's run time).
+MARGINS_IN = {"left": 0.95, "right": 0.15, "top": 0.35, "bottom": 0.55, "gap": 0.22}
+
+
+def _figure(chart: Chart):
+    """An Agg-backed figure (no pyplot) with one axes per panel, stacked on a shared x."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    w, h = chart.size_in
+    fig = Figure(figsize=(w, h))
+    FigureCanvasAgg(fig)
+    m = MARGINS_IN
+    n = len(chart.panels)
+    heights = [p.height for p in chart.panels]
+    plot_h = h - m["top"] - m["bottom"] - m["gap"] * (n - 1)
+    gs = fig.add_gridspec(
+        n,
+        1,
+        height_ratios=heights,
+        left=m["left"] / w,
+        right=1 - m["right"] / w,
+        top=1 - m["top"] / h,
+        bottom=m["bottom"] / h,
+        hspace=m["gap"] * n / max(plot_h, 0.1),
+    )
+    axes = gs.subplots(sharex=True, squeeze=False)[:, 0]
+    return fig, axes
+
+
 def figure(chart: Chart):
     """The static figure of ``chart``.
 
@@ -77,15 +108,7 @@ def figure(chart: Chart):
     -------
     matplotlib.figure.Figure
     """
-    heights = [p.height for p in chart.panels]
-    fig, axes = new_figure(
-        chart.size_in,
-        len(chart.panels),
-        1,
-        sharex=True,
-        height_ratios=heights if len(heights) > 1 else None,
-    )
-    axes = np.atleast_1d(axes)
+    fig, axes = _figure(chart)
     x = chart.axis.times() if chart.is_time else chart.axis.f_hz
     x_lo, x_hi = (float(x[0]), float(x[-1])) if x.size else (0.0, 1.0)
     labelled: set[str] = set()
@@ -107,7 +130,13 @@ def figure(chart: Chart):
         if handles:
             ax.legend(loc="best", fontsize=7)
     if not chart.is_time and chart.axis.log:
+        from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+
         axes[0].set_xscale("log")
+        # Plain numbers at 1, 2 and 5 per decade (not powers of ten), as the live chart.
+        axes[0].xaxis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0)))
+        axes[0].xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+        axes[0].xaxis.set_minor_formatter(NullFormatter())
     axes[-1].set_xlabel("time (s)" if chart.is_time else chart.axis.label)
     axes[0].set_xlim(x_lo, x_hi)
     axes[0].set_title(chart.title, fontsize=10)

@@ -74,9 +74,6 @@
       return out;
     });
   }
-  function values(a) {  // a JSON list (null: no value) as an array for uPlot
-    return a;
-  }
 
   // -- time windows --------------------------------------------------------------------
   function sampleRange(st, min, max) {
@@ -259,7 +256,7 @@
     }
     var db = st.db && panel.spec.magnitude, out = [st.x];
     panel.ys.forEach(function (y) {
-      out.push(db ? toDb(y.y) : values(y.y));
+      out.push(db ? toDb(y.y) : y.y);
       if (y.lower) { out.push(db ? toDb(y.lower) : y.lower); out.push(db ? toDb(y.upper) : y.upper); }
     });
     return out;
@@ -372,21 +369,26 @@
     });
   }
   function bindGestures(st, panel) {
-    var u = panel.uplot, over = u.over, log = st.spec.x.kind !== "time" && st.spec.x.log;
+    var log = st.spec.x.kind !== "time" && st.spec.x.log;
     function tr(v) { return log ? Math.log10(v) : v; }
     function inv(v) { return log ? Math.pow(10, v) : v; }
-    over.addEventListener("wheel", function (e) {
+    var u = panel.uplot;
+    u.over.addEventListener("wheel", function (e) {
       if (!(e.ctrlKey || e.metaKey)) return;
       e.preventDefault();
       var s = u.scales.x, a = tr(s.min), b = tr(s.max);
       var at = tr(u.posToVal(e.offsetX, "x")), k = e.deltaY < 0 ? 0.8 : 1.25;
       setX(st, inv(at - (at - a) * k), inv(at + (b - at) * k));
     }, { passive: false });
+    if (panel.panBound) return;  // the container outlives a redrawn panel (dB switch)
+    panel.panBound = true;
+    // Shift+drag pans: caught on the way down, before uPlot's own drag-to-zoom sees it.
     panel.plot.addEventListener("mousedown", function (e) {
+      var over = panel.uplot.over;
       if (!e.shiftKey || e.button !== 0 || !over.contains(e.target)) return;
       e.stopPropagation();
       e.preventDefault();
-      var x0 = e.clientX, s = u.scales.x, a = tr(s.min), b = tr(s.max), w = over.clientWidth;
+      var s = panel.uplot.scales.x, x0 = e.clientX, a = tr(s.min), b = tr(s.max), w = over.clientWidth;
       function move(ev) {
         var d = (ev.clientX - x0) * (b - a) / w;
         setX(st, inv(a - d), inv(b - d));
