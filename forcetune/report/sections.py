@@ -111,7 +111,11 @@ def headline(d: ReportData) -> str:
                 f"{_pct(st.nrms_error_aligned if st else None)} %" if st else "-",
                 f"{_pct(sb.nrms_error_aligned)} %" if sb else "",
                 "raw J2 (delay kept): "
-                + " / ".join(f"{_pct(s.nrms_error)} %" for s in (st, sb) if s is not None),
+                + ", ".join(
+                    f"{name} {_pct(x.nrms_error)} %"
+                    for name, x in (("tuned", st), (C2_ONE, sb))
+                    if x is not None
+                ),
             )
         )
     tt, tb = tuned[0], base[0]
@@ -121,7 +125,7 @@ def headline(d: ReportData) -> str:
             if t is None:
                 return "-"
             m, f = _worst_magnitude(t)
-            return f"{num(m, 4)} at {num(f, 4)} Hz"
+            return f"{num(m, 4)} ({num(100 * (m - 1), 2)} %) at {num(f, 4)} Hz"
 
         cells.append(
             cell(
