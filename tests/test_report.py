@@ -370,6 +370,31 @@ def test_envelope_keeps_every_peak_and_gaps():
     assert np.array_equal(ts, short) and np.array_equal(xs, short)
 
 
+def test_long_records_are_carried_as_their_envelope_within_the_budget(chain):
+    """A page whose logs hold more samples than it carries: the long records travel as
+    the min/max of every k samples (every peak kept), the zoom on the largest error with
+    its samples."""
+    from forcetune.report.figures import time_history_budget, time_history_charts
+
+    e = gather([read_log(chain.force_logs["compensated_multisine"])]).logs[0]
+    _, _, (f_des, f) = e.log.aligned(["f_des", "f"])
+    assert time_history_budget([e]) is None  # a short run: every sample
+    cap = time_history_budget([e], total=4000)
+    assert cap == 2000  # two signals share the 4000 samples
+    main, zoom = time_history_charts(e, choose_units({}), "t", cap)
+    k = int(np.ceil(2 * f.size / cap))
+    assert main.axis.samples_per_point == k and main.axis.n <= cap + 2
+    assert main.axis.sample_rate_hz == pytest.approx(2 * 1024.0 / k)
+    assert "min/max of every" in main.title
+    y = main.panels[0].lines[1].y
+    assert np.nanmax(y) == np.nanmax(f) and np.nanmin(y) == np.nanmin(f)
+    err = main.panels[1].lines[0]
+    assert err.difference_of is None  # the envelope of f - f_des, not a difference of two
+    assert np.nanmax(err.y) == pytest.approx(np.nanmax(f - f_des))
+    assert zoom.axis.samples_per_point == 1 and zoom.axis.sample_rate_hz == 1024.0
+    assert chart_json(main)["x"]["per_point"] == k
+
+
 def test_tracking_indices_of_a_delayed_sine():
     """f = f_des delayed by tau: J2 = 2 sin(w tau / 2) / 1 exactly (RMS over whole cycles),
     J3 the same for a sine, J1 = tau to a hundredth of a sample (parabolic peak)."""
@@ -465,6 +490,7 @@ def test_chart_json_of_a_time_and_a_frequency_chart():
         "n": 300,
         "label": "time",
         "unit": "s",
+        "per_point": 1,
     }
     np.testing.assert_array_equal(unpack(d["panels"][0]["lines"][0]["y"]), np.arange(300.0))
     assert d["panels"][0]["lines"][1]["y"] == {"difference": ["f", "f"]}

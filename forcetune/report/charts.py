@@ -51,13 +51,19 @@ class TimeAxis:
     t0_s : float
         Time of the first sample, s (from the log's start).
     sample_rate_hz : float
+        Points per second (``2 fs / samples_per_point`` for a carried envelope).
     n : int
-        Samples.
+        Points.
+    samples_per_point : int
+        1: the points are the samples.  ``k > 1``: a record too long for the page at
+        full resolution, carried as the smallest and largest of every ``k`` samples, in
+        time order (:func:`min_max_pairs`); each point is within ``k`` samples of its time.
     """
 
     t0_s: float
     sample_rate_hz: float
     n: int
+    samples_per_point: int = 1
 
     def times(self) -> np.ndarray:
         """Every sample's time, s, shape (n,)."""
@@ -242,6 +248,34 @@ class Chart:
         """Static figure size, in."""
         h = self.height_in or 0.8 + sum(2.2 * p.height for p in self.panels)
         return self.width_in, h
+
+
+def min_max_pairs(x: np.ndarray, k: int) -> np.ndarray:
+    """The smallest and the largest of every ``k`` samples of ``x``, in time order.
+
+    Parameters
+    ----------
+    x : ndarray, shape (n,)
+    k : int
+        Samples per pair (at least 2).
+
+    Returns
+    -------
+    ndarray, shape (2 ceil(n / k),)
+        NaN where a whole block of ``k`` is NaN.
+    """
+    x = np.asarray(x, dtype=float)
+    blocks = -(-x.size // k)
+    xp = np.concatenate([x, np.full(blocks * k - x.size, np.nan)]).reshape(blocks, k)
+    empty = np.all(np.isnan(xp), axis=1)
+    lo = np.where(np.isnan(xp), np.inf, xp).argmin(axis=1)
+    hi = np.where(np.isnan(xp), -np.inf, xp).argmax(axis=1)
+    rows = np.arange(blocks)
+    first = xp[rows, np.minimum(lo, hi)]
+    second = xp[rows, np.maximum(lo, hi)]
+    out = np.stack([first, second], axis=1).ravel()
+    out[np.repeat(empty, 2)] = np.nan
+    return out
 
 
 def union_frequencies(*grids: np.ndarray) -> np.ndarray:

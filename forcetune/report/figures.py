@@ -15,6 +15,8 @@ static).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from forcetune.errors import InputError
@@ -28,6 +30,7 @@ from forcetune.report.charts import (
     Region,
     TimeAxis,
     log_grid,
+    min_max_pairs,
     on_grid,
     union_frequencies,
 )
@@ -466,13 +469,66 @@ def _spans(entry: LogReport, origin_ns: int) -> tuple[tuple[float, float], ...]:
     return ((t0 + a / s.sample_rate_hz, t0 + b / s.sample_rate_hz),)
 
 
-def time_history_charts(entry: LogReport, units: PageUnits, key: str) -> list[Chart]:
+#: Samples of time histories a page carries at full resolution (about a byte each once
+#: packed, see :mod:`forcetune.report.encode`): the demo's five logs hold 0.9 million.
+FULL_RESOLUTION_SAMPLES = 3_000_000
+
+
+def time_history_signals(entry: LogReport) -> tuple[int, int]:
+    """``(signals, samples per signal)`` of a log's time-history chart."""
+    sig = entry.log.signals
+    if entry.is_force:
+        return 2, max(sig["f"].n, sig["f_des"].n)
+    names = [n for n in ("x_cmd", "x_p", "f", "f_des", "x_st") if n in sig]
+    return len(names), max((sig[n].n for n in names), default=0)
+
+
+def time_history_budget(entries, total: int = FULL_RESOLUTION_SAMPLES) -> int | None:
+    """The longest record (samples per signal) a page of these logs carries in full, or
+    ``None`` when every one fits within ``total`` samples.
+
+    Records shorter than the result keep every sample; longer ones are carried as their
+    min/max (:func:`time_history_charts`), so the page stays within its size budget
+    whatever the logs' length.
+    """
+    sizes = [time_history_signals(e) for e in entries]
+    if sum(m * n for m, n in sizes) <= total:
+        return None
+    # The same length cap for every log: the shortest ones keep all their samples.
+    cap = total // max(1, sum(m for m, _ in sizes))
+    for _ in range(len(sizes)):
+        short = sum(m * n for m, n in sizes if n <= cap)
+        rest = sum(m for m, n in sizes if n > cap)
+        if rest == 0:
+            break
+        cap = max(cap, (total - short) // rest)
+    return max(cap, 1000)
+
+
+def _carried(axis: TimeAxis, arrays: dict[str, np.ndarray], max_points: int | None):
+    """The time base and signals as the page carries them: every sample, or, for a
+    record longer than ``max_points``, the min/max of every ``k`` samples."""
+    if max_points is None or axis.n <= max_points:
+        return axis, arrays, ""
+    k = max(2, math.ceil(2 * axis.n / max_points))
+    out = {name: min_max_pairs(a, k) for name, a in arrays.items()}
+    n = next(iter(out.values())).size
+    note = f" (longer than the page holds: min/max of every {k} samples)"
+    return TimeAxis(axis.t0_s, 2 * axis.sample_rate_hz / k, n, k), out, note
+
+
+def time_history_charts(
+    entry: LogReport, units: PageUnits, key: str, max_points: int | None = None
+) -> list[Chart]:
     """Time histories of a log.
 
     Force-control run: desired and achieved force and the tracking error ``f - f_des``,
     and a :data:`ZOOM_S` window around the largest error.  Position run: ``x_cmd`` and
     ``x_p``, the force ``f`` and ``x_st``.  Limit events are red lines, the measured
-    periods (where the excitation was found) shaded grey.
+    periods (where the excitation was found) shaded grey.  Every sample is carried,
+    unless a record is longer than ``max_points`` (the page's budget, see
+    :func:`time_history_budget`): then its min/max of every ``k`` samples is (the zoom
+    on the largest error keeps its samples).
     """
     log = entry.log
     origin = int(entry.summary.get("start_ns", 0))
@@ -483,31 +539,27 @@ def time_history_charts(entry: LogReport, units: PageUnits, key: str) -> list[Ch
         fs, t0_ns, (f_des, f) = log.aligned(["f_des", "f"])
         axis = TimeAxis((t0_ns - origin) * 1e-9, fs, f.size)
         err = f - f_des
+        shown, c, note = _carried(axis, {"f_des": f_des, "f": f, "err": err}, max_points)
         title = f"{entry.name}: force control ({entry.compensation or 'compensator unknown'})"
+        # With every sample in the page the error is computed there from f and f_des.
+        diff = ("f (achieved)", "f_des (desired)") if not note else None
         main = Chart(
             key,
-            title,
-            axis,
+            title + note,
+            shown,
             (
                 Panel(
                     "force",
                     f_unit,
                     (
-                        Line("f_des (desired)", f_des * fu, GREY),
-                        Line("f (achieved)", f * fu, COLOURS[0]),
+                        Line("f_des (desired)", c["f_des"] * fu, GREY),
+                        Line("f (achieved)", c["f"] * fu, COLOURS[0]),
                     ),
                 ),
                 Panel(
                     "f - f_des",
                     f_unit,
-                    (
-                        Line(
-                            "f - f_des",
-                            err * fu,
-                            COLOURS[3],
-                            difference_of=("f (achieved)", "f_des (desired)"),
-                        ),
-                    ),
+                    (Line("f - f_des", c["err"] * fu, COLOURS[3], difference_of=diff),),
                     height=0.8,
                 ),
             ),
@@ -565,6 +617,7 @@ def time_history_charts(entry: LogReport, units: PageUnits, key: str) -> list[Ch
     out = []
     for i, (grows, vals, fs, t0_ns) in enumerate(groups):
         n = next(iter(vals.values())).size
+        axis, vals, note = _carried(TimeAxis((t0_ns - origin) * 1e-9, fs, n), vals, max_points)
         panels = []
         for row in grows:
             q = units.signal(row[0])
@@ -581,8 +634,8 @@ def time_history_charts(entry: LogReport, units: PageUnits, key: str) -> list[Ch
         out.append(
             Chart(
                 key if i == 0 else f"{key}-{i}",
-                f"{entry.name}: {entry.mode or 'unknown'} mode",
-                TimeAxis((t0_ns - origin) * 1e-9, fs, n),
+                f"{entry.name}: {entry.mode or 'unknown'} mode{note}",
+                axis,
                 tuple(panels),
                 spans=spans,
                 marks=marks,

@@ -13,7 +13,8 @@ re-cut on every zoom, so the samples themselves appear once a window is narrow e
 JSON layout of one chart (what ``charts.js`` reads)::
 
     {"key": str, "title": str,
-     "x": {"kind": "time", "t0": s, "fs": Hz, "n": int, "label": "time", "unit": "s"}
+     "x": {"kind": "time", "t0": s, "fs": Hz, "n": int, "label": "time", "unit": "s",
+           "per_point": 1 | k (k > 1: min/max of every k samples, a record too long)}
         | {"kind": "frequency", "values": [...], "log": bool, "label": str, "unit": str},
      "panels": [{"label": str, "unit": str, "axis": str, "axis_db": str,
                  "magnitude": bool, "log": bool, "height": float,
@@ -106,6 +107,7 @@ def chart_json(chart: Chart) -> dict[str, Any]:
             "n": ax.n,
             "label": "time",
             "unit": "s",
+            "per_point": ax.samples_per_point,
         }
     else:
         label, _, unit = ax.label.rpartition(" (")

@@ -869,16 +869,22 @@ def _force(d: ReportData, fig: Figures, u: PageUnits) -> str:
 
 
 def _time_histories(d: ReportData, fig: Figures, u: PageUnits) -> str:
-    from forcetune.report.figures import time_history_charts
+    from forcetune.report.figures import time_history_budget, time_history_charts
 
+    cap = time_history_budget(d.all_logs)
     out = [
         "<p>Every sample is in the page: long records are drawn through their min/max"
         " envelope of the visible window (every peak kept) and zooming in shows the samples"
         " themselves; the readout gives the sample nearest the cursor. Grey: the measured"
         " periods, red: limit events.</p>"
+        if cap is None
+        else f"<p>The logs hold more samples than the page carries: records longer than"
+        f" {cap} samples are carried as the smallest and largest of every few samples (the"
+        " title says how many; every peak kept), shorter ones and the zoom on the largest"
+        " error with every sample. Grey: the measured periods, red: limit events.</p>"
     ]
     for i, e in enumerate(d.all_logs):
-        for chart in time_history_charts(e, u, f"time-{i}"):
+        for chart in time_history_charts(e, u, f"time-{i}", cap):
             out.append(fig(chart, esc(chart.title)))
     return "".join(out)
 

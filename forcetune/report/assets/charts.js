@@ -218,7 +218,9 @@
           vals[y.line.label] = isNaN(v) ? null : v;
           parts.push(y.line.label + " " + fmt(v) + (yunit ? " " + yunit : ""));
         });
-        if (panel.envelope > 1) parts.push("(drawn: min/max of " + panel.envelope + " samples per point)");
+        if (x.per_point > 1) parts.push("(carried: min/max of every " + x.per_point + " samples)");
+        if (panel.envelope > 1)
+          parts.push("(drawn: min/max of " + panel.envelope + (x.per_point > 1 ? " carried points" : " samples") + " per pixel)");
       } else {
         var i = nearest(st.x, xv);
         el.dataset.x = String(st.x[i]);
