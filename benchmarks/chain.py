@@ -18,13 +18,13 @@ exactly as a user would run the commands):
 Printed side by side for each rig, in the same run: the measured ``|f/f_des|`` and phase
 error against the target (paper-case1 and the new rigs: +-2 %, +-3 deg; paper-case2:
 +-1 %, +-2 deg), next to the simulator's exact linear response of the same coefficients
-and tune's prediction, and next to **today's compensator** (``--equalise off``: the
-predictive form without the inner-loop equaliser, ``f/f_des = IL``) tuned from the same
-model and verified the same way; ``C2 = 1``; J1-J3; the designed delay and command gain;
-the rig-variation Monte Carlo of tune (the issue's target: valve bandwidth +-10 % and
-transport delay +-1 inner sample, 95 % of 200 draws stable and within +-5 %; and the
-default, which adds loop gain +-3 %); and the wall time of ``tune`` against the 30 s
-target.
+and tune's prediction, and next to **today's compensator** (``--equalise off``, optimised over
+the whole band as before attainability existed: the predictive form without the inner-loop
+equaliser, ``f/f_des = IL``) tuned from the same model and verified the same way;
+``C2 = 1``; J1-J3; the designed delay and command gain; the rig-variation Monte Carlo of
+tune (the issue's target: valve bandwidth +-10 % and transport delay +-1 inner sample, 95 %
+of 200 draws stable and within +-5 %; and the default, which adds loop gain +-3 %); and the
+wall time of ``tune`` against the 30 s target.
 
 Run: ``python benchmarks/chain.py [--seed 0] [--rigs NAME ...] [--perturb 0]``
 """
@@ -51,7 +51,14 @@ ROBUST_TARGET = 0.95
 
 
 def _range(d: dict) -> str:
+    if d.get("magnitude_min") is None:
+        return "not measured"
     return f"{d['magnitude_min']:.4f}-{d['magnitude_max']:.4f}"
+
+
+def _num(d: dict, key: str, fmt: str, scale: float = 1.0) -> str:
+    v = d.get(key)
+    return "-" if v is None else format(scale * v, fmt)
 
 
 def _row(label: str, *cells: str) -> str:
@@ -91,7 +98,9 @@ def chain(name: str, seed: int, perturb: int, work: Path) -> dict:
     )
     # Today's compensator from the same model, verified over the same band.
     t0 = time.perf_counter()
-    today = design(m, rig=rig, spec=spec, band_hz=band, equalise="off", force=True, seed=seed)
+    today = design(
+        m, rig=rig, spec=spec, band_hz=band, equalise="off", attainable=False, force=True, seed=seed
+    )
     t_today = time.perf_counter() - t0
     vt = verify(today.coefficients, rig, spec=spec, seed=seed + 2).summary()
     ex = s["exact_linear"]
@@ -120,20 +129,20 @@ def chain(name: str, seed: int, perturb: int, work: Path) -> dict:
     print(
         _row(
             "phase error vs designed delay, deg",
-            f"{s['phase_error_max_deg']:.2f}",
+            _num(s, "phase_error_max_deg", ".2f"),
             f"{ex['compensated']['phase_error_max_deg']:.2f}",
             f"{pred.phase_error_max_deg:.2f}",
-            f"{vt['phase_error_max_deg']:.2f}",
+            _num(vt, "phase_error_max_deg", ".2f"),
             f"<= {spec.phase_deg:g}",
         )
     )
     print(
         _row(
             "fraction of the target spec used",
-            f"{s['spec_ratio']:.2f}",
+            _num(s, "spec_ratio", ".2f"),
             f"{ex['compensated']['spec_ratio']:.2f}",
             f"{pred.spec_ratio:.2f}",
-            f"{vt['spec_ratio']:.2f}",
+            _num(vt, "spec_ratio", ".2f"),
             "<= 1",
         )
     )
@@ -162,10 +171,12 @@ def chain(name: str, seed: int, perturb: int, work: Path) -> dict:
         print(
             _row(
                 f"{label} (tuned / C2 = 1 / today)",
-                f"{format(scale * s[key], fmt)} / {format(scale * b[key], fmt)}"
-                f" / {format(scale * vt[key], fmt)}",
+                f"{_num(s, key, fmt, scale)} / {_num(b, key, fmt, scale)}"
+                f" / {_num(vt, key, fmt, scale)}",
             )
         )
+    for reason in vt["reasons"]:
+        print(f"  today: {reason}")
     if s["perturb"]:
         p = s["perturb"]
         print(_row(f"perturbed rigs ({p['n']}): pass", f"{p['passed']} of {p['n']}"))

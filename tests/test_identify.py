@@ -158,7 +158,7 @@ def test_bad_logs_are_refused(ms, clean2, log2):
         {k: dataclasses.replace(s, values=s.values[:24000]) for k, s in log2.signals.items()},
         attachments=log2.attachments,
     )
-    with pytest.raises(InputError, match="holds 1 whole measured period.*at least 2 are needed"):
+    with pytest.raises(InputError, match=r"holds 1 whole measured period.*at least 2 are needed"):
         identify([cut])
     # A load cell saturating at 8 N (the signal peaks near 12 N).
     f = log2.signals["f"].values

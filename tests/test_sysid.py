@@ -58,7 +58,7 @@ def test_excitation_is_located_with_offset_idle_time_and_late_start(ms, clean):
     with pytest.raises(InputError, match="not found in x_cmd"):
         locate_excitation(x, other)
     # 19.5 s: the file's first measured period (9-17 s) and half of the second.
-    with pytest.raises(InputError, match="holds 1 whole measured period.*ends 18.531 s into"):
+    with pytest.raises(InputError, match=r"holds 1 whole measured period.*ends 18\.531 s into"):
         locate_excitation(x[:20000], ms)
 
 
@@ -77,7 +77,7 @@ def test_a_log_shorter_than_its_excitation_is_found_where_it_starts(ms, clean):
     # Neither end of the file in the log: every whole-period shift fits as well.
     with pytest.raises(InputError, match="cannot be told from x_cmd: it fits as well"):
         locate_excitation(x[11000:32000], ms)
-    with pytest.raises(InputError, match="is 15.625 s long: 2 whole measured periods"):
+    with pytest.raises(InputError, match=r"is 15\.625 s long: 2 whole measured periods"):
         locate_excitation(x[:16000], ms)
     assert locate_excitation(x[: 2 * n_per + ms.measured_start], ms).periods == 2
 
