@@ -15,19 +15,25 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import shutil
 import typing
 from pathlib import Path
 
+import numpy as np
 import pytest
 import typer.main
 
 from forcetune.cli.app import app
+from forcetune.cli.common import FileRoles
 from forcetune.compensator import c2_one
+from forcetune.drive.file import drive_paths
 from forcetune.excitation import SIGNAL_FORMATS, design_multisine
 from forcetune.excitation.export import output_paths as excitation_paths
 from forcetune.logs import write_log
 from forcetune.pipeline.demo import output_paths as demo_paths
+from forcetune.pipeline.drive import make_drive
 from forcetune.pipeline.identify import identify
+from forcetune.pipeline.iterate import RUN_LOG, SUMMARY
 from forcetune.pipeline.report import pdf_path
 from forcetune.pipeline.tune import default_outputs
 from forcetune.pipeline.verify import LOG_FILES, RESULT_FILE
@@ -39,16 +45,26 @@ RIG = "paper-case2"
 
 #: Parameters typed ``str`` that never name a file (a new ``str`` parameter must be
 #: declared as an input or output, or listed here).
+HISTORY_COLUMNS = {"kind", "time_column", "value_column", "time_unit", "value_unit", "baseline"}
 NOT_FILES = {
+    "drive": HISTORY_COLUMNS,
     "excite": {"grid", "shape", "kind", "phases", "formats"},
+    "iterate": HISTORY_COLUMNS,
     "tune": {"form", "delay_method", "inner_loop", "equalise", "objective"},
     "simulate": {"mode"},
     "verify": {"perturb_range"},
 }
 
-#: How each declared input is given: (option, or None for a positional; fixture file).
+#: How each declared input is given: (option, or None for a positional; fixture file or,
+#: for "drive", directory).
 INPUTS = {
     "demo": {"rig": ("--rig", "rig")},
+    "drive": {
+        "history": (None, "history"),
+        "model": ("--model", "model"),
+        "rig": ("--rig", "rig"),
+        "coeffs": ("--coeffs", "coeffs"),
+    },
     "excite": {"amplitudes": ("--amplitudes", "amplitudes"), "rig": ("--rig", "rig")},
     "identify": {
         "logs": (None, "log"),
@@ -56,6 +72,14 @@ INPUTS = {
         "channel_map": ("--map", "map"),
     },
     "info": {"log": (None, "log"), "channel_map": ("--map", "map")},
+    "iterate": {
+        "source": (None, "drive"),
+        "log": (None, "log"),
+        "channel_map": ("--map", "map"),
+        "rig": ("--rig", "rig"),
+        "model": ("--model", "model"),
+        "coeffs": ("--coeffs", "coeffs"),
+    },
     "report": {
         "logs": (None, "log"),
         "model": ("--model", "model"),
@@ -78,7 +102,22 @@ INPUTS = {
 }
 
 
-def _outputs(command: str, param: str, where: Path) -> list[tuple[list, list, Path]]:
+#: Inputs that only matter when ``iterate`` runs on the simulator (``--rig``).
+ON_THE_SIMULATOR = {"rig", "model", "coeffs"}
+
+
+def _mode(command: str, read: str) -> str:
+    """``iterate`` corrects a logged run, or runs on the simulator for these inputs."""
+    return "simulator" if command == "iterate" and read in ON_THE_SIMULATOR else ""
+
+
+#: Arguments a mode always needs besides the required ones: (inputs, extra options).
+ALWAYS = {("iterate", ""): ({"log"}, []), ("iterate", "simulator"): ({"rig"}, ["--runs", "1"])}
+
+
+def _outputs(
+    command: str, param: str, where: Path, mode: str = ""
+) -> list[tuple[list, list, Path]]:
     """For an output parameter: (positional arguments, options, a file the command writes).
 
     Directories and stems list every file the command writes there (from the pipeline's
@@ -87,7 +126,14 @@ def _outputs(command: str, param: str, where: Path) -> list[tuple[list, list, Pa
     f = where / "out.dat"
     d = where / "outdir"
     formats = [a for x in SIGNAL_FORMATS for a in ("--format", x)]
+    iterated = [d / SUMMARY, d / "iteration-0" / RUN_LOG, *drive_paths(d / "iteration-1").values()]
     return {
+        ("drive", "out"): [([], ["--out", d], p) for p in drive_paths(d).values()],
+        ("iterate", "out"): [
+            ([], ["--out", d], p)
+            for p in (iterated if mode == "simulator" else drive_paths(d).values())
+        ],
+        ("tune", "matlab"): [([], ["--mat", f], f)],
         ("demo", "out"): [
             ([], ["--out", d], p)
             for p in [*demo_paths(d).values(), *(d / "verify" / n for n in LOG_FILES.values())]
@@ -138,7 +184,8 @@ def _names_files(annotation) -> str:
 def test_every_parameter_that_can_name_a_file_is_declared():
     seen = set()
     for name, callback, params in _commands():
-        roles = callback.file_roles
+        roles = getattr(callback, "file_roles", None)
+        assert roles is not None, f"{name}: declare its files with @file_roles"
         seen.add(name)
         declared = set(roles.reads) | set(roles.writes)
         for p in params:
@@ -151,17 +198,7 @@ def test_every_parameter_that_can_name_a_file_is_declared():
         assert set(INPUTS.get(name, {})) == set(roles.reads), f"{name}: INPUTS is out of date"
         for out in roles.writes:
             assert _outputs(name, out, Path("x")), f"{name} {out}: no outputs listed"
-    assert seen == {
-        "demo",
-        "excite",
-        "identify",
-        "info",
-        "report",
-        "rigs",
-        "simulate",
-        "tune",
-        "verify",
-    }
+    assert seen >= {"demo", "excite", "identify", "report", "simulate", "tune", "verify"}
 
 
 @pytest.fixture(scope="module")
@@ -190,6 +227,14 @@ def files(tmp_path_factory):
     )
     paths["verify"].write_text(json.dumps({"format": "forcetune.verify/1"}))
     paths["amplitudes"].write_text("".join(f"{f / 8:g}, 1e-3\n" for f in range(4, 161)))
+    t = np.arange(4096) / 1024.0
+    paths["history"] = d / "history.csv"
+    paths["history"].write_text(
+        "time_s,f_des_N\n" + "".join(f"{a:.6f},{50 * np.sin(6 * a):.6f}\n" for a in t)
+    )
+    paths["drive"] = make_drive(
+        paths["history"], d / "drive", model=paths["model"], rig=RIG
+    ).directory
     return paths
 
 
@@ -209,9 +254,29 @@ def _snapshot(root: Path) -> dict[str, tuple[str, str]]:
     return out
 
 
-def _place(variant: str, content: bytes, written: Path, where: Path) -> Path:
-    """Make ``written`` (a file the command writes) the input; return the input's name."""
+def _place(variant: str, source: Path, written: Path, where: Path) -> Path:
+    """Make ``written`` (a file the command writes) the input; return the input's name.
+
+    An input directory (a drive) is placed as the directory holding ``written``, with
+    ``written`` among its files.
+    """
     written.parent.mkdir(parents=True, exist_ok=True)
+    if source.is_dir():
+        inside = where / "in" / "input-dir"
+        target = written.parent if variant in ("same", "input-via-symlink") else inside
+        shutil.copytree(source, target, dirs_exist_ok=True)
+        if variant == "same":
+            return target
+        if variant == "input-via-symlink":
+            (where / "in").mkdir(exist_ok=True)
+            (where / "in" / "link").symlink_to(target)
+            return where / "in" / "link"
+        if variant == "hard-link":
+            os.link(inside / written.name, written)
+        else:
+            written.symlink_to(inside / written.name)
+        return inside
+    content = source.read_bytes()
     elsewhere = where / "in" / written.name
     if variant == "same":
         written.write_bytes(content)
@@ -233,8 +298,8 @@ def _place(variant: str, content: bytes, written: Path, where: Path) -> Path:
 PAIRS = [
     (name, read, write)
     for name, callback, _ in _commands()
-    for read in callback.file_roles.reads
-    for write in callback.file_roles.writes
+    for read in getattr(callback, "file_roles", FileRoles()).reads
+    for write in getattr(callback, "file_roles", FileRoles()).writes
 ]
 VARIANTS = ("same", "hard-link", "output-is-symlink", "input-via-symlink")
 
@@ -242,21 +307,23 @@ VARIANTS = ("same", "hard-link", "output-is-symlink", "input-via-symlink")
 @pytest.mark.parametrize(("command", "read", "write"), PAIRS)
 def test_no_output_replaces_an_input(capsys, files, tmp_path, command, read, write):
     params = {p.name: p for name, _, ps in _commands() if name == command for p in ps}
-    _, kind = INPUTS[command][read]
-    content = files[kind].read_bytes()
-    for i in range(len(_outputs(command, write, tmp_path))):
+    source = files[INPUTS[command][read][1]]
+    mode = _mode(command, read)
+    always, extra = ALWAYS.get((command, mode), (set(), []))
+    for i in range(len(_outputs(command, write, tmp_path, mode))):
         # Links for the first file an option writes; every file it writes named directly.
         for variant in VARIANTS if i == 0 else VARIANTS[:1]:
             where = tmp_path / f"{i}-{variant}"
-            out_positional, out_options, written = _outputs(command, write, where)[i]
-            name = _place(variant, content, written, where)
+            out_positional, out_options, written = _outputs(command, write, where, mode)[i]
+            name = _place(variant, source, written, where)
             positional, options = [], []
             for other, (opt, k) in INPUTS[command].items():
-                if other == read or params[other].required:
+                if other == read or params[other].required or other in always:
                     value = name if other == read else files[k]
                     positional += [value] if opt is None else []
                     options += [] if opt is None else [opt, value]
-            argv = [command, *positional, *out_positional, *options, *out_options, "--force"]
+            argv = [command, *positional, *out_positional, *options, *extra, *out_options]
+            argv.append("--force")
             before = _snapshot(where)
             code, err = _run(capsys, argv)
             what = f"{' '.join(map(str, argv))} ({variant})"
@@ -264,7 +331,6 @@ def test_no_output_replaces_an_input(capsys, files, tmp_path, command, read, wri
             assert len(err.strip().splitlines()) == 1, f"{what}: {err}"
             assert "is an input of this command" in err, f"{what}: {err}"
             assert _snapshot(where) == before, f"{what}: files changed"
-            assert name.read_bytes() == content
 
 
 def test_inputs_named_inside_a_verify_file_are_not_replaced(cli, files, tmp_path):

@@ -7,7 +7,7 @@ from typing import Any
 
 import typer
 
-from forcetune.cli.common import handle_errors, print_json, print_table
+from forcetune.cli.common import file_roles, handle_errors, print_json, print_table
 from forcetune.cli.strict import number
 from forcetune.history import DEFAULT_TAPER_S, ColumnMap
 from forcetune.pipeline.drive import make_drive
@@ -144,6 +144,7 @@ def print_error(label: str, e: dict) -> None:
 
 
 @handle_errors
+@file_roles(reads=("history", "model", "rig", "coeffs"), writes=("out",))
 def drive(
     history: str = typer.Argument(
         ...,

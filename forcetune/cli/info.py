@@ -31,9 +31,11 @@ def _opt(v) -> str:
     return "" if v is None else f"{v:.6g}" if isinstance(v, float) else str(v)
 
 
-def _suggest(log: Path, target: str, json_out: bool, force: bool) -> None:
+def _suggest(
+    log: Path, target: str, json_out: bool, force: bool, channel_map: Path | None = None
+) -> None:
     if target != _STDOUT:
-        check_new([target], force, inputs=[log])  # before the survey
+        check_new([target], force, inputs=[log, channel_map])  # before the survey
     s = survey(log)
     text = starter_map(s)
     if json_out:
@@ -97,7 +99,7 @@ def info(
     signals can be combined.
     """
     if suggest_map:
-        _suggest(log, str(map_file) if map_file else _STDOUT, json_out, force)
+        _suggest(log, str(map_file) if map_file else _STDOUT, json_out, force, channel_map)
         return
     if map_file is not None:
         raise InputError(f"unexpected argument {map_file} (a FILE goes with --suggest-map)")

@@ -7,7 +7,7 @@ from pathlib import Path
 import typer
 
 from forcetune.cli import drive as drive_cli
-from forcetune.cli.common import handle_errors, print_json, print_table
+from forcetune.cli.common import file_roles, handle_errors, print_json, print_table
 from forcetune.cli.strict import number
 from forcetune.drive import DEFAULT_SMOOTHING_HZ
 from forcetune.pipeline.iterate import iterate_log, iterate_simulated
@@ -34,6 +34,7 @@ HEADER = ["iteration", "J1 (ms)", "J2 %", "in band %", "outside %", "J3 %",
 
 
 @handle_errors
+@file_roles(reads=("source", "log", "channel_map", "rig", "model", "coeffs"), writes=("out",))
 def iterate(
     source: str = typer.Argument(
         ...,

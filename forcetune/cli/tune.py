@@ -14,7 +14,9 @@ from forcetune.pipeline.tune import tune as run_tune
 
 
 @handle_errors
-@file_roles(reads=("model", "excitation", "rig"), writes=("out", "baseline_out", "header"))
+@file_roles(
+    reads=("model", "excitation", "rig"), writes=("out", "baseline_out", "header", "matlab")
+)
 def tune(
     model: Path = typer.Argument(..., help="Identified model (forcetune.model/1 JSON)."),
     out: Path = typer.Option(
