@@ -143,6 +143,35 @@ def demo(
             "verdict",
         ],
     )
+    fh = summary.get("force_history")
+    if fh:
+        src = fh["source"]
+        typer.echo(
+            f"\nEffective force of {src.get('file', 'the record')} ({fh['duration_s']:g} s, f_des RMS"
+            f" {fh['rms_N']:.4g} N): J1-J3 over the record"
+        )
+        hist_rows = []
+        for method, r in fh["runs"].items():
+            if r.get("failure"):
+                hist_rows.append([method, "-", "-", "-", "-", r["failure"]])
+                continue
+            it = r.get("iteration")
+            hist_rows.append(
+                [
+                    method + (f" ({it})" if it else ""),
+                    f"{100 * r['J2_aligned']:.2f} %",
+                    f"{100 * r['J3_aligned']:.2f} %",
+                    f"{r['J1_delay_ms']:.3f}",
+                    f"{100 * r['J2_nrms_error']:.2f} %",
+                    f"{100 * r['J2_in_band']:.2f} %",
+                ]
+            )
+        print_table(
+            hist_rows,
+            header=["method", "J2 after J1", "J3 after J1", "J1, ms", "J2", "J2 in band"],
+        )
+        if fh.get("verdict"):
+            typer.echo(f"  drive iteration: {fh['verdict']}")
     for reason in summary["reasons"]:
         typer.echo(f"  fail: {reason}")
     for n in summary["notes"]:

@@ -55,7 +55,7 @@ def _table(result: VerifyResult) -> None:
 
 
 @handle_errors
-@file_roles(reads=("coeffs", "rig"), writes=("out",))
+@file_roles(reads=("coeffs", "rig", "history", "model"), writes=("out",))
 def verify(
     coeffs: Path = typer.Argument(..., help="Coefficient file (forcetune.coefficients/1)."),
     rig: str = typer.Option(
@@ -117,6 +117,21 @@ def verify(
         None, "--out", "-o", help="Directory for verify.json and the four force-run logs."
     ),
     force: bool = typer.Option(False, "--force", help="Replace existing files in --out."),
+    history: str = typer.Option(
+        None,
+        "--history",
+        help="Also play a force history or ground-motion record (CSV/NPZ/MAT/.AT2, or"
+        " kanai-tajimi) with the compensator and C2 = 1, scored by J1-J3.",
+    ),
+    model: Path = typer.Option(
+        None, "--model", help="Identified model: --history's zero-delay drive too."
+    ),
+    iterate: int = typer.Option(
+        0, "--iterate", min=0, max=20, help="Runs of the iterated drive after the zero-delay one."
+    ),
+    mass: float = typer.Option(
+        None, "--mass", help="Mass of a ground motion's effective force, kg (default m_st)."
+    ),
     json_out: bool = typer.Option(False, "--json", help="Print a machine-readable summary."),
 ) -> None:
     """Check a compensator on the simulated rig: f/f_des against a spec, next to C2 = 1.
@@ -139,6 +154,10 @@ def verify(
         periods=periods,
         transient_periods=transient_periods,
         random_period_s=random_period,
+        history=history,
+        model=model,
+        iterations=iterate,
+        mass_kg=mass,
         out_dir=out,
         force=force,
     )
@@ -148,6 +167,39 @@ def verify(
         _report(result)
     if not result.passed:
         raise typer.Exit(1)
+
+
+def _history_table(result: VerifyResult) -> None:
+    h = result.history
+    src = h.history.source
+    typer.echo(
+        f"force history {src.get('file', '')}: {h.history.duration_s:g} s, f_des RMS"
+        f" {h.history.rms:.4g} N; J1-J3 over the record (J2 and J3 after the J1 delay first)"
+    )
+    rows = []
+    for r in h.runs:
+        e = r.error
+        if e is None:
+            rows.append([r.method, "-", "-", "-", "-", "-", r.failure or ""])
+            continue
+        i = e.indices
+        rows.append(
+            [
+                r.method + ("" if r.iteration in (None, 0) else f" ({r.iteration})"),
+                _num(i.nrms_error_aligned, ".2f", 100),
+                _num(i.peak_error_aligned, ".2f", 100),
+                _num(i.delay_ms, ".3f"),
+                _num(i.nrms_error, ".2f", 100),
+                _num(i.peak_error, ".2f", 100),
+                _num(e.in_band, ".2f", 100),
+            ]
+        )
+    print_table(
+        rows,
+        header=["method", "J2 aligned %", "J3 aligned %", "J1 ms", "J2 %", "J3 %", "J2 in band %"],
+    )
+    if h.verdict:
+        typer.echo(f"drive iteration: {h.verdict}")
 
 
 def _report(result: VerifyResult) -> None:
@@ -206,6 +258,8 @@ def _report(result: VerifyResult) -> None:
             f" 95th percentile {_num(pct['95'], '.2f', 100)} %; worst phase error median"
             f" {_num(ph['50'], '.2f')} deg, 95th percentile {_num(ph['95'], '.2f')} deg"
         )
+    if result.history is not None:
+        _history_table(result)
     for w in result.warnings:
         typer.echo(f"warning: {w}")
     for f in result.files:

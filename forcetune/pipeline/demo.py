@@ -34,7 +34,7 @@ from forcetune.pipeline.identify import IdentifyResult, identify, read_logs
 from forcetune.pipeline.report import ReportResult, report
 from forcetune.pipeline.simulate import SimulateRun, simulate_to_log
 from forcetune.pipeline.tune import SpecNotMet, TuneResult, tune
-from forcetune.pipeline.verify import LOG_FILES, VerifyResult, verify
+from forcetune.pipeline.verify import HISTORY_LOG_FILES, LOG_FILES, VerifyResult, verify
 from forcetune.rig import DEFAULT_RIG, Rig, load_rig
 from forcetune.simulator.response import true_parameters
 
@@ -44,9 +44,17 @@ STEPS = {
     "simulate": "play it on the simulated rig (position mode)",
     "identify": "identify inner loop, structure and k_LC",
     "tune": "tune the compensator",
-    "verify": "verify force control on the simulator (vs C2 = 1)",
+    "verify": "verify force control on the simulator (vs C2 = 1; and the bundled"
+    " ground-motion record as a force history, also as zero-delay and iterated drives)",
     "report": "write the report",
 }
+
+#: The force history of the demo's effective-force step: the bundled record, whose effective
+#: force on the identified mass is played with the compensator, with C2 = 1, and as the
+#: zero-delay drive iterated on the rig.
+DEMO_HISTORY = "kanai-tajimi"
+#: Runs of the iterated drive after the zero-delay one.
+HISTORY_ITERATIONS = 3
 
 #: Acceptance targets of the bundled rigs (issue 6): magnitude and phase tolerance.
 TARGETS = {"paper-case1": Spec(0.02, 3.0), "paper-case2": Spec(0.01, 2.0)}
@@ -183,6 +191,7 @@ class DemoResult:
                 "designed_delay_s": t["designed_delay_s"],
             },
             "reasons": v["reasons"],
+            "force_history": v.get("history"),
             "notes": list(self.notes),
             "warnings": list(self.identified.model.warnings) + list(v["warnings"]),
             "report_bytes": None if self.reported is None else self.reported.size_bytes,
@@ -199,6 +208,7 @@ def demo(
     seed: int = 0,
     spec: Spec | None = None,
     write_report: bool = True,
+    history: str | os.PathLike | None = DEMO_HISTORY,
     force: bool = False,
     progress: Progress | None = None,
 ) -> DemoResult:
@@ -217,6 +227,9 @@ def demo(
         else :data:`DEFAULT_SPEC`.
     write_report : bool
         Write ``report.html`` (the slowest step).
+    history : path-like or None
+        The force history of the effective-force step (default the bundled record,
+        :data:`DEMO_HISTORY`; None: no such step).
     force : bool
         Replace artefacts of an earlier demo in ``out_dir``.
     progress : callable, optional
@@ -237,7 +250,10 @@ def demo(
         raise InputError(f"{out_dir} is not a directory")
     check_new(
         [p for k, p in files.items() if write_report or k != "report"]
-        + [files["verify"].parent / name for name in LOG_FILES.values()],
+        + [
+            files["verify"].parent / name
+            for name in (*LOG_FILES.values(), *HISTORY_LOG_FILES.values())
+        ],
         force,
         inputs=[rig if isinstance(rig, (str, os.PathLike)) else None],
     )
@@ -298,6 +314,9 @@ def demo(
             rig,
             spec=spec,
             seed=seed + 2,
+            history=history,
+            model=files["model"] if history is not None else None,
+            iterations=HISTORY_ITERATIONS if history is not None else 0,
             out_dir=files["verify"].parent,
             force=force,
         ),

@@ -47,9 +47,11 @@ from forcetune.compensator.prediction import Spec, TrackingError, tracking_error
 from forcetune.errors import InputError
 from forcetune.excitation import Multisine
 from forcetune.fileio import check_new, jsonable, write_outputs
+from forcetune.history import load_history
 from forcetune.logs import write_log
 from forcetune.rig import Rig, load_rig
 from forcetune.simulator import force_frf, force_loop_poles
+from forcetune.sysid.model import IdentifiedModel, load_model
 from forcetune.verify.check import (
     ForceCheck,
     ForceRun,
@@ -58,6 +60,7 @@ from forcetune.verify.check import (
     measure_random,
     run_force_test,
 )
+from forcetune.verify.history import HistoryCheck, check_history
 from forcetune.verify.model_match import rig_model_mismatch
 from forcetune.verify.perturb import EnsembleCheck, parse_ranges, perturbed_rigs
 from forcetune.verify.plan import LIMIT_FRACTION, ForcePlan, limit_uses, plan_force
@@ -71,6 +74,13 @@ LOG_FILES = {
     "compensated_random": "force-random.mcap",
     "baseline_multisine": "baseline-multisine.mcap",
     "baseline_random": "baseline-random.mcap",
+}
+#: Logs of a force history's runs (``history``), by role.
+HISTORY_LOG_FILES = {
+    "history_tuned": "history-tuned.mcap",
+    "history_c2_one": "history-c2one.mcap",
+    "history_zero_delay_drive": "history-drive.mcap",
+    "history_iterated_drive": "history-iterated.mcap",
 }
 DEFAULT_BAND_HZ = (0.5, 20.0)
 DEFAULT_PERIOD_S = 8.0
@@ -202,6 +212,8 @@ class VerifyResult:
         The simulator's exact linear ``f/f_des`` (at the lines, and between them).
     seed : int
     noise : bool
+    history : HistoryCheck, optional
+        A force history played every way (:mod:`forcetune.verify.history`).
     warnings : list of str
     files : list of Path
     wall_s : float
@@ -224,6 +236,7 @@ class VerifyResult:
     exact: dict[str, Any]
     seed: int
     noise: bool
+    history: HistoryCheck | None = None
     warnings: list[str] = field(default_factory=list)
     files: list[Path] = field(default_factory=list)
     wall_s: float = float("nan")
@@ -328,13 +341,15 @@ class VerifyResult:
         d["excitation"] = self._excitations()
         d["exact_linear"] = self.exact
         d["perturb"] = None if self.ensemble is None else self.ensemble.to_dict()
+        d["history"] = None if self.history is None else self.history.to_dict()
         d["frf"] = {}
         for prefix, checks in (("", self._linear), ("nonlinear_", self.nonlinear or {})):
             for label, check in checks.items():
                 frf = check.multisine.frf
                 d["frf"][prefix + label] = None if frf is None else frf.to_dict()
         written = {Path(f).name for f in self.files}
-        logs = {k: v for k, v in _log_names(self.nonlinear is not None).items() if v in written}
+        names = {**_log_names(self.nonlinear is not None), **HISTORY_LOG_FILES}
+        logs = {k: v for k, v in names.items() if v in written}
         d["logs"] = logs or None
         d["warnings"] = list(self.warnings)
         d["toolkit_version"] = __version__
@@ -433,6 +448,10 @@ def verify(
     transient_periods: int = DEFAULT_TRANSIENT_PERIODS,
     random_period_s: float = RANDOM_PERIOD_S,
     phase_method: str = "schroeder",
+    history: str | os.PathLike | None = None,
+    model: str | os.PathLike | IdentifiedModel | None = None,
+    iterations: int = 0,
+    mass_kg: float | None = None,
     out_dir: str | os.PathLike | None = None,
     force: bool = False,
 ) -> VerifyResult:
@@ -472,6 +491,18 @@ def verify(
         Length of the analysed random-force record, s (0: no random-force test).
     phase_method : {"schroeder", "optimised", "random"}
         Phases of the multisine.
+    history : path-like, optional
+        A force history or ground-motion record (or ``kanai-tajimi``,
+        :func:`forcetune.history.load_history`) played too, with the compensator and
+        with ``C2 = 1``, and with ``model`` as the zero-delay drive and the iterated drive
+        (:mod:`forcetune.verify.history`); scored by J1-J3 over the record.
+    model : path-like or IdentifiedModel, optional
+        The identified model, for the drives of ``history``.
+    iterations : int
+        Runs of the iterated drive after the zero-delay one.
+    mass_kg : float, optional
+        Mass of a ground motion's effective force, kg (default the model's, else the
+        coefficient file's ``m_st``).
     out_dir : path-like, optional
         Directory for ``verify.json`` and the force-run logs.
     force : bool
@@ -493,7 +524,9 @@ def verify(
         names = [RESULT_FILE, *_log_names(nonlinear).values()]
         if random_period_s == 0:
             names = [n for n in names if "random" not in n]
-        read = [x for x in (coefficients, rig) if isinstance(x, (str, os.PathLike))]
+        if history is not None:
+            names += list(HISTORY_LOG_FILES.values())
+        read = [x for x in (coefficients, rig, history, model) if isinstance(x, (str, os.PathLike))]
         check_new([Path(out_dir) / n for n in names], force, inputs=read)
     coeffs, source, coeff_file = _load_coefficients(coefficients)
     rig = load_rig(rig) if not isinstance(rig, Rig) else rig
@@ -557,6 +590,14 @@ def verify(
         ensemble = EnsembleCheck(ensemble_rigs, runs, seed, ranges, perturb_pass)
     exact = _exact(rig, coeffs, baseline, ms, band, tau_d, spec, compensated.multisine)
     warnings += _notes(compensated, [base_check, *(nl_checks or {}).values()], exact)
+    hist_check = None
+    if history is not None:
+        hist_check = _history(
+            rig, history, model, coeffs, baseline, iterations, mass_kg, seed, noise, nonlinear
+        )
+        warnings += [
+            f"force history, {r.method}: {r.failure}" for r in hist_check.runs if r.failure
+        ]
 
     result = VerifyResult(
         coefficients=coeffs,
@@ -576,6 +617,7 @@ def verify(
         exact=exact,
         seed=seed,
         noise=noise,
+        history=hist_check,
         warnings=warnings,
     )
     files = _write(result, Path(out_dir), force) if out_dir is not None else []
@@ -705,6 +747,42 @@ class _Tests:
         return dataclasses.replace(run, failure=unstable) if unstable else run
 
 
+def _history_role(method: str) -> str:
+    """``history_<method>`` with the method's name made an identifier."""
+    return "history_" + {"C2 = 1": "c2_one"}.get(method, method.replace(" ", "_").replace("-", "_"))
+
+
+def _history(
+    rig: Rig,
+    history: str | os.PathLike,
+    model: str | os.PathLike | IdentifiedModel | None,
+    coeffs: Coefficients,
+    baseline: Coefficients,
+    iterations: int,
+    mass_kg: float | None,
+    seed: int,
+    noise: bool,
+    nonlinear: bool,
+) -> HistoryCheck:
+    """Load the history (and model) and play it every way."""
+    mod = None
+    if model is not None:
+        mod = model if isinstance(model, IdentifiedModel) else load_model(model)
+    st = (coeffs.model or {}).get("structure") if isinstance(coeffs.model, dict) else None
+    m_st = mod.structure.m_st if mod is not None else (st or {}).get("m_st")
+    hist = load_history(
+        history,
+        rig.controller.outer_rate_hz,
+        mass_kg=mass_kg,
+        default_mass_kg=m_st if isinstance(m_st, int | float) else None,
+    )
+    pairs = {"tuned": coeffs, "C2 = 1": baseline}
+    return check_history(
+        rig, hist, pairs, model=mod, iterations=iterations, seed=seed + 200, noise=noise,
+        nonlinear=nonlinear,
+    )  # fmt: skip
+
+
 def _notes(compensated: ForceCheck, others: list[ForceCheck], exact: dict) -> list[str]:
     """Warnings: the runs' own, a verdict within the noise, the spec left between lines."""
     out = [n for check in (compensated, *others) for r in check.runs for n in r.notes]
@@ -729,12 +807,15 @@ def _notes(compensated: ForceCheck, others: list[ForceCheck], exact: dict) -> li
 
 def _write(result: VerifyResult, out_dir: Path, force: bool) -> list[Path]:
     """verify.json and the nominal runs' logs, all or none."""
-    runs = result.runs
-    names = {k: v for k, v in _log_names(result.nonlinear is not None).items() if k in runs}
+    logs = {k: r.log for k, r in result.runs.items()}
+    if result.history is not None:
+        logs.update({_history_role(r.method): r.log for r in result.history.runs if r.log})
+    names = {**_log_names(result.nonlinear is not None), **HISTORY_LOG_FILES}
+    names = {k: v for k, v in names.items() if k in logs}
     with tempfile.TemporaryDirectory(prefix="forcetune-verify-") as tmp:
         staged = {}
         for key, name in names.items():
-            staged[out_dir / name] = write_log(runs[key].log, Path(tmp) / name)
+            staged[out_dir / name] = write_log(logs[key], Path(tmp) / name)
         final = [out_dir / RESULT_FILE, *staged]
         d = dataclasses.replace(result, files=final).to_dict()
         text = (json.dumps(d, indent=2) + "\n").encode("utf-8")

@@ -174,13 +174,20 @@ class LogReport:
 
     @property
     def is_force(self) -> bool:
-        """A force-control run with both ``f`` and ``f_des``."""
-        return self.mode == "force" and {"f", "f_des"} <= set(self.log.signals)
+        """A run tracking a desired force, with both ``f`` and ``f_des``: a force-control
+        run, or a drive played in position mode whose log names its method."""
+        tracked = self.mode == "force" or bool(self.log.metadata.get("method"))
+        return tracked and {"f", "f_des"} <= set(self.log.signals)
 
     @property
     def compensation(self) -> str | None:
-        """``C2 = 1``, ``compensated`` or ``None`` (not a force run, or no coefficients)."""
-        if not self.is_force or self.coefficients is None:
+        """``C2 = 1``, ``compensated``, a drive's method, or ``None`` (not a force run, or
+        no coefficients)."""
+        if not self.is_force:
+            return None
+        if self.mode != "force":
+            return str(self.log.metadata["method"])
+        if self.coefficients is None:
             return None
         return C2_ONE if is_c2_one(self.coefficients) else COMPENSATED
 

@@ -43,10 +43,10 @@ RESULT_KEYS = (
     "magnitude_min",
     "magnitude_max",
     "phase_error_max_deg",
-    "nrms_error",
-    "peak_error",
-    "delay_ms",
 )
+#: The random-force figures of one run: null in the file when verify ran no random force
+#: (``--random-period 0``), NaN here then.
+RANDOM_KEYS = ("nrms_error", "peak_error", "delay_ms")
 
 #: Figures of one run that older verify files do not hold (read when present).
 OPTIONAL_RESULT_KEYS = ("nrms_error_aligned", "peak_error_aligned")
@@ -68,9 +68,9 @@ class RunResult:
     phase_error_max_deg : float
         Largest ``|angle(f/f_des) + 2 pi f tau_d|``, degrees.
     nrms_error, peak_error : float
-        J2 and J3 of the random-force run.
+        J2 and J3 of the random-force run (NaN: no random force was run).
     delay_ms : float
-        J1 of the random-force run, ms.
+        J1 of the random-force run, ms (NaN: none).
     nrms_error_aligned, peak_error_aligned : float or None
         J2 and J3 after ``f_des`` is delayed by J1 (``None``: not in the file).
     magnitude_min_hz, magnitude_max_hz : float or None
@@ -261,6 +261,11 @@ def _run(d: dict[str, Any], source: str, prefix: str) -> RunResult:
         if key not in d:
             raise KeyError(prefix + key)
         values[key] = _number(d[key], source, prefix + key)
+    for key in RANDOM_KEYS:
+        if key not in d:
+            raise KeyError(prefix + key)
+        v = d[key]
+        values[key] = math.nan if v is None else _number(v, source, prefix + key)
     for key in (*OPTIONAL_RESULT_KEYS, "magnitude_min_hz", "magnitude_max_hz"):
         v = d.get(key)
         # NaN is how verify writes a figure it could not measure.
