@@ -98,7 +98,12 @@ INPUTS = {
         "excitation": ("--excitation", "excitation"),
         "rig": ("--rig", "rig"),
     },
-    "verify": {"coeffs": (None, "coeffs"), "rig": ("--rig", "rig")},
+    "verify": {
+        "coeffs": (None, "coeffs"),
+        "rig": ("--rig", "rig"),
+        "history": ("--history", "history"),
+        "model": ("--model", "model"),
+    },
 }
 
 
