@@ -23,7 +23,7 @@ import numpy as np
 import pytest
 import typer.main
 
-from forcetune.cli.app import app
+from forcetune.cli.app import COMMANDS, app, command_function
 from forcetune.cli.common import FileRoles
 from forcetune.compensator import c2_one
 from forcetune.drive.file import drive_paths
@@ -165,8 +165,8 @@ GROUP = typer.main.get_command(app)
 
 
 def _commands():
-    for info in app.registered_commands:
-        yield info.name, info.callback, GROUP.commands[info.name].params
+    for name in COMMANDS:
+        yield name, command_function(name), GROUP.commands[name].params
 
 
 def _run(capsys, argv: list) -> tuple[int, str]:

@@ -1,5 +1,9 @@
 """What every command shares: error handling, the files it reads and writes, JSON summaries
-and aligned tables."""
+and aligned tables.
+
+Light on purpose: a command that needs no numerics (``rigs``) starts without numpy, so
+:mod:`forcetune.fileio` is imported when a command runs, not when it is defined.
+"""
 
 from __future__ import annotations
 
@@ -15,7 +19,6 @@ from typing import Any
 import typer
 
 from forcetune.errors import ForcetuneError
-from forcetune.fileio import command_inputs, jsonable
 
 
 def handle_errors(func: Callable) -> Callable:
@@ -88,6 +91,8 @@ def file_roles(reads: Sequence[str] = (), writes: Sequence[str] = ()) -> Callabl
         def wrapper(*args: Any, **kwargs: Any) -> Any:
             bound = inspect.signature(func).bind_partial(*args, **kwargs)
             read = [p for name in roles.reads for p in _paths(bound.arguments.get(name))]
+            from forcetune.fileio import command_inputs
+
             with command_inputs(read):
                 return func(*args, **kwargs)
 
@@ -99,6 +104,8 @@ def file_roles(reads: Sequence[str] = (), writes: Sequence[str] = ()) -> Callabl
 
 def print_json(summary: dict[str, Any]) -> None:
     """Print a machine-readable summary on stdout."""
+    from forcetune.fileio import jsonable
+
     typer.echo(json.dumps(jsonable(summary), indent=2))
 
 

@@ -23,13 +23,12 @@ import numpy as np
 from scipy.fft import irfft
 
 from forcetune.errors import InputError
+from forcetune.rig.limits import LIMIT_QUANTITIES
 
 #: Oversampling of the band-limited reconstruction.  The drive is rolled off far below
 #: Nyquist (40 Hz against 512 Hz by default), so between samples the peaks rise by at
 #: most ``1 - cos(pi f_end / fs)`` (0.8 %) without it and 0.05 % with 4.
 OVERSAMPLE = 4
-#: The derivative of the signal each limit bounds (0: the signal itself).
-LIMIT_QUANTITIES = {"stroke": 0, "velocity": 1, "acceleration": 2, "force": 0}
 
 
 @dataclass(frozen=True)
@@ -164,7 +163,7 @@ def limit_peaks(
         for q in quantities:
             if q not in limits:
                 continue
-            value, t = peak(spec, n_fft, samples, fs, LIMIT_QUANTITIES[q])
+            value, t = peak(spec, n_fft, samples, fs, LIMIT_QUANTITIES[q].derivative)
             out.append(LimitPeak(q, name, value, float(limits[q]), _units(q, name), t,
                                  record_start_s, predicted))  # fmt: skip
     return out

@@ -8,52 +8,14 @@ fades.  Velocity and acceleration are the exact time derivatives of that reconst
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from forcetune.errors import InputError
 from forcetune.excitation.crest import periodic_signal
 from forcetune.excitation.multisine import OVERSAMPLE, Multisine
-
-#: What each limit bounds: (unit, kinds it applies to, what it means).
-LIMIT_QUANTITIES = {
-    "stroke": ("m", ("position",), "displacement from mid-stroke"),
-    "velocity": ("m/s", ("position",), "piston velocity"),
-    "acceleration": ("m/s^2", ("position",), "piston acceleration"),
-    "force": ("N", ("force",), "force"),
-}
-
-
-@dataclass(frozen=True)
-class RigLimits:
-    """Limits of a rig that an excitation must respect (``None``: not checked).
-
-    Attributes
-    ----------
-    stroke : float, optional
-        Largest displacement from mid-stroke, m (half the total stroke).
-    velocity : float, optional
-        Largest piston velocity, m/s.
-    acceleration : float, optional
-        Largest piston acceleration, m/s^2.
-    force : float, optional
-        Largest force, N.
-    """
-
-    stroke: float | None = None
-    velocity: float | None = None
-    acceleration: float | None = None
-    force: float | None = None
-
-    def __post_init__(self) -> None:
-        for name, value in asdict(self).items():
-            if value is not None and not (np.isfinite(value) and value > 0):
-                raise InputError(f"{name} limit must be positive, got {value!r}")
-
-    def given(self) -> dict[str, float]:
-        """The limits that are set, by name."""
-        return {k: v for k, v in asdict(self).items() if v is not None}
+from forcetune.rig.limits import LIMIT_QUANTITIES, RigLimits
 
 
 @dataclass(frozen=True)
@@ -200,10 +162,10 @@ def check_limits(ms: Multisine, limits: RigLimits) -> list[LimitCheck]:
     """
     given = limits.given()
     for name in given:
-        _, kinds, meaning = LIMIT_QUANTITIES[name]
-        if ms.kind not in kinds:
+        quantity = LIMIT_QUANTITIES[name]
+        if ms.kind not in quantity.kinds:
             raise InputError(
-                f"a {name} limit ({meaning}) does not apply to a {ms.kind} excitation"
+                f"a {name} limit ({quantity.meaning}) does not apply to a {ms.kind} excitation"
                 + (
                     "; the stroke a force test needs is checked by `forcetune tune`"
                     if ms.kind == "force"
@@ -213,7 +175,7 @@ def check_limits(ms: Multisine, limits: RigLimits) -> list[LimitCheck]:
     ext = signal_extremes(ms)
     source = {"stroke": "value", "velocity": "rate", "acceleration": "rate2", "force": "value"}
     return [
-        LimitCheck(name, ext[source[name]], value, LIMIT_QUANTITIES[name][0])
+        LimitCheck(name, ext[source[name]], value, LIMIT_QUANTITIES[name].unit)
         for name, value in given.items()
     ]
 

@@ -17,17 +17,7 @@ from typing import Any
 import numpy as np
 
 from forcetune.errors import InputError
-
-#: Canonical signals: name -> (unit, meaning).
-SIGNALS: dict[str, tuple[str, str]] = {
-    "x_cmd": ("m", "position command into the inner loop"),
-    "x_p": ("m", "measured piston displacement"),
-    "f": ("N", "load cell, force through the added compliance"),
-    "x_st": ("m", "measured structure displacement"),
-    "f_des": ("N", "desired force (force-control runs)"),
-    "u": ("V", "valve command"),
-    "dp": ("Pa", "differential pressure"),
-}
+from forcetune.signals import SIGNALS  # noqa: F401 (the logs' canonical names)
 
 #: Attachment names used by forcetune's own logs.
 RIG_ATTACHMENT = "rig.toml"

@@ -38,7 +38,6 @@ from pathlib import Path
 from typing import Any
 
 from forcetune.errors import InputError
-from forcetune.logs.log import SIGNALS
 from forcetune.rig.rig import (
     Actuator,
     Compliance,
@@ -51,6 +50,7 @@ from forcetune.rig.rig import (
     Servovalve,
     Structure,
 )
+from forcetune.signals import SIGNALS
 
 FORMAT = "forcetune.rig/1"
 #: Highest inner-loop rate accepted, Hz (the simulator steps at this rate).

@@ -15,7 +15,7 @@ import math
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
-from forcetune.excitation import RigLimits
+from forcetune.rig.limits import RigLimits
 
 
 @dataclass(frozen=True)
@@ -244,7 +244,7 @@ class Sensors:
 
 @dataclass(frozen=True)
 class Limits(RigLimits):
-    """The rig's limits; usable wherever a :class:`~forcetune.excitation.RigLimits` is.
+    """The rig's limits; usable wherever a :class:`~forcetune.rig.limits.RigLimits` is.
 
     ``stroke`` (displacement from mid-stroke, m) trips the interlock that stops a run;
     ``force`` (N), ``velocity`` (m/s), the spool travel and ``valve`` (V) are recorded as
