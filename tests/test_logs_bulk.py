@@ -18,10 +18,10 @@ import numpy as np
 import pytest
 
 from forcetune.logs.channel_map import FieldPath
-from forcetune.logs.fields import Want, get_path
-from forcetune.logs.json_fields import JsonFields
-from forcetune.logs.numbers import parse_tokens
-from forcetune.logs.protowire import _varints_slow, varints
+from forcetune.logs.payload.fields import Want, get_path
+from forcetune.logs.payload.json_fields import JsonFields
+from forcetune.logs.payload.numbers import parse_tokens
+from forcetune.logs.payload.protowire import _varints_slow, varints
 
 # -- numbers ---------------------------------------------------------------------------
 
@@ -289,7 +289,7 @@ def test_json_bulk_decoding_is_what_json_loads_gives(seed):
 
 
 def test_json_non_numeric_field_is_named():
-    from forcetune.logs.fields import NotNumeric
+    from forcetune.logs.payload.fields import NotNumeric
 
     rng = random.Random(3)
     payloads = [_message(rng, i) for i in range(50)]
@@ -334,7 +334,7 @@ def _proto_schema():
 
 
 def test_protobuf_bulk_decoding_is_what_google_protobuf_gives(monkeypatch):
-    from forcetune.logs.protobuf_fields import ProtobufFields
+    from forcetune.logs.payload.protobuf_fields import ProtobufFields
 
     cls, fds, scalars = _proto_schema()
     rng = np.random.default_rng(5)
@@ -505,7 +505,7 @@ def _varint(v: int) -> bytes:
 
 
 def test_protobuf_malformed_and_oversized_fields_are_what_google_protobuf_gives():
-    from forcetune.logs.protobuf_fields import ProtobufFields
+    from forcetune.logs.payload.protobuf_fields import ProtobufFields
 
     cls, fds, scalars = _proto_schema()
     field = {name: k for k, (name, _) in enumerate(scalars, start=1)}
@@ -528,7 +528,7 @@ def test_protobuf_malformed_and_oversized_fields_are_what_google_protobuf_gives(
 
 
 def test_cdr_message_that_cannot_be_a_template_fails_alone():
-    from forcetune.logs.cdr_fields import CdrFields
+    from forcetune.logs.payload.cdr_fields import CdrFields
 
     w = Want(FieldPath.parse("v"))
     good = b"\x00\x01\x00\x00" + struct.pack("<d", 1.5) + struct.pack("<I", 3) + b"ok\x00"

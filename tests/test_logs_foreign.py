@@ -15,8 +15,8 @@ from hypothesis import strategies as st
 from forcetune.errors import InputError
 from forcetune.logs import open_log, write_log
 from forcetune.logs.channel_map import load_channel_map, parse_channel_map
-from forcetune.logs.numbers import parse_tokens
-from forcetune.logs.records import scan_chunk, scan_records
+from forcetune.logs.mcap.records import scan_chunk, scan_records
+from forcetune.logs.payload.numbers import parse_tokens
 from forcetune.logs.stamps import signal_from_stamps
 
 DATA = Path(__file__).resolve().parents[1] / "data"
@@ -148,8 +148,8 @@ def test_numbers_match_python_float():
 
 
 def test_indexed_chunk_walk_equals_sequential_walk(files):
-    from forcetune.logs import records
-    from forcetune.logs.container import open_mcap
+    from forcetune.logs.mcap import records
+    from forcetune.logs.mcap.container import open_mcap
 
     for path in files.values():
         with open_mcap(path) as c:

@@ -15,7 +15,7 @@ from mcap.writer import Writer
 
 from forcetune.errors import InputError
 from forcetune.logs import Gap, Log, Signal, read_log, write_log
-from forcetune.logs.signal_block import FILE_DESCRIPTOR_SET, SCHEMA_NAME, encode_block
+from forcetune.logs.mcap.signal_block import FILE_DESCRIPTOR_SET, SCHEMA_NAME, encode_block
 
 
 def assert_same_log(a: Log, b: Log) -> None:
@@ -133,7 +133,7 @@ def test_signal_block_matches_google_protobuf():
     from google.protobuf.descriptor_pool import DescriptorPool
     from google.protobuf.message_factory import GetMessageClassesForFiles
 
-    from forcetune.logs.signal_block import decode_block
+    from forcetune.logs.mcap.signal_block import decode_block
 
     fds = FileDescriptorSet.FromString(FILE_DESCRIPTOR_SET)
     pool = DescriptorPool()
@@ -417,7 +417,7 @@ def test_write_refuses_to_overwrite_and_is_atomic(tmp_path, monkeypatch):
     assert path.read_bytes() != before
 
     # A write that fails midway leaves neither the final file nor a temporary one.
-    import forcetune.logs.mcap_writer as mw
+    import forcetune.logs.mcap.writer as mw
 
     calls = {"n": 0}
     real = mw.encode_block

@@ -8,8 +8,8 @@ from typing import Any
 
 import numpy as np
 
-from forcetune.logs import layout
 from forcetune.logs.log import SIGNALS, Log
+from forcetune.logs.mcap import layout
 
 #: Times at or after this (ns) are taken as Unix time and also shown as UTC dates.
 _UNIX_CLOCK_FROM_NS = 10**17  # 1973

@@ -19,7 +19,7 @@ import re
 import numpy as np
 
 from forcetune.logs.channel_map import FORMAT, STAMP_FIELDS, FieldPath, format_path
-from forcetune.logs.fields import Want, get_path, numeric_leaves
+from forcetune.logs.payload.fields import Want, get_path, numeric_leaves
 
 #: Field/column names that obviously are a canonical signal (last path segment, lower case).
 ALIASES = {
@@ -66,7 +66,7 @@ def _mcap_fields(mcap, channel, buf, table, rows) -> tuple[list[str], list[str]]
         doc = json.loads(first)
         paths = [format_path(p) for p, _ in numeric_leaves(doc)]
     elif enc == "protobuf":
-        from forcetune.logs.protobuf_fields import ProtobufFields, numeric_paths
+        from forcetune.logs.payload.protobuf_fields import ProtobufFields, numeric_paths
 
         dec = ProtobufFields(schema.name, schema.data, [])
         msg = dec._message_class()()
@@ -82,7 +82,7 @@ def _mcap_fields(mcap, channel, buf, table, rows) -> tuple[list[str], list[str]]
                 continue
             paths.extend(f"{p}[{i}]" for i in range(n))
     elif enc == "cdr":
-        from forcetune.logs.cdr_fields import parse_msgdefs, walk_layout
+        from forcetune.logs.payload.cdr_fields import parse_msgdefs, walk_layout
 
         defs = parse_msgdefs(schema.name, bytes(schema.data).decode())
         leaves, _, _ = walk_layout(defs, schema.name, first)
@@ -111,12 +111,12 @@ def survey(path: str | os.PathLike, *, check_crc: bool = True) -> dict:
     ------
     InputError
     """
-    from forcetune.logs.reader import is_csv
+    from forcetune.logs.formats.dispatch import is_csv
 
     if is_csv(path):
         return _survey_csv(path)
-    from forcetune.logs.container import open_mcap
-    from forcetune.logs.per_sample import make_decoder
+    from forcetune.logs.formats.per_sample import make_decoder
+    from forcetune.logs.mcap.container import open_mcap
 
     topics: dict[int, dict] = {}
     with open_mcap(path, check_crc=check_crc) as mcap:
@@ -162,7 +162,7 @@ def survey(path: str | os.PathLike, *, check_crc: bool = True) -> dict:
 
 
 def _survey_csv(path) -> dict:
-    from forcetune.logs.csv_log import read_table
+    from forcetune.logs.formats.csv_log import read_table
 
     header, rows, _, delim = read_table(path)
     cols = []

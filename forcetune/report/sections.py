@@ -248,7 +248,7 @@ def _log_table(entries) -> str:
 
 def _channel_table(entries) -> str:
     """Channels of every log; those sharing a time base (rate, start, length) on one row."""
-    from forcetune.logs import layout
+    from forcetune.logs.mcap import layout
 
     rows = []
     for e in entries:

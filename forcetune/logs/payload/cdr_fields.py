@@ -21,7 +21,7 @@ import threading
 import numpy as np
 
 from forcetune.logs.channel_map import STAMP_FIELDS, FieldPath, format_path
-from forcetune.logs.fields import (
+from forcetune.logs.payload.fields import (
     Decoded,
     NoSuchField,
     NotNumeric,

@@ -5,7 +5,7 @@ parsed with ``google.protobuf.descriptor_pb2`` into a plan: for every wanted fie
 the field numbers to follow, the wire type and the scalar type of the leaf.  Payloads are
 then decoded for all the messages of a chunk together: one loop step per field *position*
 (a handful for a sample message), each step reading the tag and the value extent of every
-message at once with numpy (:func:`forcetune.logs.protowire.varints`); wanted values are
+message at once with numpy (:func:`forcetune.logs.payload.protowire.varints`); wanted values are
 taken where their tag appears; wanted sub-messages (a header, a nested struct) are
 decoded the same way on their byte ranges.  Protobuf semantics hold: fields in any
 order, unknown fields skipped, an absent field is its default value, packed and unpacked
@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from forcetune.logs.channel_map import STAMP_FIELDS, FieldPath, format_path
-from forcetune.logs.fields import (
+from forcetune.logs.payload.fields import (
     Decoded,
     NoSuchField,
     NotNumeric,
@@ -31,7 +31,7 @@ from forcetune.logs.fields import (
     get_path,
     sum_overflowed,
 )
-from forcetune.logs.protowire import I32, I64, LEN, VARINT, varints
+from forcetune.logs.payload.protowire import I32, I64, LEN, VARINT, varints
 
 # FieldDescriptorProto.Type
 _T = {

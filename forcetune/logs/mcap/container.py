@@ -13,10 +13,10 @@
 3. :meth:`Container.tables` decompresses the chunks on worker threads (zstd, lz4 and
    zlib release the GIL), checks each chunk's CRC -- a chunk that fails is skipped with
    a warning naming its time range -- and yields, in file order, the
-   :class:`~forcetune.logs.records.MessageTable` of every good chunk, for the caller to
+   :class:`~forcetune.logs.mcap.records.MessageTable` of every good chunk, for the caller to
    decode the payloads in bulk.
 
-Nothing here knows what the messages mean: :mod:`forcetune.logs.mcap_reader` decodes
+Nothing here knows what the messages mean: :mod:`forcetune.logs.mcap.reader` decodes
 forcetune's block layout on top of it, and readers of other layouts can do the same.
 """
 
@@ -47,8 +47,8 @@ from mcap.records import (
 )
 
 from forcetune.errors import InputError
-from forcetune.logs import records
-from forcetune.logs.records import PREFIX, ChunkError, RecordError
+from forcetune.logs.mcap import records
+from forcetune.logs.mcap.records import PREFIX, ChunkError, RecordError
 
 #: Threads for hashing and chunk decompression (the GIL is released in both).
 _WORKERS = max(1, min(2, os.cpu_count() or 1))
@@ -376,7 +376,7 @@ class Container:
 
     def message_offsets(self, offset: int) -> list[np.ndarray]:
         """Message offsets the MessageIndex records of the chunk at ``offset`` list
-        (unverified: :func:`~forcetune.logs.records.scan_chunk` checks them)."""
+        (unverified: :func:`~forcetune.logs.mcap.records.scan_chunk` checks them)."""
         out = []
         for a, n in self.contents.message_indexes.get(offset, ()):
             o = records.message_index_offsets(self.buf, a, n)

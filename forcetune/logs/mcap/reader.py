@@ -2,14 +2,14 @@
 
 The container work -- mapping the file, using or rebuilding its index, decompressing
 and CRC-checking chunks, skipping damaged ones with a warning -- is
-:func:`forcetune.logs.container.open_mcap`.  On top of it, this module:
+:func:`forcetune.logs.mcap.container.open_mcap`.  On top of it, this module:
 
 1. decides per channel what it is: a ``/rig/<signal>`` channel of
    ``forcetune.SignalBlock`` protobuf messages, the ``/rig/events`` JSON channel, or a
    channel in another layout (listed in a warning, not read: other loggers' per-sample
    layouts are read through a channel map);
 2. decodes the blocks of each chunk in bulk
-   (:func:`forcetune.logs.signal_block.decode_blocks`: zero-copy ``numpy`` views of the
+   (:func:`forcetune.logs.mcap.signal_block.decode_blocks`: zero-copy ``numpy`` views of the
    packed doubles, no per-value Python);
 3. assembles each signal with :func:`forcetune.logs.assemble.assemble_blocks`: gaps
    (lost chunks, missing blocks) are NaN and listed in :attr:`Signal.gaps`, repeated
@@ -28,11 +28,11 @@ import numpy as np
 from mcap.records import Channel, Schema
 
 from forcetune.errors import InputError
-from forcetune.logs import layout, records
 from forcetune.logs.assemble import assemble_blocks
-from forcetune.logs.container import Container, open_mcap
 from forcetune.logs.log import RUN_METADATA, Event, Log, Signal
-from forcetune.logs.signal_block import SCHEMA_NAME, Blocks, decode_blocks
+from forcetune.logs.mcap import layout, records
+from forcetune.logs.mcap.container import Container, open_mcap
+from forcetune.logs.mcap.signal_block import SCHEMA_NAME, Blocks, decode_blocks
 from forcetune.logs.stamps import nonfinite_gaps
 
 
@@ -125,7 +125,7 @@ class _Sinks:
         """Hand the messages of one chunk to their collectors, in bulk.
 
         The ``SignalBlock`` messages of all wanted channels are decoded together (one
-        :func:`~forcetune.logs.signal_block.decode_blocks` call per chunk), then split
+        :func:`~forcetune.logs.mcap.signal_block.decode_blocks` call per chunk), then split
         by channel.
         """
         if not len(table):

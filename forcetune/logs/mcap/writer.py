@@ -13,9 +13,9 @@ from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, IndexType, Writer
 from forcetune import __version__
 from forcetune.errors import InputError
 from forcetune.fileio import atomic_write
-from forcetune.logs import layout
 from forcetune.logs.log import RUN_METADATA, SIGNALS, Log, Signal
-from forcetune.logs.signal_block import FILE_DESCRIPTOR_SET, SCHEMA_NAME, encode_block
+from forcetune.logs.mcap import layout
+from forcetune.logs.mcap.signal_block import FILE_DESCRIPTOR_SET, SCHEMA_NAME, encode_block
 
 #: Header ``library`` field of the files forcetune writes.
 LIBRARY = f"forcetune/{__version__} ({LIBRARY_IDENTIFIER})"
@@ -81,7 +81,7 @@ def write_log(
 ) -> Path:
     """Write ``log`` to ``path`` in forcetune's MCAP layout.
 
-    Layout (:mod:`forcetune.logs.layout`): one ``/rig/<name>`` channel per signal with
+    Layout (:mod:`forcetune.logs.mcap.layout`): one ``/rig/<name>`` channel per signal with
     ``forcetune.SignalBlock`` protobuf messages, one per block of ``block_s`` seconds,
     ``log_time`` = ``publish_time`` = the block's first sample; events as JSON messages
     on ``/rig/events``; the ``forcetune.run`` metadata record from ``log.metadata``;

@@ -1,7 +1,7 @@
 """What a per-sample reader asks of a payload decoder, and what it gets back.
 
-The decoders of the three encodings (:mod:`~forcetune.logs.json_fields`,
-:mod:`~forcetune.logs.protobuf_fields`, :mod:`~forcetune.logs.cdr_fields`) share this
+The decoders of the three encodings (:mod:`~forcetune.logs.payload.json_fields`,
+:mod:`~forcetune.logs.payload.protobuf_fields`, :mod:`~forcetune.logs.payload.cdr_fields`) share this
 interface: they are built once per channel with the :class:`Want` list of the fields the
 channel map needs, then :meth:`decode` many messages of one buffer at once.
 """

@@ -19,7 +19,7 @@ chunk at once (numpy over the bytes):
    number ``j`` is the same field.  No quote or escape needs tracking: whatever the
    strings hold is part of the text that must be identical.  The wanted numbers are
    converted in bulk, exactly and with the JSON grammar
-   (:func:`forcetune.logs.numbers.parse_tokens`); a run that is not a JSON number
+   (:func:`forcetune.logs.payload.numbers.parse_tokens`); a run that is not a JSON number
    sends its message to the slow path.
 4. Messages that match no template (up to :data:`MAX_TEMPLATES` are made) are decoded
    one by one with ``json.loads`` -- the safe fallback, e.g. for a changed key order,
@@ -38,7 +38,7 @@ import threading
 import numpy as np
 
 from forcetune.logs.channel_map import STAMP_FIELDS, FieldPath, format_path
-from forcetune.logs.fields import (
+from forcetune.logs.payload.fields import (
     Decoded,
     NoSuchField,
     NotNumeric,
@@ -51,7 +51,7 @@ from forcetune.logs.fields import (
     sum_overflowed,
     templates_in_turn,
 )
-from forcetune.logs.numbers import PAD_AFTER, PAD_BEFORE, parse_tokens, words_at
+from forcetune.logs.payload.numbers import PAD_AFTER, PAD_BEFORE, parse_tokens, words_at
 
 #: Templates kept per channel (distinct message shapes decoded in bulk).
 MAX_TEMPLATES = 4

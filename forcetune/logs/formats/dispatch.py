@@ -2,12 +2,12 @@
 
 Dispatch:
 
-- ``.csv``: :func:`forcetune.logs.csv_log.read_csv_log` (a channel map is required);
+- ``.csv``: :func:`forcetune.logs.formats.csv_log.read_csv_log` (a channel map is required);
 - an MCAP file in forcetune's block layout (``/rig/<signal>`` channels of
-  ``forcetune.SignalBlock``): :func:`forcetune.logs.mcap_reader.read_log` (a channel map
+  ``forcetune.SignalBlock``): :func:`forcetune.logs.mcap.reader.read_log` (a channel map
   is not needed and not used);
 - any other MCAP file (per-sample messages from another logger):
-  :func:`forcetune.logs.per_sample.read_per_sample` with the channel map, or a refusal
+  :func:`forcetune.logs.formats.per_sample.read_per_sample` with the channel map, or a refusal
   that says how to write one (``forcetune info LOG --suggest-map map.toml``).
 
 Every path returns the same :class:`~forcetune.logs.Log`.
@@ -19,11 +19,12 @@ import os
 from pathlib import Path
 
 from forcetune.errors import InputError
-from forcetune.logs import mcap_reader, per_sample
 from forcetune.logs.channel_map import ChannelMap, as_channel_map
-from forcetune.logs.container import open_mcap
-from forcetune.logs.csv_log import read_csv_log
+from forcetune.logs.formats import per_sample
+from forcetune.logs.formats.csv_log import read_csv_log
 from forcetune.logs.log import Log
+from forcetune.logs.mcap import reader as mcap_reader
+from forcetune.logs.mcap.container import open_mcap
 
 
 def is_csv(path: str | os.PathLike) -> bool:

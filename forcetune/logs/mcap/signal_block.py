@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from forcetune.logs.protowire import varints as _varints
+from forcetune.logs.payload.protowire import varints as _varints
 
 #: Fully qualified message name, used as the MCAP schema name.
 SCHEMA_NAME = "forcetune.SignalBlock"

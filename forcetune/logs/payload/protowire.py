@@ -1,8 +1,8 @@
 """Protobuf wire format, decoded with numpy for many messages at once.
 
 Helpers shared by the decoder of forcetune's own ``SignalBlock``
-(:mod:`forcetune.logs.signal_block`) and the bulk decoder of other loggers' protobuf
-messages (:mod:`forcetune.logs.protobuf_fields`).
+(:mod:`forcetune.logs.mcap.signal_block`) and the bulk decoder of other loggers' protobuf
+messages (:mod:`forcetune.logs.payload.protobuf_fields`).
 """
 
 from __future__ import annotations

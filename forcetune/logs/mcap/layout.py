@@ -1,12 +1,12 @@
 """forcetune's own MCAP log layout: topics, schemas, encodings and attachment media types.
 
-One place that the writer (:mod:`forcetune.logs.mcap_writer`) and the native reader
-(:mod:`forcetune.logs.mcap_reader`) share, so the two cannot drift apart.
+One place that the writer (:mod:`forcetune.logs.mcap.writer`) and the native reader
+(:mod:`forcetune.logs.mcap.reader`) share, so the two cannot drift apart.
 
 Layout (see ``shared/design/contracts.md``, "Test logs in MCAP"):
 
 - one channel per signal, topic ``/rig/<name>``, message encoding ``protobuf``, schema
-  ``forcetune.SignalBlock`` (:mod:`forcetune.logs.signal_block`), schema data a
+  ``forcetune.SignalBlock`` (:mod:`forcetune.logs.mcap.signal_block`), schema data a
   serialized ``FileDescriptorSet``; one message per block of consecutive samples,
   ``log_time`` = ``publish_time`` = the block's first sample;
 - limit events on ``/rig/events``: message encoding ``json``, schema ``forcetune.Event``

@@ -1,11 +1,11 @@
 """Read per-sample MCAP logs (other loggers: one message per sample) through a channel map.
 
 The container work (mapping the file, CRC checks, skipping damaged chunks with their
-time range, streaming a truncated file) is :func:`forcetune.logs.container.open_mcap`,
+time range, streaming a truncated file) is :func:`forcetune.logs.mcap.container.open_mcap`,
 shared with forcetune's own layout.  For each topic the map names, a decoder for its
 message encoding is built from the channel's schema (``json``:
-:mod:`~forcetune.logs.json_fields`, ``protobuf``: :mod:`~forcetune.logs.protobuf_fields`,
-``cdr``: :mod:`~forcetune.logs.cdr_fields`); each chunk's messages of that topic are
+:mod:`~forcetune.logs.payload.json_fields`, ``protobuf``: :mod:`~forcetune.logs.payload.protobuf_fields`,
+``cdr``: :mod:`~forcetune.logs.payload.cdr_fields`); each chunk's messages of that topic are
 decoded in bulk; the time stamps and values are then put on a uniform time base
 (:func:`forcetune.logs.stamps.fit_time_base`, once for all the signals of a topic with
 the same stamps, then :func:`~forcetune.logs.stamps.place`), which reports every
@@ -22,9 +22,9 @@ import numpy as np
 
 from forcetune.errors import InputError
 from forcetune.logs.channel_map import RECORD_TIMES, ChannelMap, FieldPath, TimeSource
-from forcetune.logs.container import Container, open_mcap
-from forcetune.logs.fields import Decoded, NoSuchField, NotNumeric, Want
 from forcetune.logs.log import RUN_METADATA, Log, Signal
+from forcetune.logs.mcap.container import Container, open_mcap
+from forcetune.logs.payload.fields import Decoded, NoSuchField, NotNumeric, Want
 from forcetune.logs.stamps import TimeBase, fit_time_base, place
 
 #: Message encodings with a decoder.
@@ -58,11 +58,11 @@ def make_decoder(mcap: Container, channel, wants: list[Want]):
     where = f"{mcap.name}: {channel.topic}"
     try:
         if enc == "json":
-            from forcetune.logs.json_fields import JsonFields
+            from forcetune.logs.payload.json_fields import JsonFields
 
             return JsonFields(wants)
         if enc == "protobuf":
-            from forcetune.logs.protobuf_fields import ProtobufFields, SchemaError
+            from forcetune.logs.payload.protobuf_fields import ProtobufFields, SchemaError
 
             if schema is None or schema.encoding != "protobuf":
                 raise InputError(
@@ -73,7 +73,7 @@ def make_decoder(mcap: Container, channel, wants: list[Want]):
             except SchemaError as exc:
                 raise InputError(f"{where}: {exc}") from None
         if enc == "cdr":
-            from forcetune.logs.cdr_fields import CdrFields, SchemaError
+            from forcetune.logs.payload.cdr_fields import CdrFields, SchemaError
 
             if schema is None or schema.encoding != "ros2msg":
                 got = schema.encoding if schema else "none"
