@@ -9,10 +9,7 @@ from pathlib import Path
 import foreignsynth as fs
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
-from hypothesis import strategies as st
 
-from forcetune.errors import InputError
 from forcetune.logs import open_log, write_log
 from forcetune.logs.channel_map import load_channel_map, parse_channel_map
 from forcetune.logs.mcap.records import scan_chunk, scan_records
@@ -286,14 +283,19 @@ def test_bad_input_one_line_exit_2(cli, files, tmp_path):
         w.finish()
     r = cli("info", p, "--map", mp)
     assert r.code == 2 and "'cbor' has no decoder" in r.err
-    # A CSV with a non-numeric cell.
+    # A CSV with a non-numeric cell: a bad cell, missing and named with line and column.
     csv = tmp_path / "bad.csv"
     lines = (DATA / "rig-controller.csv").read_text().splitlines()
     lines[7] = lines[7].replace(lines[7].split(";")[2], "n/a")
     csv.write_text("\n".join(lines) + "\n")
+    r = cli("info", csv, "--map", DATA / "rig-controller-map.toml", "--json")
+    assert r.code == 0, r.err
+    (w,) = [w for w in r.json()["warnings"] if "bad cell" in w]
+    assert "line 8" in w and "piston_mm" in w and "'n/a'" in w
+    # A CSV that is not text.
+    csv.write_bytes(b"time_s;x\n0\x00;1\n")
     r = cli("info", csv, "--map", DATA / "rig-controller-map.toml")
-    assert r.code == 2 and "line 8" in r.err and "piston_mm" in r.err and "'n/a'" in r.err
-    assert len(r.err.strip().splitlines()) == 1
+    assert r.code == 2 and "not a text file" in r.err and len(r.err.strip().splitlines()) == 1
 
 
 def test_block_layout_through_open_log(tmp_path):
@@ -304,61 +306,5 @@ def test_block_layout_through_open_log(tmp_path):
     assert np.array_equal(back.signals["x_p"].values, log.signals["x_p"].values)
 
 
-# -- damaged files: every result is the original numbers or an explicit warning/error --
-
-
-def _check_damaged(path: Path, rig):
-    try:
-        back = open_log(path, MAP)
-    except InputError as exc:
-        assert str(exc) and "\n" not in str(exc)
-        return
-    for k, s in back.signals.items():
-        ref = fs.expected(rig, k)
-        idx = np.rint((s.t0_ns - rig.signals[k].t0_ns) * 2000.0 * 1e-9).astype(int) + np.arange(s.n)
-        ok = ~np.isnan(s.values)
-        inside = (idx >= 0) & (idx < ref.size)
-        assert inside[ok].all() or back.warnings, k
-        same = np.array_equal(s.values[ok & inside], ref[idx[ok & inside]])
-        complete = ok.all() and s.n == ref.size and same
-        # Anything but the complete original must come with a warning.
-        assert same or back.warnings, k
-        assert complete or back.warnings, k
-
-
-@pytest.fixture(scope="module")
-def small(rig, tmp_path_factory):
-    d = tmp_path_factory.mktemp("damage")
-    short = fs.Log(
-        {k: fs.Signal(k, s.values[:600], 2000.0, s.t0_ns, s.unit) for k, s in rig.signals.items()}
-    )
-    return short, {
-        enc: w(d / f"{enc}.mcap", short, chunk_size=8 * 1024).read_bytes()
-        for enc, w in WRITERS.items()
-    }
-
-
-@settings(
-    max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
-)
-@given(enc=st.sampled_from(list(WRITERS)), frac=st.floats(0.0, 1.0))
-def test_truncated_anywhere(small, tmp_path, enc, frac):
-    short, blobs = small
-    data = blobs[enc]
-    p = tmp_path / f"t-{enc}.mcap"
-    p.write_bytes(data[: int(frac * len(data))])
-    _check_damaged(p, short)
-
-
-@settings(
-    max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
-)
-@given(enc=st.sampled_from(list(WRITERS)), where=st.floats(0.0, 1.0), bit=st.integers(0, 7))
-def test_flipped_byte_anywhere(small, tmp_path, enc, where, bit):
-    short, blobs = small
-    data = bytearray(blobs[enc])
-    i = min(int(where * len(data)), len(data) - 1)
-    data[i] ^= 1 << bit
-    p = tmp_path / f"f-{enc}.mcap"
-    p.write_bytes(bytes(data))
-    _check_damaged(p, short)
+# Damaged files (truncated, flipped bytes) of every reader: tests/test_logs_damage.py, where
+# a warning never excuses a different value.

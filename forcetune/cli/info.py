@@ -193,6 +193,7 @@ def info(
                     c["timing"]["non_monotonic"],
                     c["missing_samples"],
                     c["nonfinite_values"],
+                    c["bad_values"],
                 ]
                 for c in timed
             ],
@@ -207,6 +208,7 @@ def info(
                 "backwards",
                 "missing",
                 "nonfinite",
+                "bad",
             ],
         )
     bases = d["time_bases"]

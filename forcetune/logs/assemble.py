@@ -175,6 +175,7 @@ def assemble_blocks(
                     f"{label}: {repeat} samples at {_t(start, origin_ns)} repeat time already"
                     f" read ({'identical' if same else 'DIFFERENT values'}); the first values"
                     " are kept",
+                    conflict=not same,
                 )
             )
             block = block[repeat:]

@@ -13,6 +13,9 @@ and where the sample's time comes from::
 
     [csv]                       # CSV logs only (optional)
     # delimiter = ","           # default: guessed from the header line (, ; tab)
+    # comment = "#"             # lines starting with it are skipped (default "#")
+    # decimal = "."             # decimal mark of the numbers: "." (default) or ","
+    # missing = ["", "NaN"]     # cells that mean "no value" (default: none)
 
     [signals.x_p]
     topic = "/daq/sample"       # MCAP topic ...
@@ -37,6 +40,15 @@ Time sources
     ``unit = "s"`` / ``"ms"`` / ``"us"`` / ``"ns"`` names one number in that unit (ns
     integers are kept exact; seconds as floating point are as exact as the file).  In a
     CSV map, ``source`` is the time column (default unit ``s``).
+CSV numbers
+    Every cell is read by one strict grammar (:mod:`forcetune.number_text`): optional
+    sign, ASCII digits, one decimal mark, optional exponent (``-0.25``, ``1e-3``).
+    ``[csv] decimal = ","`` declares a decimal comma instead of the point (then the
+    delimiter cannot be ``,``).  ``[csv] missing`` lists the exact cell texts that mean
+    "no value" (an empty cell ``""``, ``"NaN"``, a sentinel like ``"-9999"``): such a cell
+    is a missing value (NaN, reported).  Any other cell (``1_000``, ``n/a``, ``inf``,
+    non-ASCII digits, a number cut short) is a bad cell: reported with its line and
+    column and read as missing, never as a number.
 
 :func:`load_channel_map` validates everything on load and raises
 :class:`~forcetune.errors.InputError` with one line naming the file, the key and the
@@ -55,6 +67,7 @@ from typing import Any
 
 from forcetune.errors import InputError
 from forcetune.logs.log import SIGNALS
+from forcetune.number_text import DECIMAL_MARKS
 
 #: Value of the ``format`` key.
 FORMAT = "forcetune.channel_map/1"
@@ -70,7 +83,7 @@ _INDEX = re.compile(r"\[(\d+)\]")
 _SIGNAL_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 _TOP_KEYS = {"format", "time", "csv", "signals", "description"}
 _TIME_KEYS = {"source", "unit", "rate_hz"}
-_CSV_KEYS = {"delimiter", "comment"}
+_CSV_KEYS = {"delimiter", "comment", "decimal", "missing"}
 _SIGNAL_KEYS = {"topic", "field", "column", "scale", "offset", "unit", "time", "rate_hz"}
 
 
@@ -231,6 +244,12 @@ class ChannelMap:
         CSV delimiter, if given.
     comment : str or None
         CSV comment prefix, if given.
+    time : TimeSource
+        The default time source (``[time]``).
+    decimal : str
+        Decimal mark of CSV numbers, ``.`` or ``,``.
+    missing : tuple of str
+        CSV cell texts that mean "no value".
     """
 
     signals: dict[str, ChannelSpec]
@@ -238,6 +257,8 @@ class ChannelMap:
     delimiter: str | None = None
     comment: str | None = None
     time: TimeSource = field(default_factory=TimeSource)
+    decimal: str = "."
+    missing: tuple[str, ...] = ()
 
     def for_mcap(self, log_name: str) -> None:
         """Check every signal names a topic and a field.
@@ -366,6 +387,21 @@ def parse_channel_map(data: dict[str, Any], source: str = "channel map") -> Chan
     comment = csv.get("comment")
     if comment is not None and (not isinstance(comment, str) or not comment):
         raise InputError(f"{src}: csv.comment = {comment!r} must be a non-empty string")
+    decimal = csv.get("decimal", ".")
+    if decimal not in DECIMAL_MARKS:
+        raise InputError(
+            f"{src}: csv.decimal = {decimal!r} must be one of {', '.join(map(repr, DECIMAL_MARKS))}"
+        )
+    if decimal == delimiter:
+        raise InputError(
+            f"{src}: csv.decimal = {decimal!r} is also the delimiter; set csv.delimiter to ';'"
+            " or a tab"
+        )
+    missing = csv.get("missing", [])
+    if not isinstance(missing, list) or not all(isinstance(m, str) for m in missing):
+        raise InputError(
+            f"{src}: csv.missing = {missing!r} must be a list of strings (e.g. [\"\", \"NaN\"])"
+        )
     default_time = _time(src, "time", data.get("time", {"source": "log_time"}), None)
     sigs = data.get("signals")
     if not isinstance(sigs, dict) or not sigs:
@@ -416,7 +452,7 @@ def parse_channel_map(data: dict[str, Any], source: str = "channel map") -> Chan
             rate = _number(src, f"{key}.rate_hz", spec["rate_hz"], positive=True)
             t = TimeSource(t.source, t.unit, rate)
         out[name] = ChannelSpec(name, topic, fpath, column, scale, offset, unit, t)
-    return ChannelMap(out, src, delimiter, comment, default_time)
+    return ChannelMap(out, src, delimiter, comment, default_time, decimal, tuple(missing))
 
 
 def load_channel_map(path: str | os.PathLike) -> ChannelMap:

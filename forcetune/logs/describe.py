@@ -38,7 +38,8 @@ def describe(log: Log) -> dict[str, Any]:
         Keys ``file``, ``size_bytes``, ``sha256``, ``start_ns``, ``end_ns``,
         ``start_utc``, ``end_utc``, ``duration_s``, ``channels`` (one dict per signal:
         ``topic``, ``signal``, ``unit``, ``sample_rate_hz``, ``samples``, ``duration_s``,
-        ``start_ns``, ``end_ns``, ``start_s``, ``end_s``, ``nan_samples``, ``gaps``),
+        ``start_ns``, ``end_ns``, ``start_s``, ``end_s``, ``nan_samples``,
+        ``missing_samples``, ``nonfinite_values``, ``bad_values``, ``gaps``, ...),
         ``metadata``, ``attachments`` (``name``, ``size_bytes``, ``media_type``),
         ``events`` (with ``t_s``), ``gaps`` (all signals', each with ``signal``, ``t_s``),
         ``warnings``.
@@ -78,6 +79,7 @@ def describe(log: Log) -> dict[str, Any]:
                 "nan_samples": int(np.count_nonzero(np.isnan(s.values))),
                 "missing_samples": sum(g.samples for g in s.gaps if g.kind == "gap"),
                 "nonfinite_values": sum(g.samples for g in s.gaps if g.kind == "nonfinite"),
+                "bad_values": sum(g.samples for g in s.gaps if g.kind == "bad_value"),
                 "timing": s.timing.to_dict() if s.timing is not None else None,
                 "gaps": sig_gaps,
             }

@@ -37,6 +37,9 @@ COEFFICIENTS_ATTACHMENT = "coefficients.json"
 #: Name of the MCAP metadata record describing the run.
 RUN_METADATA = "forcetune.run"
 
+#: Gap kinds whose samples hold no value read from the file (NaN or not finite).
+MISSING_KINDS = ("gap", "nonfinite", "bad_value")
+
 
 @dataclass(frozen=True)
 class Gap:
@@ -60,14 +63,19 @@ class Gap:
         consecutive samples, see :mod:`forcetune.logs.stamps`.)
     ``nonfinite``
         The file itself holds NaN or infinite values there (a sensor fault, a logger's
-        "no value").  They are kept as read, never replaced: ``values[index : index +
-        samples]`` are not finite.
+        "no value", a CSV cell the channel map declares missing).  They are kept as
+        read, never replaced: ``values[index : index + samples]`` are not finite.
+    ``bad_value``
+        The file holds something there that is not a number of its format's grammar
+        (a CSV cell such as ``1_000``, ``n/a`` or a number cut short).  It is never read
+        as a number: ``values[index : index + samples]`` are NaN, and the reader's
+        warnings name the line and column.
 
     Attributes
     ----------
     kind : str
-        ``gap``, ``overlap``, ``clock_jump``, ``rate_change``, ``unit_change`` or
-        ``nonfinite``.
+        ``gap``, ``overlap``, ``clock_jump``, ``rate_change``, ``unit_change``,
+        ``nonfinite`` or ``bad_value``.
     index : int
         Sample index in :attr:`Signal.values` where it occurs.
     start_ns, stop_ns : int
@@ -77,6 +85,9 @@ class Gap:
         Number of samples missing (NaN), repeated (dropped) or cut off.
     message : str
         One line for a human.
+    conflict : bool
+        For an ``overlap``: the dropped samples differ from the kept ones (the file
+        holds two different values for one instant, and the reader kept the first).
     """
 
     kind: str
@@ -85,6 +96,13 @@ class Gap:
     stop_ns: int
     samples: int
     message: str
+    conflict: bool = False
+
+    @property
+    def untrusted(self) -> bool:
+        """Whether the samples concerned hold no value read from the file, or one of two
+        the file disagrees on: every kind but an ``overlap`` of identical values."""
+        return self.kind != "overlap" or self.conflict
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready form."""
@@ -96,6 +114,7 @@ class Gap:
             "duration_s": (self.stop_ns - self.start_ns) * 1e-9,
             "samples": self.samples,
             "message": self.message,
+            "conflict": self.conflict,
         }
 
 
@@ -225,15 +244,13 @@ class Signal:
         return self.t0_ns + round(self.n * 1e9 / self.sample_rate_hz)
 
     def segments(self) -> list[tuple[int, int]]:
-        """Index ranges ``[start, stop)`` free of the missing (``gap``) and non-finite
-        (``nonfinite``) samples of :attr:`gaps`.
+        """Index ranges ``[start, stop)`` free of the missing (``gap``), non-finite
+        (``nonfinite``) and unreadable (``bad_value``) samples of :attr:`gaps`.
 
         A consumer that needs uninterrupted data (e.g. whole excitation periods) picks
         from these.
         """
-        holes = sorted(
-            (g.index, g.index + g.samples) for g in self.gaps if g.kind in ("gap", "nonfinite")
-        )
+        holes = sorted((g.index, g.index + g.samples) for g in self.gaps if g.kind in MISSING_KINDS)
         out, start = [], 0
         for a, b in holes:
             if a > start:
@@ -419,6 +436,39 @@ class Log:
             raise InputError(f"{self.name}: signals {', '.join(names)} do not overlap in time")
         values = np.vstack([s.values[o : o + n] for s, o in zip(sigs, offsets, strict=True)])
         return fs, t0, values
+
+    def damage_between(
+        self, names: list[str], start_ns: int, stop_ns: int
+    ) -> list[tuple[str, Gap]]:
+        """The reader's records of untrusted samples (:attr:`Gap.untrusted`) in a time span.
+
+        Missing samples (``gap``), values that are not finite or not numbers
+        (``nonfinite``, ``bad_value``), instants the file holds two different values for
+        (a conflicting ``overlap``, of which the reader kept the first) and cuts
+        (``clock_jump``, ``rate_change``, ``unit_change``) of the signals ``names`` that
+        touch ``[start_ns, stop_ns)``.
+
+        Parameters
+        ----------
+        names : list of str
+        start_ns, stop_ns : int
+            Span on the log's clock, ns.
+
+        Returns
+        -------
+        list of (str, Gap)
+            Signal name and record, in time order.
+        """
+        out = []
+        for n in names:
+            for g in self.signal(n).gaps:
+                if (
+                    g.untrusted
+                    and g.start_ns < stop_ns
+                    and max(g.stop_ns, g.start_ns + 1) > start_ns
+                ):
+                    out.append((n, g))
+        return sorted(out, key=lambda x: x[1].start_ns)
 
     def attachment_text(self, name: str) -> str | None:
         """Attachment ``name`` decoded as UTF-8, or ``None`` if absent."""

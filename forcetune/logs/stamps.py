@@ -27,7 +27,8 @@ stamp.  forcetune's :class:`~forcetune.logs.Signal` is uniformly sampled, so
    about above :data:`JITTER_WARN`.  A map ``rate_hz`` more than :data:`RATE_MISMATCH`
    away from the fitted rate is warned about.
 5. **Values.**  Non-finite values (NaN, inf as read) are kept and reported as
-   ``nonfinite`` (:func:`nonfinite_gaps`).
+   ``nonfinite`` (:func:`nonfinite_gaps`); values whose text is not a number (a reader
+   says which) are NaN and reported as ``bad_value`` (:func:`bad_value_gaps`).
 
 Nothing is interpolated or resampled.
 """
@@ -105,6 +106,36 @@ def nonfinite_gaps(
                 stop,
                 b - a,
                 f"{label}: {what} value(s) in the file at {_t(start, origin_ns)}; kept as read",
+            )
+        )
+    return out
+
+
+def bad_value_gaps(
+    bad: np.ndarray, t0_ns: int, fs: float, label: str, origin_ns: int
+) -> list[Gap]:
+    """``bad_value`` gap records for the samples whose text in the file is not a number.
+
+    Parameters
+    ----------
+    bad : ndarray of bool, shape (n,)
+        Per sample of the signal: the file's text there is not a number.
+    t0_ns, fs, label, origin_ns
+        As for :func:`nonfinite_gaps`.
+    """
+    out = []
+    for a, b in _runs(np.asarray(bad, dtype=bool)):
+        start = t0_ns + round(a * 1e9 / fs)
+        stop = t0_ns + round(b * 1e9 / fs)
+        out.append(
+            Gap(
+                "bad_value",
+                a,
+                start,
+                stop,
+                b - a,
+                f"{label}: {b - a} value(s) at {_t(start, origin_ns)} are not numbers in the"
+                " file; read as missing (NaN)",
             )
         )
     return out
@@ -318,6 +349,7 @@ def place(
     topic: str | None = None,
     origin_ns: int = 0,
     copy: bool = True,
+    bad: np.ndarray | None = None,
 ) -> tuple[Signal, list[str]]:
     """Put the values of one signal, one per stamp of ``tb``, on its grid.
 
@@ -334,6 +366,9 @@ def place(
     copy : bool
         False lets the signal keep ``values`` itself when nothing moves (in order, no
         sample dropped or missing): for a caller that hands over an array of its own.
+    bad : ndarray of bool, shape (tb.n_read,), optional
+        Samples whose text in the file is not a number (their value is NaN): reported
+        as ``bad_value`` gaps instead of ``nonfinite`` ones.
 
     Returns
     -------
@@ -346,10 +381,15 @@ def place(
     values = np.asarray(values, dtype=np.float64)
     if values.shape != (tb.n_read,):
         raise ValueError(f"{label}: {values.size} values for {tb.n_read} time stamps")
+    if bad is not None:
+        bad = np.asarray(bad, dtype=bool)
+        if not bad.any():
+            bad = None
     warnings: list[str] = []
     gaps: list[Gap] = []
     if tb.order is not None:
         values = values[tb.order]
+        bad = None if bad is None else bad[tb.order]
         warnings.append(
             f"{label}: {tb.back} time stamp(s) ({tb.source}) earlier than the one before them;"
             " the samples were put in time order"
@@ -368,6 +408,7 @@ def place(
             )
         )
     values = values[tb.run]
+    bad = None if bad is None else bad[tb.run]
     ki, first, b, t0_ns, fs = tb.k, tb.first, tb.period_ns, tb.t0_ns, tb.fs
     if not first.all():
         keeper = np.maximum.accumulate(np.where(first, np.arange(ki.size), 0))
@@ -392,15 +433,21 @@ def place(
                     cnt,
                     f"{label}: {cnt} sample(s) at {_t(t0_ns + round(i0 * b), origin_ns)} {what}"
                     f" ({'identical' if alike else 'DIFFERENT values'}); the first are kept",
+                    conflict=not alike,
                 )
             )
         kept_k, kept_v = ki[first], values[first]
+        kept_b = None if bad is None else bad[first]
     else:
-        kept_k, kept_v = ki, values
+        kept_k, kept_v, kept_b = ki, values, bad
     n = tb.n
     if kept_k.size == n:  # no sample missing: the kept values are the signal
         out = np.array(kept_v, dtype=np.float64, copy=copy or None)
-        gaps.extend(nonfinite_gaps(out, t0_ns, fs, label, origin_ns))
+        if kept_b is None:
+            gaps.extend(nonfinite_gaps(out, t0_ns, fs, label, origin_ns))
+        else:
+            gaps.extend(nonfinite_gaps(np.where(kept_b, 0.0, out), t0_ns, fs, label, origin_ns))
+            gaps.extend(bad_value_gaps(kept_b, t0_ns, fs, label, origin_ns))
     else:
         out = np.full(n, np.nan)
         out[kept_k] = kept_v
@@ -421,6 +468,11 @@ def place(
             )
         finite_view = np.zeros(n)
         finite_view[kept_k] = kept_v
+        if kept_b is not None:
+            finite_view[kept_k[kept_b]] = 0.0
+            bad_view = np.zeros(n, dtype=bool)
+            bad_view[kept_k] = kept_b
+            gaps.extend(bad_value_gaps(bad_view, t0_ns, fs, label, origin_ns))
         gaps.extend(nonfinite_gaps(finite_view, t0_ns, fs, label, origin_ns))
     gaps.sort(key=lambda g: (g.index, g.kind))
 
@@ -478,6 +530,7 @@ def signal_from_stamps(
     source: str = "log_time",
     rate_hz: float | None = None,
     origin_ns: int = 0,
+    bad: np.ndarray | None = None,
 ) -> tuple[Signal, list[str]]:
     """Put per-sample values on a uniform time base (rule: module docstring).
 
@@ -502,6 +555,8 @@ def signal_from_stamps(
         Nominal sample rate from the channel map.
     origin_ns : int
         ``t=0`` of the messages.
+    bad : ndarray of bool, shape (n,), optional
+        Samples whose text in the file is not a number (see :func:`place`).
 
     Returns
     -------
@@ -517,4 +572,4 @@ def signal_from_stamps(
     """
     label = f"{name} ({where})" if where else name
     tb = fit_time_base(stamps_ns, label=label, source=source, rate_hz=rate_hz)
-    return place(tb, name, values, unit, where=where, topic=topic, origin_ns=origin_ns)
+    return place(tb, name, values, unit, where=where, topic=topic, origin_ns=origin_ns, bad=bad)

@@ -20,6 +20,7 @@ import numpy as np
 
 from forcetune.logs.channel_map import FORMAT, STAMP_FIELDS, FieldPath, format_path
 from forcetune.logs.payload.fields import Want, get_path, numeric_leaves
+from forcetune.number_text import parse_numbers
 
 #: Field/column names that obviously are a canonical signal (last path segment, lower case).
 ALIASES = {
@@ -164,14 +165,15 @@ def survey(path: str | os.PathLike, *, check_crc: bool = True) -> dict:
 def _survey_csv(path) -> dict:
     from forcetune.logs.formats.csv_log import read_table
 
-    header, rows, _, delim = read_table(path)
+    table = read_table(path)
+    header, rows, delim = table.header, table.rows, table.delimiter
     cols = []
     tcol = next((h for h in header if h.lower() in _TIME_NAMES), header[0] if header else None)
     times = None
     for j, h in enumerate(header):
-        try:
-            v = np.array([float(r[j]) if j < len(r) and r[j].strip() else np.nan for r in rows])
-        except ValueError:
+        # A column of numbers (empty cells allowed); others are not offered.
+        v, _, bad = parse_numbers(table.cells(j), missing=[""])
+        if bad.any():
             continue
         if h == tcol:
             times = np.rint(v * 1e9).astype(np.int64) if np.all(np.isfinite(v)) else None

@@ -37,6 +37,7 @@ from forcetune.errors import InputError
 from forcetune.excitation import LimitCheck, Multisine, check_limits
 from forcetune.logs import COEFFICIENTS_ATTACHMENT, RIG_ATTACHMENT, SIGNALS, Log
 from forcetune.logs.describe import describe
+from forcetune.number_text import parse_number
 from forcetune.report.verify_record import VerifyRecord
 from forcetune.rig import Rig, parse_rig
 from forcetune.sysid.checks import events_in
@@ -357,7 +358,7 @@ def log_rate(log: Log) -> float | None:
     v = log.metadata.get("sample_rate_hz")
     if v:
         try:
-            return float(v)
+            return parse_number(v, what="sample_rate_hz")
         except ValueError:
             pass
     for name in USABLE_SIGNALS:
