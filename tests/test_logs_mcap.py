@@ -170,8 +170,8 @@ def _data_range(path, k):
 
 
 def _check_honest(log: Log, back: Log) -> int:
-    """Every sample read back is the original one or NaN inside a reported gap; events
-    are the original ones.  Returns the number of samples lost."""
+    """Every sample read back is the original one or NaN inside a reported gap; events,
+    metadata and attachments are the original ones.  Returns the number of samples lost."""
     lost = 0
     for name, r in back.signals.items():
         s = log.signals[name]
@@ -189,7 +189,14 @@ def _check_honest(log: Log, back: Log) -> int:
     for name in set(log.signals) - set(back.signals):
         lost += log.signals[name].n
     assert set(back.events) <= set(log.events)
-    if lost or set(back.events) != set(log.events):
+    # Metadata (covered by the data-section CRC) and attachments (their own CRCs): the
+    # intact values or not there.
+    for key, v in back.metadata.items():
+        assert log.metadata.get(key) == v, key
+    for key, v in back.attachments.items():
+        assert log.attachments.get(key) == v, key
+    partial = back.metadata != log.metadata or back.attachments != log.attachments
+    if lost or partial or set(back.events) != set(log.events):
         assert back.warnings, "data was lost without a warning"
     return lost
 
@@ -203,8 +210,13 @@ def test_flipped_byte_in_a_chunk_is_skipped_with_its_time_range(written, tmp_pat
     bad.write_bytes(data)
     back = read_log(bad)
     origin = min(s.t0_ns for s in log.signals.values())
-    msg = [w for w in back.warnings if "chunk at byte" in w]
+    msg = [w for w in back.warnings if "chunk at byte" in w and "DataEnd" not in w]
     assert len(msg) == 1
+    # The data-section CRC fails too, and the damaged chunk is named as its cause: the
+    # metadata (which only that CRC covers) is kept.
+    (crc,) = [w for w in back.warnings if "data-section CRC" in w]
+    assert msg[0].split("chunk at byte ")[1].split(" ")[0] in crc
+    assert back.metadata == log.metadata
     assert (
         f"t={(t0 - origin) * 1e-9:.3f} s" in msg[0] and f"t={(t1 - origin) * 1e-9:.3f} s" in msg[0]
     )
@@ -220,8 +232,7 @@ def test_flipped_byte_in_a_chunk_is_skipped_with_its_time_range(written, tmp_pat
 def test_flipped_bytes_anywhere_never_give_silent_wrong_numbers(written, tmp_path):
     """Flip single bytes all over the file (deterministic sample of positions): the
     result is an InputError, or the original numbers with losses reported -- never
-    different numbers in silence.  (MCAP metadata records carry no CRC, so only the
-    signals and events are checked.)"""
+    different numbers in silence: signals, events, metadata and attachments."""
     log, path = written
     orig = path.read_bytes()
     rng = np.random.default_rng(1)

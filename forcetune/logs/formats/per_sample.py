@@ -21,11 +21,12 @@ from concurrent.futures import Executor, Future, ThreadPoolExecutor
 import numpy as np
 
 from forcetune.errors import InputError
+from forcetune.logs import run_metadata
 from forcetune.logs.channel_map import RECORD_TIMES, ChannelMap, FieldPath, TimeSource
-from forcetune.logs.log import RUN_METADATA, Log, Signal
+from forcetune.logs.log import Log, Signal
 from forcetune.logs.mcap.container import Container, open_mcap
 from forcetune.logs.payload.fields import Decoded, NoSuchField, NotNumeric, Want
-from forcetune.logs.stamps import TimeBase, fit_time_base, place
+from forcetune.logs.stamps import RATE_MISMATCH, TimeBase, fit_time_base, place
 
 #: Message encodings with a decoder.
 ENCODINGS = ("json", "protobuf", "cdr")
@@ -283,16 +284,20 @@ def _read(mcap: Container, cmap: ChannelMap) -> Log:
         warnings.insert(truncation_note, mcap.truncation_warning(signals.values()))
     if not signals:
         raise InputError(f"{name}: no samples survived in any mapped topic ({'; '.join(warnings)})")
-    metadata: dict[str, str] = {}
-    for m in mcap.metadata:
-        prefix = "" if m.name == RUN_METADATA else f"{m.name}."
-        for k, v in m.metadata.items():
-            metadata.setdefault(prefix + k, v)
     attachments = {}
     media = {}
     for a in mcap.attachments:
         attachments.setdefault(a.name, bytes(a.data))
         media.setdefault(a.name, a.media_type)
+    metadata, mw = run_metadata.cross_check(
+        run_metadata.flatten(mcap.checked_metadata()),
+        signals,
+        signals,  # every mapped signal is read
+        attachments,
+        source=name,
+        rate_tolerance=RATE_MISMATCH,
+    )
+    warnings.extend(mw)
     return Log(
         signals=signals,
         metadata=metadata,

@@ -28,6 +28,7 @@ import functools
 import hashlib
 import mmap
 import os
+import zlib
 from collections.abc import Iterator
 from concurrent.futures import Executor, Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
@@ -82,6 +83,10 @@ class _Contents:
     statistics: Statistics | None = None
     truncated_at: int | None = None  # byte where a summary-less file stops being readable
     warnings: list[str] = field(default_factory=list)
+    # DataEnd record: (file offset, stored data-section CRC), if the walk reached it.
+    data_end: tuple[int, int] | None = None
+    # Records found damaged by a check of their own (for the data-section CRC verdict).
+    damaged: list[str] = field(default_factory=list)
 
 
 def _read_summary(buf, name: str, warnings: list[str]) -> _Summary | None:
@@ -89,7 +94,11 @@ def _read_summary(buf, name: str, warnings: list[str]) -> _Summary | None:
     if footer is None or footer.summary_start == 0:
         return None
     if footer.summary_crc_ok(buf) is False:
-        warnings.append(f"{name}: the summary section fails its CRC check; it is not used")
+        warnings.append(
+            f"{name}: the summary section fails its CRC check (it covers the schemas, channels,"
+            " chunk, metadata and attachment indexes and statistics); it is not used, the data"
+            " section is read instead"
+        )
         return None
     table = records.scan_records(buf, footer.summary_start, footer.offset)
     if table.stop_reason:
@@ -146,6 +155,7 @@ def _add_record(c: _Contents, buf, name: str, op: int, a: int, n: int) -> None:
             c.warnings.append(
                 f"{name}: attachment {att.name!r} fails its CRC check; it is not loaded"
             )
+            c.damaged.append(f"attachment {att.name!r}")
         else:
             c.attachments.append(att)
 
@@ -155,7 +165,11 @@ def _scan_data(buf, name: str, stop: int) -> tuple[_Contents, int | None]:
     c = _Contents()
     table = records.scan_records(buf, len(records.MAGIC), stop, until=Opcode.DATA_END)
     damaged_at = None
-    if not (len(table) and table.opcodes[-1] == Opcode.DATA_END):
+    if len(table) and table.opcodes[-1] == Opcode.DATA_END:
+        a, n = int(table.starts[-1]), int(table.lengths[-1])
+        if n >= 4:
+            c.data_end = (a - PREFIX, int.from_bytes(buf[a : a + 4], "little"))
+    else:
         damaged_at = table.end
     loose = []
     last_chunk = None
@@ -214,7 +228,13 @@ def _locate(buf, name: str) -> _Contents:
             )
         return scanned
 
-    c = _Contents(warnings=scanned.warnings, loose=scanned.loose, statistics=summary.statistics)
+    c = _Contents(
+        warnings=scanned.warnings,
+        loose=scanned.loose,
+        statistics=summary.statistics,
+        data_end=scanned.data_end,
+        damaged=scanned.damaged,
+    )
     c.message_indexes = scanned.message_indexes
     c.schemas = dict(summary.schemas)
     c.channels = dict(summary.channels)
@@ -230,7 +250,14 @@ def _locate(buf, name: str) -> _Contents:
             try:
                 if at is None or PREFIX + at[1] != ix.chunk_length:
                     raise RecordError("no chunk record where the index points")
-                c.chunks[off] = records.parse_chunk(buf, *at)
+                chunk = records.parse_chunk(buf, *at)
+                if (chunk.message_start_time, chunk.message_end_time) != (
+                    ix.message_start_time,
+                    ix.message_end_time,
+                ):
+                    # Not used (the index's times are), but the data-section CRC sees it.
+                    c.damaged.append(f"the header of the chunk at byte {off}")
+                c.chunks[off] = chunk
                 if off not in c.message_indexes:
                     found = [
                         _record_at(buf, o, Opcode.MESSAGE_INDEX)
@@ -238,6 +265,7 @@ def _locate(buf, name: str) -> _Contents:
                     ]
                     c.message_indexes[off] = [f for f in found if f is not None]
             except RecordError:
+                c.damaged.append(f"the chunk at byte {off}")
                 c.warnings.append(
                     f"{name}: the chunk at byte {off} is damaged (it is not what the index"
                     " describes); its samples are missing"
@@ -253,16 +281,27 @@ def _locate(buf, name: str) -> _Contents:
             continue
         for ix in indexes:
             at = _record_at(buf, ix.offset, op)
-            if at is None:
+            if at is None or PREFIX + at[1] != ix.length:
+                c.damaged.append(f"{ix.name!r}")
                 c.warnings.append(f"{name}: {ix.name!r} is not where the index says; not loaded")
                 continue
-            part = _Contents(warnings=c.warnings)
+            part = _Contents(warnings=c.warnings, damaged=c.damaged)
             try:
                 _add_record(part, buf, name, op, *at)
             except RecordError as exc:
+                c.damaged.append(f"{ix.name!r}")
                 c.warnings.append(f"{name}: {exc}; {ix.name!r} is not loaded")
-            target.extend(part.metadata if op == Opcode.METADATA else part.attachments)
+            found_here = part.metadata if op == Opcode.METADATA else part.attachments
+            if found_here and found_here[0].name != ix.name:
+                c.damaged.append(f"{ix.name!r}")
+                c.warnings.append(
+                    f"{name}: the record at byte {ix.offset} is named {found_here[0].name!r},"
+                    f" not {ix.name!r} as the index says; not loaded"
+                )
+                continue
+            target.extend(found_here)
     if damaged_at is not None:
+        c.damaged.append(f"the record at byte {damaged_at}, which does not parse")
         c.warnings.append(
             f"{name}: the data section does not parse from byte {damaged_at} of {size};"
             " its records were located through the summary index"
@@ -304,6 +343,8 @@ class Container:
     pool: Executor = field(repr=False)
     digest: Future = field(repr=False)
     check_crc: bool = True
+    # CRC-32 of the data section as read (None: no DataEnd CRC to compare with).
+    data_crc: Future | None = field(default=None, repr=False)
     chunks_read: list[int] = field(default_factory=list)
     chunks_lost: list[int] = field(default_factory=list)
 
@@ -339,6 +380,58 @@ class Container:
     def sha256(self) -> str:
         """SHA-256 of the whole file, hex."""
         return self.digest.result()
+
+    @functools.cached_property
+    def data_section_trusted(self) -> bool:
+        """Whether the records that only the data-section CRC covers can be trusted.
+
+        The DataEnd record's CRC covers every byte from the start of the file to
+        DataEnd: the chunks and attachments (which have CRCs of their own) but also the
+        Header, the Metadata records, the MessageIndex records, the chunk headers and
+        any message outside a chunk, which have none.  When it fails and a chunk, an
+        attachment, a chunk header or a message index was found damaged by a check of
+        its own, that damage explains it (one fault) and the rest is taken as intact;
+        otherwise the damage is in a record that nothing else checks, and those records
+        are not trusted.  A warning says which.  Valid once :meth:`tables` has been
+        read through.
+
+        Returns
+        -------
+        bool
+            True also when there is nothing to check (no DataEnd reached, no CRC
+            stored, CRC checks off).
+        """
+        c, job = self.contents, self.data_crc
+        if job is None or job.result() == c.data_end[1]:
+            return True
+        covers = "it covers every record from the start of the file to DataEnd"
+        explained = list(
+            dict.fromkeys([*c.damaged, *(f"the chunk at byte {o}" for o in self.chunks_lost)])
+        )
+        if explained:
+            c.warnings.append(
+                f"{self.name}: the data-section CRC (DataEnd) fails ({covers}); the damage"
+                f" found in {', '.join(explained)} (reported above) explains it, and the"
+                " records no other CRC covers (header, metadata, message indexes) are taken"
+                " as intact"
+            )
+            return True
+        names = ", ".join(repr(m.name) for m in c.metadata) or "none"
+        loose = c.loose is not None and len(c.loose)
+        c.warnings.append(
+            f"{self.name}: the data-section CRC (DataEnd) fails ({covers}), and every chunk"
+            " and attachment passes its own check: the damage is in a record only this CRC"
+            f" covers (the header, the metadata records ({names}), a message index"
+            + (", the messages outside chunks" if loose else "")
+            + " or DataEnd itself); the metadata is not trusted and not loaded"
+            + (", nor the messages outside chunks" if loose else "")
+        )
+        return False
+
+    def checked_metadata(self) -> list[Metadata]:
+        """The metadata records, or none if the data-section CRC says they may be damaged
+        (:attr:`data_section_trusted`; call once :meth:`tables` has been read through)."""
+        return self.metadata if self.data_section_trusted else []
 
     def chunk_times(self, offset: int) -> tuple[int, int]:
         """First and last message log time of the chunk at ``offset``, ns (from the
@@ -449,6 +542,14 @@ class Container:
                 self.chunks_lost.append(off)
                 c.warnings.append(f"{name}: chunk at byte {off}: {exc}; skipped")
                 continue
+            if self.data_crc is not None and off in c.message_indexes:
+                # Only for the verdict on the data-section CRC: a damaged index cannot
+                # change what is read (scan_chunk verifies what it uses).
+                entries = [
+                    records.message_index_entries(self.buf, a, n) for a, n in c.message_indexes[off]
+                ]
+                if not records.message_index_agrees(table, entries):
+                    c.damaged.append(f"the message index of the chunk at byte {off}")
             self.chunks_read.append(off)
             yield table, data
         if no_crc and self.check_crc:
@@ -456,7 +557,19 @@ class Container:
                 f"{name}: some chunks carry no CRC; damage inside them cannot be detected"
             )
         if c.loose is not None:
-            yield c.loose, self.buf
+            if self.data_section_trusted:
+                yield c.loose, self.buf
+            else:
+                c.warnings.append(
+                    f"{name}: {len(c.loose)} messages outside chunks are not used: no CRC of"
+                    " their own, and the data-section CRC that covers them fails"
+                )
+
+
+def _crc32(buf, stop: int) -> int:
+    """CRC-32 of ``buf[:stop]`` without a copy (zlib releases the GIL)."""
+    with memoryview(buf) as view, view[:stop] as part:
+        return zlib.crc32(part)
 
 
 @contextlib.contextmanager
@@ -495,8 +608,15 @@ def open_mcap(path: str | os.PathLike, *, check_crc: bool = True) -> Iterator[Co
         with ThreadPoolExecutor(max_workers=_WORKERS) as pool:
             digest = pool.submit(lambda: hashlib.sha256(buf).hexdigest())
             contents = _locate(buf, name)
-            yield Container(name, size, buf, contents, pool, digest, check_crc)
-            digest.result()
+            crc = None
+            if check_crc and contents.data_end is not None and contents.data_end[1]:
+                crc = pool.submit(_crc32, buf, contents.data_end[0])
+            try:
+                yield Container(name, size, buf, contents, pool, digest, check_crc, data_crc=crc)
+            finally:
+                digest.result()
+                if crc is not None:
+                    crc.result()
     finally:
         # Views into the map normally die with the block; if an exception still holds
         # one, the map is released when that goes away.

@@ -28,8 +28,9 @@ import numpy as np
 from mcap.records import Channel, Schema
 
 from forcetune.errors import InputError
+from forcetune.logs import run_metadata
 from forcetune.logs.assemble import assemble_blocks
-from forcetune.logs.log import RUN_METADATA, Event, Log, Signal
+from forcetune.logs.log import Event, Log, Signal
 from forcetune.logs.mcap import layout, records
 from forcetune.logs.mcap.container import Container, open_mcap
 from forcetune.logs.mcap.signal_block import SCHEMA_NAME, Blocks, decode_blocks
@@ -242,11 +243,6 @@ def _read(mcap: Container, wanted: set[str] | None) -> Log:
     if sinks.events.bad:
         warnings.append(f"{name}: {sinks.events.bad} event messages do not parse; skipped")
 
-    metadata: dict[str, str] = {}
-    for m in mcap.metadata:
-        prefix = "" if m.name == RUN_METADATA else f"{m.name}."
-        for k, v in m.metadata.items():
-            metadata.setdefault(prefix + k, v)
     attachments: dict[str, bytes] = {}
     media: dict[str, str] = {}
     for a in mcap.attachments:
@@ -255,6 +251,14 @@ def _read(mcap: Container, wanted: set[str] | None) -> Log:
             continue
         attachments[a.name] = bytes(a.data)
         media[a.name] = a.media_type
+    metadata, mw = run_metadata.cross_check(
+        run_metadata.flatten(mcap.checked_metadata()),
+        signals,
+        available,
+        attachments,
+        source=name,
+    )
+    warnings.extend(mw)
     return Log(
         signals=signals,
         metadata=metadata,

@@ -158,6 +158,61 @@ def message_index_offsets(buf, start: int, length: int) -> np.ndarray | None:
     return pairs[:, 1].astype(np.int64)
 
 
+def message_index_entries(buf, start: int, length: int) -> tuple[int, np.ndarray] | None:
+    """Channel id and ``(log_time, offset)`` rows of the MessageIndex record at ``start``.
+
+    Returns
+    -------
+    (int, ndarray of uint64, shape (m, 2)) or None
+        None if the record is malformed.
+    """
+    if length < 6:
+        return None
+    channel_id = int.from_bytes(buf[start : start + 2], "little")
+    (n,) = _U32.unpack_from(buf, start + 2)
+    if n % 16 or 6 + n != length:
+        return None
+    return channel_id, np.frombuffer(buf, "<u8", n // 8, start + 6).reshape(-1, 2)
+
+
+def message_index_agrees(table: MessageTable, indexes: list[tuple[int, np.ndarray] | None]) -> bool:
+    """Whether a chunk's MessageIndex records describe exactly its messages.
+
+    Each index must list every message of its channel once, at the offset of a Message
+    record of that channel with that log time (MessageIndex records carry no CRC; the
+    chunk's records, CRC-checked, are the reference).
+
+    Parameters
+    ----------
+    table : MessageTable
+        The chunk's messages (:func:`message_table`).
+    indexes : list of (int, ndarray) or None
+        :func:`message_index_entries` of each MessageIndex record of the chunk.
+    """
+    head = _MESSAGE_HEAD.itemsize + PREFIX
+    offsets = table.data_start - head  # record offsets, in chunk order
+    seen: set[int] = set()
+    for entry in indexes:
+        if entry is None:
+            return False
+        cid, rows = entry
+        if cid in seen:
+            return False
+        seen.add(cid)
+        mine = np.flatnonzero(table.channel_id == cid)
+        if rows.shape[0] != mine.size:
+            return False
+        k = np.searchsorted(offsets, rows[:, 1].astype(np.int64))
+        k = np.minimum(k, max(offsets.size - 1, 0))
+        if mine.size and not (
+            np.array_equal(offsets[k], rows[:, 1].astype(np.int64))
+            and np.all(table.channel_id[k] == cid)
+            and np.array_equal(table.log_time[k], rows[:, 0])
+        ):
+            return False
+    return True
+
+
 def scan_chunk(data, offsets: list[np.ndarray] | None = None) -> RecordTable:
     """Walk the records of a decompressed chunk, using its message index when it holds.
 

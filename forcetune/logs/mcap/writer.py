@@ -86,7 +86,9 @@ def write_log(
     ``log_time`` = ``publish_time`` = the block's first sample; events as JSON messages
     on ``/rig/events``; the ``forcetune.run`` metadata record from ``log.metadata``;
     ``log.attachments`` as attachments.  Chunks are compressed and indexed (chunk and
-    message indexes, statistics, summary with offsets, CRCs).  Metadata and attachments
+    message indexes, statistics, summary with offsets; CRCs of every chunk and attachment,
+    of the summary section and, in DataEnd, of the whole data section, which is what
+    protects the metadata record).  Metadata and attachments
     come first, so a truncated file still has them.  Messages are in time order across
     channels, so each chunk covers one time range of every signal.
 
@@ -138,6 +140,7 @@ def write_log(
             use_statistics=True,
             use_summary_offsets=True,
             enable_crcs=True,
+            enable_data_crcs=True,
         )
         writer.start(profile="", library=LIBRARY)
         if log.metadata:
