@@ -104,7 +104,8 @@ def analyse_log(
         Missing excitation or channel, another sample rate than the excitation's, an
         excitation not found in the command, a log shorter than the excitation, fewer
         than 2 measured periods, no excited line in the band, clipped signals or limit
-        events in the measured periods.
+        events in the measured periods, or samples there that the reader found missing,
+        unreadable or logged twice with different values.
     """
     ms = excitation if excitation is not None else log.excitation()
     if ms is None:
@@ -128,6 +129,7 @@ def analyse_log(
         )
     signals = dict(zip(names, values, strict=True))
     match = locate_excitation(signals[ms.signal_name], ms, source=log.name)
+    _refuse_damage(log, names, ms, fs, t0_ns, match.start)
     ps = periodic_spectra(signals, ms, match.start, source=log.name)
     lo, hi = ps.start, ps.start + ps.periods * ms.period_samples
     window = {k: v[lo:hi] for k, v in signals.items()}
@@ -187,6 +189,33 @@ def analyse_log(
         # White noise of RMS sigma gives a per-period line variance of 4 sigma^2 / N.
         noise_rms[c] = float(math.sqrt(float(np.median(var)) * n_per / 4))
     return LogAnalysis(log, ms, match, ps, fs, t0_ns, transients, distortion, noise_rms, warnings)
+
+
+def _refuse_damage(log: Log, names: list[str], ms: Multisine, fs: float, t0_ns: int, start: int):
+    """Refuse a log whose reader found untrusted samples inside the measured periods.
+
+    Missing samples, values that are not numbers, instants logged twice with different
+    values and cuts of the time base (:meth:`~forcetune.logs.Log.damage_between`) would
+    be fitted as if they were data; the reader's warnings alone do not stop that.
+
+    Raises
+    ------
+    InputError
+        Naming the first such record, where it is, and how many there are.
+    """
+    dt_ns = 1e9 / fs
+    lo = start + ms.measured_start
+    hi = lo + ms.periods * ms.period_samples
+    t_lo, t_hi = t0_ns + round(lo * dt_ns), t0_ns + round(hi * dt_ns)
+    damage = log.damage_between(names, t_lo, t_hi)
+    if damage:
+        _, g = damage[0]
+        raise InputError(
+            f"{log.name}: the reader found {len(damage)} damaged stretch(es) inside the measured"
+            f" periods ({(t_lo - t0_ns) * 1e-9:.3f}-{(t_hi - t0_ns) * 1e-9:.3f} s into the"
+            f" log), the first: {g.message}; identification needs them intact (repair the"
+            " log, or record the test again)"
+        )
 
 
 @dataclass(eq=False)
