@@ -28,9 +28,9 @@ trusts nothing it cannot parse exactly:
    ``bad_value`` gap, and listed with its line and column -- never read as a number.
 6. **Time.**  A row whose time cell is not a number is not used: its sample is
    missing (a ``gap``).  Each remaining row is one sample; the samples go through the
-   same time-base rule as per-sample MCAP messages
-   (:func:`forcetune.logs.stamps.signal_from_stamps`), which reports duplicated,
-   swapped or missing rows.
+   same time-base rule as per-sample MCAP messages (:mod:`forcetune.logs.stamps`: one
+   fit per time column, shared by its signals), which reports duplicated, swapped or
+   missing rows.
 
 Nothing is ever guessed: what cannot be read is missing and said to be.  (A damaged
 digit that leaves a valid number, ``0.25`` for ``0.26``, cannot be detected in a file
@@ -50,7 +50,7 @@ import numpy as np
 from forcetune.errors import InputError
 from forcetune.logs.channel_map import ChannelMap
 from forcetune.logs.log import Log, Signal
-from forcetune.logs.stamps import signal_from_stamps
+from forcetune.logs.stamps import TimeBase, fit_time_base, place
 from forcetune.number_text import parse_numbers
 
 _DELIMITERS = (",", ";", "\t")
@@ -279,6 +279,7 @@ def read_csv_log(path: str | os.PathLike, channel_map: ChannelMap) -> Log:
     warnings: list[str] = table.warnings()
     signals: dict[str, Signal] = {}
     times: dict[tuple[str, str], tuple[np.ndarray, np.ndarray]] = {}
+    bases: dict[tuple, TimeBase] = {}  # one fit per time column (and nominal rate)
     for s in channel_map.signals.values():
         ts = s.time
         unit = ts.resolved_unit(csv=True)
@@ -305,16 +306,22 @@ def read_csv_log(path: str | os.PathLike, channel_map: ChannelMap) -> Log:
                 + "; read as missing"
             )
         try:
-            sig, w = signal_from_stamps(
+            if (*key, ts.rate_hz) not in bases:
+                bases[(*key, ts.rate_hz)] = fit_time_base(
+                    stamps[keep],
+                    label=f"time column {ts.source!r}",
+                    source=ts.describe(csv=True),
+                    rate_hz=ts.rate_hz,
+                )
+            sig, w = place(
+                bases[(*key, ts.rate_hz)],
                 s.signal,
-                stamps[keep],
                 v[keep] * s.scale + s.offset,
                 s.unit,
                 where=s.where(),
                 topic=s.column,
-                source=ts.describe(csv=True),
-                rate_hz=ts.rate_hz,
                 origin_ns=int(stamps[keep].min()),
+                copy=False,  # the scaled values are this signal's own array
                 bad=bad[keep],
             )
         except ValueError as exc:
