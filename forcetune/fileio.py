@@ -228,7 +228,49 @@ def json_number(d: dict[str, Any], key: str, default: float | None = None) -> fl
         return float(default)
     if isinstance(v, bool) or not isinstance(v, (int, float)):
         raise ValueError(f"{key} = {v!r} is not a number")
+    if not math.isfinite(v):  # a NaN or Infinity literal: not JSON
+        raise ValueError(f"{key} = {v!r} is not a finite number")
     return float(v)
+
+
+def _numbers(v: Any, key: str) -> Any:
+    """``v`` with every leaf checked to be a JSON number (``null``: NaN)."""
+    if isinstance(v, list):
+        return [_numbers(x, key) for x in v]
+    if v is None:
+        return math.nan
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        raise ValueError(f"{key}: {v!r} is not a number")
+    return v
+
+
+def json_array(d: dict[str, Any], key: str, *, whole: bool = False) -> np.ndarray:
+    """``d[key]`` of a JSON object as an array: a number or (nested) lists of numbers.
+
+    A string or a boolean where a number belongs is refused, never converted
+    (``np.asarray(["1_000"], dtype=float)`` would give 1000).  ``null`` is NaN, as
+    :func:`jsonable` writes a non-finite value.
+
+    Parameters
+    ----------
+    d : dict
+    key : str
+    whole : bool
+        The numbers must be whole (returned as int64; ``null`` refused).
+
+    Raises
+    ------
+    KeyError
+        A missing key.
+    ValueError
+        A value that is not a number, naming the key; a ragged nesting.
+    """
+    a = np.asarray(_numbers(d[key], key), dtype=np.float64)
+    if whole:
+        if not np.all(np.isfinite(a)) or not np.all(a == np.round(a)):
+            raise ValueError(f"{key}: the values must be whole numbers")
+        return a.astype(np.int64)
+    return a
 
 
 def json_count(d: dict[str, Any], key: str) -> int:

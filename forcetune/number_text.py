@@ -54,8 +54,13 @@ def _grammar(decimal: str) -> re.Pattern:
 
 
 def is_number(text: str, *, decimal: str = ".") -> bool:
-    """Whether ``text`` (blanks around it removed) is a number of the grammar."""
-    return _grammar(decimal).fullmatch(text.strip(" \t")) is not None
+    """Whether :func:`parse_number` reads ``text`` (a number of the grammar, in range)."""
+    _grammar(decimal)  # an unknown decimal mark is an error, not "no"
+    try:
+        parse_number(text, decimal=decimal)
+    except ValueError:
+        return False
+    return True
 
 
 def parse_number(text: str, *, decimal: str = ".", what: str = "value") -> float:

@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from forcetune.errors import InputError
-from forcetune.fileio import read_json, write_text
+from forcetune.fileio import json_array, json_count, json_number, read_json, write_text
 
 FORMAT = "forcetune.coefficients/1"
 LAW = "x_cmd[k] = G_r(z) f_des[k] + G_y(z) x_st[k]"
@@ -146,13 +146,17 @@ class Coefficients:
             got = d.get("format") if isinstance(d, dict) else type(d).__name__
             raise InputError(f"{source}: not a {FORMAT} file (format is {got!r})")
         try:
-            fs = float(d["sample_rate_hz"])
+            fs = json_number(d, "sample_rate_hz")
             if not (math.isfinite(fs) and fs > 0):
                 raise InputError(f"sample_rate_hz must be positive, got {d['sample_rate_hz']!r}")
             tfs = {}
             for key, unit in (("G_r", "m/N"), ("G_y", "m/m")):
                 try:
-                    tf = DiscreteTF(d[key]["num"], d[key]["den"], d[key].get("unit", unit))
+                    tf = DiscreteTF(
+                        json_array(d[key], "num"),
+                        json_array(d[key], "den"),
+                        d[key].get("unit", unit),
+                    )
                 except InputError as exc:
                     raise InputError(f"{key}: {exc}") from None
                 if tf.unit != unit:
@@ -161,7 +165,7 @@ class Coefficients:
             delay = dict(d["delay"])
             if delay.get("method") not in DELAY_METHODS:
                 raise InputError(f"delay.method must be one of {', '.join(DELAY_METHODS)}")
-            if int(delay.get("order", -1)) < 0:
+            if "order" not in delay or json_count(delay, "order") < 0:
                 raise InputError("delay.order must be a non-negative integer")
         except KeyError as exc:
             raise InputError(f"{source}: missing key {exc.args[0]!r}") from None

@@ -33,7 +33,7 @@ from forcetune.excitation.crest import (
 )
 from forcetune.excitation.grid import line_bins
 from forcetune.excitation.spectrum import relative_amplitudes
-from forcetune.fileio import json_count, json_number, read_json
+from forcetune.fileio import json_array, json_count, json_number, read_json
 
 FORMAT = "forcetune.excitation/1"
 
@@ -330,16 +330,16 @@ class Multisine:
             ms = cls(
                 sample_rate_hz=json_number(d, "sample_rate_hz"),
                 period_samples=json_count(d, "period_samples"),
-                lines=d["lines"],
-                amplitudes=d["amplitudes"],
-                phases=d["phases_rad"],
+                lines=json_array(d, "lines", whole=True),
+                amplitudes=json_array(d, "amplitudes"),
+                phases=json_array(d, "phases_rad"),
                 kind=d["kind"],
                 periods=json_count(d, "periods"),
                 transient_periods=json_count(d, "transient_periods"),
                 fade_in_samples=json_count(d, "fade_in_samples"),
                 fade_out_samples=json_count(d, "fade_out_samples"),
                 grid=d.get("grid", "full"),
-                band_hz=tuple(d.get("band_hz", (0.0, 0.0))),
+                band_hz=tuple(json_array(d, "band_hz").tolist()) if "band_hz" in d else (0.0, 0.0),
                 seed=d.get("seed"),
                 phase_method=d.get("phase_method", "optimised"),
                 limits=d.get("limits") or {},

@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from forcetune.errors import InputError
+from forcetune.number_text import parse_number
 
 SHAPES = {"flat": 0, "displacement": 0, "velocity": 1, "acceleration": 2}
 
@@ -107,7 +108,7 @@ def load_amplitudes(path) -> np.ndarray:
         if not cells or cells[0].startswith("#"):
             continue
         try:
-            rows.append([float(c) for c in cells])
+            rows.append([parse_number(c) for c in cells])
         except ValueError:
             if not rows and i == 1:
                 continue

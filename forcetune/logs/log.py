@@ -309,14 +309,32 @@ class Event:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> Event:
-        """Inverse of :meth:`to_dict`."""
+        """Inverse of :meth:`to_dict`.
+
+        Raises
+        ------
+        KeyError, ValueError, TypeError
+            A missing key, or a value of the wrong type (a number given as a string, a
+            time that is not a whole number of ns): nothing is converted.
+        """
+        t = d["time_ns"]
+        if isinstance(t, bool) or not isinstance(t, int):
+            raise ValueError(f"time_ns = {t!r} is not a whole number of ns")
+        for key in ("value", "limit"):
+            v = d.get(key)
+            if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float))):
+                raise ValueError(f"{key} = {v!r} is not a number")
+        for key in ("kind", "message", "signal"):
+            v = d.get(key)
+            if v is not None and not isinstance(v, str):
+                raise ValueError(f"{key} = {v!r} is not a string")
         return cls(
-            time_ns=int(d["time_ns"]),
-            kind=str(d["kind"]),
-            message=str(d.get("message", "")),
+            time_ns=t,
+            kind=d["kind"],
+            message=d.get("message") or "",
             signal=d.get("signal"),
-            value=d.get("value"),
-            limit=d.get("limit"),
+            value=None if d.get("value") is None else float(d["value"]),
+            limit=None if d.get("limit") is None else float(d["limit"]),
         )
 
 

@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from forcetune.errors import InputError
-from forcetune.fileio import json_number, jsonable, read_json, write_text
+from forcetune.fileio import json_array, json_count, json_number, jsonable, read_json, write_text
 
 FORMAT = "forcetune.model/1"
 INNER_LOOP_KINDS = ("delay", "delay-rational")
@@ -113,14 +113,14 @@ class FRF:
     def from_dict(cls, d: dict[str, Any]) -> FRF:
         """Inverse of :meth:`to_dict`."""
         return cls(
-            f_hz=d["f_hz"],
-            h=np.asarray(d["re"], dtype=float) + 1j * np.asarray(d["im"], dtype=float),
-            std=d["std"],
+            f_hz=json_array(d, "f_hz"),
+            h=json_array(d, "re") + 1j * json_array(d, "im"),
+            std=json_array(d, "std"),
             input=d["input"],
             output=d["output"],
             unit=d["unit"],
-            coherence=d.get("coherence"),
-            periods=int(d.get("periods", 0)),
+            coherence=None if d.get("coherence") is None else json_array(d, "coherence"),
+            periods=json_count(d, "periods") if "periods" in d else 0,
         )
 
 
@@ -229,12 +229,12 @@ class InnerLoopModel:
             tau_std_s=json_number(d, "tau_std_s"),
             gain=json_number(d, "gain", 1.0),
             gain_std=json_number(d, "gain_std", 0.0),
-            band_hz=tuple(d["band_hz"]),
+            band_hz=tuple(json_array(d, "band_hz").tolist()),
             residual=json_number(d, "residual", nan),
-            num=tuple(float(v) for v in d.get("num", (1.0,))),
-            den=tuple(float(v) for v in d.get("den", (1.0,))),
-            params={k: float(v) for k, v in (d.get("params") or {}).items()},
-            params_std={k: float(v) for k, v in (d.get("params_std") or {}).items()},
+            num=tuple(json_array(d, "num").tolist()) if "num" in d else (1.0,),
+            den=tuple(json_array(d, "den").tolist()) if "den" in d else (1.0,),
+            params={k: json_number(d["params"], k) for k in d.get("params") or {}},
+            params_std={k: json_number(d["params_std"], k) for k in d.get("params_std") or {}},
             max_magnitude_error=json_number(d, "max_magnitude_error", nan),
             max_phase_error_deg=json_number(d, "max_phase_error_deg", nan),
         )
@@ -324,8 +324,8 @@ class StructureModel:
             m_st=json_number(d, "m_st"),
             c_st=json_number(d, "c_st"),
             k_st=json_number(d, "k_st"),
-            covariance=np.asarray(d["covariance"], dtype=float).reshape(3, 3),
-            band_hz=tuple(d["band_hz"]),
+            covariance=json_array(d, "covariance").reshape(3, 3),
+            band_hz=tuple(json_array(d, "band_hz").tolist()),
             residual=json_number(d, "residual", float("nan")),
         )
 
@@ -363,7 +363,7 @@ class ComplianceModel:
         return cls(
             k_lc=json_number(d, "k_lc"),
             k_lc_std=json_number(d, "k_lc_std"),
-            band_hz=tuple(d["band_hz"]),
+            band_hz=tuple(json_array(d, "band_hz").tolist()),
             residual=json_number(d, "residual", float("nan")),
         )
 
@@ -479,13 +479,7 @@ class IdentifiedModel:
                 pure_delay_valid_to_hz=il_d.get("pure_delay_valid_to_hz"),
                 structure=StructureModel.from_dict(d["structure"]),
                 compliance=ComplianceModel.from_dict(d["compliance"]),
-                covariance=np.array(
-                    [
-                        [np.nan if v is None else v for v in row]
-                        for row in d["covariance"]["matrix"]
-                    ],
-                    dtype=float,
-                ).reshape(5, 5),
+                covariance=json_array(d["covariance"], "matrix").reshape(5, 5),
                 frf={k: FRF.from_dict(v) for k, v in (d.get("frf") or {}).items()},
                 quality=d.get("quality") or {"warnings": []},
                 provenance=d.get("provenance") or {},
