@@ -228,6 +228,55 @@ def check_csv(
     return "as-written" if as_written else "exact"
 
 
+# -- the intact files of the tests and of benchmarks/damaged_logs.py -------------------------
+
+
+def native_file(tmp: Path) -> tuple[Log, bytes]:
+    """forcetune's layout: 4 s, 6 channels at 1024 Hz in 16 kB chunks (12 chunks), with
+    run metadata and two attachments."""
+    from logsynth import synthetic_log
+
+    from forcetune.logs import write_log
+
+    log = synthetic_log(4.0, 1024.0)
+    log.attachments = {
+        "excitation.json": b'{"id": "ms-test"}',
+        "rig.toml": b'name = "paper-case1"\n',
+    }
+    return log, write_log(log, tmp / "run.mcap", chunk_size=16 * 1024).read_bytes()
+
+
+def check_native(log: Log, back: Log | InputError) -> str:
+    """The rule for forcetune's layout: signals, metadata, attachments and events."""
+    first = next(iter(log.signals.values()))
+    intact = {k: s.values for k, s in log.signals.items()}
+    out = check_against(
+        back, intact, first.t0_ns, first.sample_rate_hz, log.metadata, log.attachments
+    )
+    if out != "refused":
+        assert set(back.events) <= set(log.events)
+    return out
+
+
+def foreign_files(tmp: Path) -> tuple[Log, dict[str, bytes], dict[str, np.ndarray]]:
+    """Other loggers' per-sample MCAP (official writers): 1000 samples (0.5 s at 2 kHz)
+    per encoding in 8 kB chunks (12-33 chunks); the intact values the map gives."""
+    import foreignsynth as fs
+
+    rig = fs.rig_log(0.5, 2000.0)
+    writers = {"json": fs.write_json, "protobuf": fs.write_protobuf, "cdr": fs.write_ros2}
+    blobs = {
+        enc: w(tmp / f"{enc}.mcap", rig, chunk_size=8 * 1024).read_bytes()
+        for enc, w in writers.items()
+    }
+    return rig, blobs, {k: fs.expected(rig, k) for k in rig.signals}
+
+
+def check_foreign(rig: Log, intact: dict[str, np.ndarray], back: Log | InputError) -> str:
+    """The rule for per-sample MCAP (these files hold no metadata or attachments)."""
+    return check_against(back, intact, rig.signals["f"].t0_ns, 2000.0, metadata={}, attachments={})
+
+
 def read_or_error(read, *args) -> Log | InputError:
     try:
         return read(*args)

@@ -41,25 +41,10 @@ def _settings(ci: int):
 
 @pytest.fixture(scope="module")
 def native(tmp_path_factory):
-    """4 s, 6 channels at 1024 Hz in 16 kB chunks (12 chunks), with metadata and attachments."""
-    log = synthetic_log(4.0, 1024.0)
-    log.attachments = {
-        "excitation.json": b'{"id": "ms-test"}',
-        "rig.toml": b'name = "paper-case1"\n',
-    }
-    path = write_log(log, tmp_path_factory.mktemp("native") / "run.mcap", chunk_size=16 * 1024)
-    return log, path.read_bytes()
+    return damage.native_file(tmp_path_factory.mktemp("native"))
 
 
-def _check_native(log, back):
-    first = next(iter(log.signals.values()))
-    intact = {k: s.values for k, s in log.signals.items()}
-    out = damage.check_against(
-        back, intact, first.t0_ns, first.sample_rate_hz, log.metadata, log.attachments
-    )
-    if out != "refused":
-        assert set(back.events) <= set(log.events)
-    return out
+_check_native = damage.check_native
 
 
 @_settings(40)
@@ -151,21 +136,10 @@ def test_run_metadata_is_checked_against_the_signals(tmp_path):
 
 @pytest.fixture(scope="module")
 def foreign(tmp_path_factory):
-    """1000 samples (0.5 s at 2 kHz) per encoding, 8 kB chunks (4-17 chunks)."""
-    rig = fs.rig_log(0.5, 2000.0)
-    d = tmp_path_factory.mktemp("foreign-damage")
-    blobs = {
-        enc: w(d / f"{enc}.mcap", rig, chunk_size=8 * 1024).read_bytes()
-        for enc, w in WRITERS.items()
-    }
-    intact = {k: fs.expected(rig, k) for k in rig.signals}
-    return rig, blobs, intact
+    return damage.foreign_files(tmp_path_factory.mktemp("foreign-damage"))
 
 
-def _check_foreign(rig, intact, back):
-    return damage.check_against(
-        back, intact, rig.signals["f"].t0_ns, 2000.0, metadata={}, attachments={}
-    )
+_check_foreign = damage.check_foreign
 
 
 @_settings(30)
