@@ -131,6 +131,23 @@ def test_run_metadata_is_checked_against_the_signals(tmp_path):
     assert any("'1_024' is not a positive number" in w for w in back.warnings)
 
 
+def test_run_metadata_of_a_log_read_through_a_channel_map():
+    """A channel map names only some of a foreign file's fields: a force run whose f_des is
+    not mapped is not contradicted, a position run with an f_des is."""
+    from forcetune.logs import Signal
+    from forcetune.logs.run_metadata import cross_check
+
+    x = {"x_p": Signal("x_p", np.zeros(4), 100.0, 0, "m")}
+    f_des = {**x, "f_des": Signal("f_des", np.zeros(4), 100.0, 0, "N")}
+    assert cross_check({"mode": "force"}, x, None, {}, source="s") == ({"mode": "force"}, [])
+    kept, (w,) = cross_check({"mode": "position"}, f_des, None, {}, source="s")
+    assert kept == {} and "has f_des" in w
+    # A per-sample reader fits rates to the stamps: its tolerance, not the block layout's.
+    near = {"sample_rate_hz": "100.001"}
+    assert cross_check(near, x, None, {}, source="s", rate_tolerance=1e-3) == (near, [])
+    assert cross_check(near, x, None, {}, source="s")[0] == {}
+
+
 # -- other loggers' per-sample MCAP (official writers) -------------------------------------
 
 

@@ -64,7 +64,7 @@ def _attached(attachments: dict[str, bytes], name: str, parse):
 def cross_check(
     metadata: dict[str, str],
     signals: dict[str, Signal],
-    channels: Iterable[str],
+    channels: Iterable[str] | None,
     attachments: dict[str, bytes],
     *,
     source: str,
@@ -78,9 +78,10 @@ def cross_check(
         As read (:func:`flatten`).
     signals : dict of str to Signal
         The signals read.
-    channels : iterable of str
+    channels : iterable of str or None
         Names of every signal the file holds (read or not: a reader may have been asked
-        for a few).
+        for a few); None when that is not known (a channel map names only some of a
+        foreign file's fields): then only a read ``f_des`` counts against ``mode``.
     attachments : dict of str to bytes
         The attachments that passed their CRC.
     source : str
@@ -126,10 +127,10 @@ def cross_check(
                 )
     if "mode" in metadata:
         mode = metadata["mode"]
-        has_f_des = "f_des" in set(channels)
+        has_f_des = "f_des" in (set(signals) if channels is None else set(channels))
         if mode not in MODES:
             reject("mode", f"is not one of {', '.join(MODES)}")
-        elif (mode == "force") != has_f_des:
+        elif (mode == "force") != has_f_des and (has_f_des or channels is not None):
             reject(
                 "mode",
                 "disagrees with the signals (a force run logs f_des, a position run does not;"

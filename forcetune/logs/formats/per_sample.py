@@ -292,7 +292,7 @@ def _read(mcap: Container, cmap: ChannelMap) -> Log:
     metadata, mw = run_metadata.cross_check(
         run_metadata.flatten(mcap.checked_metadata()),
         signals,
-        signals,  # every mapped signal is read
+        None,  # which signals the file holds beyond the mapped ones is not known
         attachments,
         source=name,
         rate_tolerance=RATE_MISMATCH,
