@@ -221,6 +221,8 @@ def _locate(buf, name: str) -> _Contents:
     scanned.warnings[:0] = warnings
     if summary is None:
         scanned.truncated_at = damaged_at
+        if damaged_at is not None:
+            scanned.damaged.append(f"the record at byte {damaged_at}, which does not parse")
         if footer is None and damaged_at is None:
             scanned.warnings.append(
                 f"{name}: the file ends without its summary and footer (truncated after the"
