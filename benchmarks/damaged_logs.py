@@ -9,7 +9,8 @@ and checked by the tests' rule: the intact values, the loss stated, or a one-lin
 refusal; a warning never excuses a different value (CSV: a cell turned into another
 valid number is what the file says, ``as-written``).  With ``--identify K``, also runs
 ``identify`` on K damaged CSV runs: a refusal, or every parameter within 3 std of the
-intact log's model.
+intact log's model (counted as ``exact``), unless the damaged text itself states other
+numbers (``as-written``: that file's model is its own).
 
 Prints one row per format and damage: variants, outcomes, violations (must be 0), time.
 
@@ -158,7 +159,6 @@ def _identify(args, rng, tmp, rows, violations) -> None:
     """``identify`` on damaged CSV exports of a synthetic run (the tests' fixture)."""
     from synthetic import PaperRig, excitation, synthetic_log
 
-    from forcetune.errors import InputError
     from forcetune.pipeline.identify import identify
 
     ms = excitation(period_s=2.0, periods=3, transient_periods=1)
@@ -181,34 +181,23 @@ def _identify(args, rng, tmp, rows, violations) -> None:
         [open_log(damage.write(tmp, "r.csv", data0), cmap)], excitation=ms, dynamic=False
     ).model
 
-    def params(m):
-        return {
-            "m_st": m.structure.m_st,
-            "c_st": m.structure.c_st,
-            "k_st": m.structure.k_st,
-            "tau_s": m.inner_loop.tau_s,
-            "k_lc": m.compliance.k_lc,
-        }
-
-    sd = {**ref.structure.std, "tau_s": ref.inner_loop.tau_std_s, "k_lc": ref.compliance.k_lc_std}
-    want = params(ref)
+    intact = {t: r[0] for t, r in damage.CsvOracle(data0, ";", "time_s").rows.items()}
+    columns = {k: (k, 1.0, 0.0) for k in ("x_cmd", "x_p", "x_st", "f")}
     counts: collections.Counter = collections.Counter()
     t = time.perf_counter()
     for k in range(args.identify):
         kind = ("flip", "cell", "dup/swap")[k % 3]
-        data, _ = _csv_variant(rng, data0, kind)
+        data, may_change = _csv_variant(rng, data0, kind)
+        back = damage.read_or_error(open_log, damage.write(tmp, "d.csv", data), cmap)
+        oracle = damage.CsvOracle(data, ";", "time_s")
         try:
-            lg = open_log(damage.write(tmp, "d.csv", data), cmap)
-            got = params(identify([lg], excitation=ms, dynamic=False).model)
-        except InputError:
-            counts["refused"] += 1
-            continue
-        bad = [p for p in want if abs(got[p] - want[p]) > 3 * sd[p]]
-        if bad:
-            counts["VIOLATION"] += 1
-            violations.append(f"identify {kind} #{k}: {bad[0]} {got[bad[0]]} vs {want[bad[0]]}")
-        else:
-            counts["exact"] += 1  # a model within 3 std of the intact one
+            out = damage.check_identify(
+                back, ms, ref, intact, oracle, columns, text_may_change=may_change
+            )
+        except AssertionError as exc:
+            out = "VIOLATION"
+            violations.append(f"identify {kind} #{k}: {exc}")
+        counts["exact" if out == "model" else out] += 1
     rows.append(("identify", "csv mix", counts, time.perf_counter() - t))
 
 

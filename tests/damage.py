@@ -176,7 +176,8 @@ def check_csv(
     columns: dict[str, tuple[str, float, float]],
     *,
     text_may_change: bool,
-) -> str:
+    detail: bool = False,
+) -> str | tuple[str, bool]:
     """The CSV rule.
 
     Parameters
@@ -194,6 +195,10 @@ def check_csv(
         (no reader can tell).  Without it (truncation, lines duplicated or swapped)
         only intact values are.
 
+    detail : bool
+        Also return whether some value or row differs from the intact file as the
+        damaged text says (which a ``lossy`` outcome may hide).
+
     Returns
     -------
     str
@@ -202,7 +207,7 @@ def check_csv(
         another valid number in a cell, rows cut off at a line end).
     """
     if isinstance(back, InputError):
-        return refused(back)
+        return (refused(back), False) if detail else refused(back)
     must_warn = damaged.unusable > 0 or set(back.signals) != set(columns)
     as_written = False
     for k, s in back.signals.items():
@@ -221,11 +226,66 @@ def check_csv(
             as_written = True
         # Every row the file holds plainly is read; anything else must be said.
         must_warn |= set(got) != damaged.plain(col)
-        as_written |= set(got) != set(intact)
+        # Rows the damaged text adds, or lacks altogether (a cut at a line end), are as
+        # written; a row it holds but the reader could not use is a (stated) loss.
+        as_written |= bool(set(got) - set(intact)) or bool(set(intact) - set(damaged.rows or {}))
     if must_warn:
         assert back.warnings, "a loss without a warning"
-        return "lossy"
-    return "as-written" if as_written else "exact"
+        out = "lossy"
+    else:
+        out = "as-written" if as_written else "exact"
+    return (out, as_written) if detail else out
+
+
+def model_parameters(model) -> tuple[dict[str, float], dict[str, float]]:
+    """The identified parameters compared by :func:`check_identify`, and their std."""
+    st = model.structure
+    return {
+        "m_st": st.m_st,
+        "c_st": st.c_st,
+        "k_st": st.k_st,
+        "tau_s": model.inner_loop.tau_s,
+        "k_lc": model.compliance.k_lc,
+    }, {**st.std, "tau_s": model.inner_loop.tau_std_s, "k_lc": model.compliance.k_lc_std}
+
+
+def check_identify(
+    back: Log | InputError,
+    excitation,
+    ref,
+    intact: dict[int, dict[str, float]],
+    damaged: CsvOracle,
+    columns: dict[str, tuple[str, float, float]],
+    *,
+    text_may_change: bool,
+) -> str:
+    """``identify`` on a damaged CSV log: a one-line refusal, or every parameter within
+    3 std of the intact log's model ``ref`` -- unless the damaged text itself states
+    other numbers (``as-written``: that file's model is its own).
+
+    Returns
+    -------
+    str
+        ``model``, ``refused`` or ``as-written``.
+    """
+    from forcetune.pipeline.identify import identify
+
+    read, as_written = check_csv(
+        back, intact, damaged, columns, text_may_change=text_may_change, detail=True
+    )
+    if read == "refused":
+        return read
+    try:
+        model = identify([back], excitation=excitation, dynamic=False).model
+    except InputError as exc:
+        return refused(exc)
+    if as_written:
+        return "as-written"
+    got, _ = model_parameters(model)
+    want, sd = model_parameters(ref)
+    for k, v in want.items():
+        assert abs(got[k] - v) <= 3 * sd[k], f"{k}: {got[k]!r} vs {v!r} +- {sd[k]!r}"
+    return "model"
 
 
 # -- the intact files of the tests and of benchmarks/damaged_logs.py -------------------------

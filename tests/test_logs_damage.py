@@ -328,30 +328,16 @@ def run_csv(tmp_path_factory):
     return data, cmap, ms, model, d
 
 
-def _identify_rule(run_csv, tmp_path, data: bytes) -> str:
-    """identify on damaged CSV data: refused (one line), or every parameter within 3 std
-    of the intact log's model."""
-    from forcetune.pipeline.identify import identify
-
-    _, cmap, ms, ref, _ = run_csv
+def _identify_rule(run_csv, tmp_path, data: bytes, text_may_change: bool = True) -> str:
+    """identify on damaged CSV data (:func:`damage.check_identify`)."""
+    intact, cmap, ms, ref, _ = run_csv
     back = damage.read_or_error(open_log, damage.write(tmp_path, "d.csv", data), cmap)
-    if isinstance(back, InputError):
-        return damage.refused(back)
-    try:
-        model = identify([back], excitation=ms, dynamic=False).model
-    except InputError as exc:
-        assert "\n" not in str(exc)
-        return "refused"
-    got = {
-        **model.structure.to_dict(),
-        "tau_s": model.inner_loop.tau_s,
-        "k_lc": model.compliance.k_lc,
-    }
-    sd = {**ref.structure.std, "tau_s": ref.inner_loop.tau_std_s, "k_lc": ref.compliance.k_lc_std}
-    want = {**ref.structure.to_dict(), "tau_s": ref.inner_loop.tau_s, "k_lc": ref.compliance.k_lc}
-    for k in ("m_st", "c_st", "k_st", "tau_s", "k_lc"):
-        assert abs(got[k] - want[k]) <= 3 * sd[k], f"{k}: {got[k]} vs {want[k]} +- {sd[k]}"
-    return "model"
+    rows = {t: r[0] for t, r in damage.CsvOracle(intact, ";", "time_s").rows.items()}
+    columns = {k: (k, 1.0, 0.0) for k in ("x_cmd", "x_p", "x_st", "f")}
+    oracle = damage.CsvOracle(data, ";", "time_s")
+    return damage.check_identify(
+        back, ms, ref, rows, oracle, columns, text_may_change=text_may_change
+    )
 
 
 def _rows(data: bytes) -> list[str]:
@@ -390,8 +376,8 @@ def test_identify_refuses_what_the_reader_found_inside_the_measured_periods(run_
     early_cells = lines[before].split(";")
     early_cells[2] = "1_000"
     early = variant("early", lambda ls: ls.__setitem__(before, ";".join(early_cells)))
-    assert _identify_rule(run_csv, tmp_path, same.read_bytes()) == "model"
-    assert _identify_rule(run_csv, tmp_path, early.read_bytes()) == "model"
+    assert _identify_rule(run_csv, tmp_path, same.read_bytes(), False) == "model"
+    assert _identify_rule(run_csv, tmp_path, early.read_bytes(), False) == "model"
 
 
 @_settings(4)
