@@ -228,8 +228,6 @@ def json_number(d: dict[str, Any], key: str, default: float | None = None) -> fl
         return float(default)
     if isinstance(v, bool) or not isinstance(v, (int, float)):
         raise ValueError(f"{key} = {v!r} is not a number")
-    if not math.isfinite(v):  # a NaN or Infinity literal: not JSON
-        raise ValueError(f"{key} = {v!r} is not a finite number")
     return float(v)
 
 
@@ -239,7 +237,7 @@ def _numbers(v: Any, key: str) -> Any:
         return [_numbers(x, key) for x in v]
     if v is None:
         return math.nan
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
         raise ValueError(f"{key}: {v!r} is not a number")
     return v
 
@@ -249,7 +247,8 @@ def json_array(d: dict[str, Any], key: str, *, whole: bool = False) -> np.ndarra
 
     A string or a boolean where a number belongs is refused, never converted
     (``np.asarray(["1_000"], dtype=float)`` would give 1000).  ``null`` is NaN, as
-    :func:`jsonable` writes a non-finite value.
+    :func:`jsonable` writes a non-finite value; whether a value must be finite is for
+    the caller's validation to say (with the file's own key names).
 
     Parameters
     ----------
