@@ -12,9 +12,9 @@ import pytest
 from forcetune.compensator import c2_one
 from forcetune.compensator.design import design
 from forcetune.errors import InputError
-from forcetune.logs import read_log
+from forcetune.logs import METHOD_METADATA, read_log
 from forcetune.rig import load_rig
-from forcetune.verify.history import METHOD_METADATA, check_history
+from forcetune.verify.history import check_history
 
 
 @functools.cache
@@ -106,4 +106,4 @@ def test_verify_cli_history_writes_logs_json_and_the_report_reads_them(cli, tmp_
     rep = cli("report", out / "history-drive.mcap", "--verify", out / "verify.json",
               "--out", tmp_path / "r.html", "--json")  # fmt: skip
     assert rep.code == 0, rep.err
-    assert "zero-delay drive" in (tmp_path / "r.html").read_text()
+    assert "zero-delay drive" in (tmp_path / "r.html").read_text(), rep.err + rep.out

@@ -197,6 +197,7 @@ def info(
                     c["timing"]["non_monotonic"],
                     c["missing_samples"],
                     c["nonfinite_values"],
+                    c["bad_values"],
                 ]
                 for c in timed
             ],
@@ -211,6 +212,7 @@ def info(
                 "backwards",
                 "missing",
                 "nonfinite",
+                "bad",
             ],
         )
     bases = d["time_bases"]

@@ -107,7 +107,9 @@ def analyse_log(
         Missing excitation or channel, another sample rate than the excitation's, an
         excitation not found in the command (or found as well a whole number of periods
         away), fewer than 2 whole measured periods in the log or in the excitation, no
-        excited line in the band, clipped signals or limit events in the measured periods.
+        excited line in the band, clipped signals or limit events in the measured periods,
+        or samples there that the reader found missing, unreadable or logged twice with
+        different values.
     """
     ms = excitation if excitation is not None else log.excitation()
     if ms is None:
@@ -131,6 +133,7 @@ def analyse_log(
         )
     signals = dict(zip(names, values, strict=True))
     match = locate_excitation(signals[ms.signal_name], ms, source=log.name)
+    _refuse_damage(log, names, ms, fs, t0_ns, match)
     ps = periodic_spectra(
         signals,
         ms,
@@ -210,6 +213,35 @@ def analyse_log(
         # White noise of RMS sigma gives a per-period line variance of 4 sigma^2 / N.
         noise_rms[c] = float(math.sqrt(float(np.median(var)) * n_per / 4))
     return LogAnalysis(log, ms, match, ps, fs, t0_ns, transients, distortion, noise_rms, warnings)
+
+
+def _refuse_damage(
+    log: Log, names: list[str], ms: Multisine, fs: float, t0_ns: int, match: ExcitationMatch
+):
+    """Refuse a log whose reader found untrusted samples inside the measured periods.
+
+    Missing samples, values that are not numbers, instants logged twice with different
+    values and cuts of the time base (:meth:`~forcetune.logs.Log.damage_between`) would
+    be fitted as if they were data; the reader's warnings alone do not stop that.
+
+    Raises
+    ------
+    InputError
+        Naming the first such record, where it is, and how many there are.
+    """
+    dt_ns = 1e9 / fs
+    lo = match.start + ms.measured_start + match.first_period * ms.period_samples
+    hi = lo + match.periods * ms.period_samples
+    t_lo, t_hi = t0_ns + round(lo * dt_ns), t0_ns + round(hi * dt_ns)
+    damage = log.damage_between(names, t_lo, t_hi)
+    if damage:
+        _, g = damage[0]
+        raise InputError(
+            f"{log.name}: the reader found {len(damage)} damaged stretch(es) inside the measured"
+            f" periods ({(t_lo - t0_ns) * 1e-9:.3f}-{(t_hi - t0_ns) * 1e-9:.3f} s into the"
+            f" log), the first: {g.message}; identification needs them intact (repair the"
+            " log, or record the test again)"
+        )
 
 
 @dataclass(eq=False)

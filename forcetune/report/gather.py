@@ -35,8 +35,15 @@ from forcetune.compensator import Coefficients, c2_one
 from forcetune.compensator.prediction import Spec, TrackingError, force_ratio, tracking_error
 from forcetune.errors import InputError
 from forcetune.excitation import LimitCheck, Multisine, check_limits
-from forcetune.logs import COEFFICIENTS_ATTACHMENT, RIG_ATTACHMENT, SIGNALS, Log
+from forcetune.logs import (
+    COEFFICIENTS_ATTACHMENT,
+    METHOD_METADATA,
+    RIG_ATTACHMENT,
+    SIGNALS,
+    Log,
+)
 from forcetune.logs.describe import describe
+from forcetune.number_text import parse_number
 from forcetune.report.verify_record import VerifyRecord
 from forcetune.rig import Rig, parse_rig
 from forcetune.sysid.checks import events_in
@@ -176,7 +183,7 @@ class LogReport:
     def is_force(self) -> bool:
         """A run tracking a desired force, with both ``f`` and ``f_des``: a force-control
         run, or a drive played in position mode whose log names its method."""
-        tracked = self.mode == "force" or bool(self.log.metadata.get("method"))
+        tracked = self.mode == "force" or bool(self.log.metadata.get(METHOD_METADATA))
         return tracked and {"f", "f_des"} <= set(self.log.signals)
 
     @property
@@ -186,7 +193,7 @@ class LogReport:
         if not self.is_force:
             return None
         if self.mode != "force":
-            return str(self.log.metadata["method"])
+            return str(self.log.metadata[METHOD_METADATA])
         if self.coefficients is None:
             return None
         return C2_ONE if is_c2_one(self.coefficients) else COMPENSATED
@@ -386,7 +393,7 @@ def log_rate(log: Log) -> float | None:
     v = log.metadata.get("sample_rate_hz")
     if v:
         try:
-            return float(v)
+            return parse_number(v, what="sample_rate_hz")
         except ValueError:
             pass
     for name in USABLE_SIGNALS:

@@ -36,15 +36,13 @@ from forcetune.drive.layout import decay_rate, drive_layout
 from forcetune.drive.measure import noise_rms
 from forcetune.errors import InputError
 from forcetune.history import ForceHistory
-from forcetune.logs import Log, Signal
+from forcetune.logs import METHOD_METADATA, Log, Signal
 from forcetune.rig import Rig
 from forcetune.simulator import simulate
 from forcetune.sysid.model import IdentifiedModel
 
 #: The methods, in the order they are shown.
 METHODS = ("tuned", "C2 = 1", "zero-delay drive", "iterated drive")
-#: Metadata key naming how a log's force was commanded.
-METHOD_METADATA = "method"
 
 
 @dataclass(frozen=True, eq=False)
