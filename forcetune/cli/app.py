@@ -162,8 +162,27 @@ def _version(value: bool) -> None:
 
 @app.callback()
 def _root(
+    ctx: typer.Context,
     version: bool = typer.Option(
         False, "--version", callback=_version, is_eager=True, help="Print the version and exit."
     ),
+    threads: str = typer.Option(
+        None,
+        "--threads",
+        metavar="N",
+        help=(
+            "Threads the numerical libraries (BLAS, OpenMP) may use; default"
+            " $FORCETUNE_THREADS, else 1 (small repeated calls run faster on one thread,"
+            " and a shared machine stays usable). Results do not depend on it."
+        ),
+    ),
 ) -> None:
     """forcetune command line."""
+    from forcetune.errors import InputError
+    from forcetune.threads import thread_count, thread_limit
+
+    try:
+        count = thread_count(threads)
+    except InputError as exc:
+        raise typer.BadParameter(str(exc), param_hint="--threads") from None
+    ctx.with_resource(thread_limit(count))

@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.fft import irfft, next_fast_len, rfft
-from scipy.optimize import linprog, minimize
+from scipy.optimize import linprog
 
 #: Lp-norm exponents of the continuation, in blocks; successive halving acts between blocks.
 P_BLOCKS = (
@@ -37,6 +37,11 @@ P_BLOCKS = (
     tuple(2 ** (i / 2) for i in range(12, 16)),
     tuple(2 ** (i / 2) for i in range(16, 21)),
 )
+#: Evaluation grid of the Lp objective, points per cycle of the highest line, by the
+#: largest ``p`` it serves: ``|x|^p`` has ``p`` times the bandwidth of ``x``, but its sum
+#: is dominated by the few samples near the peaks, which a coarse grid already resolves
+#: at small ``p``.
+GRID_POINTS = ((16.0, 8), (64.0, 16), (256.0, 32), (float("inf"), 64))
 
 
 def crest_factor(x: np.ndarray) -> float:
@@ -69,39 +74,131 @@ def periodic_signal(
 
 
 class _Grid:
-    """Evaluation grid of ``m`` points per period with the Lp objective and its gradient."""
+    """Evaluation grid of ``m`` points per period with the Lp objective and its gradient.
+
+    The objective works on a batch of phase vectors at once (one row per candidate): the
+    FFTs and the elementwise work of many small problems are then one call each.
+    """
 
     def __init__(self, lines: np.ndarray, amplitudes: np.ndarray, m: int):
         self.lines = lines
         self.amplitudes = amplitudes
         self.m = m
-        self._spec = np.zeros(m // 2 + 1, dtype=complex)
         self._scale = amplitudes * (m / 2)
 
+    def signals(self, phases: np.ndarray) -> np.ndarray:
+        """One period of each row's multisine, shape ``(B, m)``, from phases ``(B, K)``."""
+        spec = np.zeros((phases.shape[0], self.m // 2 + 1), dtype=complex)
+        spec[:, self.lines] = self._scale * np.exp(1j * phases)
+        return irfft(spec, self.m, axis=-1)
+
     def signal(self, phases: np.ndarray) -> np.ndarray:
-        self._spec[self.lines] = self._scale * np.exp(1j * phases)
-        return irfft(self._spec, self.m)
+        return self.signals(phases[None, :])[0]
 
     def crest(self, phases: np.ndarray) -> float:
         return crest_factor(self.signal(phases))
 
-    def log_lp(self, phases: np.ndarray, p: float) -> tuple[float, np.ndarray]:
-        """``log ||x||_p`` (up to a constant) and its gradient with respect to the phases."""
+    def log_lp(self, phases: np.ndarray, p: float) -> tuple[np.ndarray, np.ndarray]:
+        """``log ||x||_p`` (up to a constant) of each row and its gradient, ``(B,)`` and ``(B, K)``.
+
+        Samples are floored at ``peak * 1e-14**(1/p)``: below that they contribute nothing
+        at double precision, and the floor keeps ``y**(p-1)`` out of the subnormal range.
+        """
         e = np.exp(1j * phases)
-        self._spec[self.lines] = self._scale * e
-        x = irfft(self._spec, self.m)
+        spec = np.zeros((phases.shape[0], self.m // 2 + 1), dtype=complex)
+        spec[:, self.lines] = self._scale * e
+        x = irfft(spec, self.m, axis=-1)
         a = np.abs(x)
-        peak = a.max()
-        # Samples below peak * 1e-14**(1/p) contribute nothing at double precision.
-        idx = np.flatnonzero(a > peak * 10.0 ** (-14.0 / p))
-        y = a[idx] / peak
+        peak = a.max(axis=-1, keepdims=True)
+        y = np.maximum(a / peak, 10.0 ** (-14.0 / p))
         yp = y ** (p - 1)
-        s = float((yp * y).sum())
-        g = np.zeros(self.m)
-        g[idx] = yp * np.sign(x[idx]) / (s * peak)
-        spec_g = rfft(g)
-        grad = -self.amplitudes * np.imag(e * np.conj(spec_g[self.lines]))
-        return np.log(s) / p + np.log(peak), grad
+        s = (yp * y).sum(axis=-1, keepdims=True)
+        spec_g = rfft(np.copysign(yp, x) / (s * peak), axis=-1)
+        grad = -self.amplitudes * np.imag(e * np.conj(spec_g[:, self.lines]))
+        return np.log(s[:, 0]) / p + np.log(peak[:, 0]), grad
+
+
+def _lbfgs(fun, x0: np.ndarray, iterations: int, memory: int = 10) -> tuple[np.ndarray, int]:
+    """Minimise each row of ``x0`` with limited-memory BFGS, all rows in one batch.
+
+    The usual two-loop recursion (Nocedal and Wright, 2006, alg. 7.4) and a backtracking
+    line search with the Armijo condition, both vectorised over the rows; a row stops
+    when its relative decrease falls below ``2.2e-9`` or its gradient below ``1e-5``
+    (the default tolerances of SciPy's L-BFGS-B), or after ``iterations`` steps.  Curvature
+    pairs with ``s.y <= 0`` are not stored, so the search direction stays a descent one.
+
+    Parameters
+    ----------
+    fun : callable
+        ``fun(x)`` with ``x`` of shape ``(b, K)`` returns ``(f, grad)``, ``(b,)`` and ``(b, K)``.
+    x0 : ndarray, shape (B, K)
+    iterations : int
+    memory : int
+        Curvature pairs kept.
+
+    Returns
+    -------
+    x : ndarray, shape (B, K)
+    evaluations : int
+        Rows evaluated (one per row and call of ``fun``).
+    """
+    x = np.array(x0, dtype=float)
+    rows, k_count = x.shape
+    f, g = fun(x)
+    evaluations = rows
+    s_hist = np.zeros((memory, rows, k_count))
+    y_hist = np.zeros((memory, rows, k_count))
+    rho = np.zeros((memory, rows))
+    gamma = 1.0 / np.maximum(np.sqrt((g * g).sum(axis=-1)), 1e-300)
+    active = np.abs(g).max(axis=-1) > 1e-5
+    for it in range(iterations):
+        if not active.any():
+            break
+        slots = [(it - 1 - j) % memory for j in range(min(it, memory))]
+        q = g.copy()
+        alpha = np.zeros((memory, rows))
+        for j in slots:
+            alpha[j] = rho[j] * (s_hist[j] * q).sum(axis=-1)
+            q -= alpha[j][:, None] * y_hist[j]
+        d = gamma[:, None] * q
+        for j in reversed(slots):
+            beta = rho[j] * (y_hist[j] * d).sum(axis=-1)
+            d += s_hist[j] * (alpha[j] - beta)[:, None]
+        d = -d
+        slope = (g * d).sum(axis=-1)
+        uphill = slope >= 0
+        d[uphill] = -g[uphill] * gamma[uphill, None]
+        slope[uphill] = -(g[uphill] ** 2).sum(axis=-1) * gamma[uphill]
+        step = np.ones(rows)
+        pending = active.copy()
+        x_new, f_new, g_new = x.copy(), f.copy(), g.copy()
+        for _ in range(30):
+            idx = np.flatnonzero(pending)
+            if idx.size == 0:
+                break
+            trial = x[idx] + step[idx, None] * d[idx]
+            ft, gt = fun(trial)
+            evaluations += idx.size
+            ok = ft <= f[idx] + 1e-4 * step[idx] * slope[idx]
+            acc = idx[ok]
+            x_new[acc], f_new[acc], g_new[acc] = trial[ok], ft[ok], gt[ok]
+            pending[acc] = False
+            step[idx[~ok]] *= 0.5
+        moved = active & ~pending
+        active &= ~pending
+        s_new, y_new = x_new - x, g_new - g
+        sy = (s_new * y_new).sum(axis=-1)
+        yy = (y_new * y_new).sum(axis=-1)
+        store = moved & (sy > 1e-10 * yy)
+        slot = it % memory
+        s_hist[slot], y_hist[slot], rho[slot] = 0.0, 0.0, 0.0
+        s_hist[slot, store], y_hist[slot, store] = s_new[store], y_new[store]
+        rho[slot, store] = 1.0 / sy[store]
+        gamma[store] = sy[store] / yy[store]
+        decrease = (f - f_new) / np.maximum(np.maximum(np.abs(f), np.abs(f_new)), 1.0)
+        x, f, g = x_new, f_new, g_new
+        active &= (decrease > 2.2e-9) & (np.abs(g).max(axis=-1) > 1e-5)
+    return x, evaluations
 
 
 @dataclass(frozen=True)
@@ -173,31 +270,23 @@ def minimise_crest_factor(
     exact = _Grid(lines, amplitudes, _grid_size(lines, 256))
     if k_count == 1:
         return CrestResult(np.zeros(1), exact.crest(np.zeros(1)), 1, 0)
-    grids = {n: _Grid(lines, amplitudes, _grid_size(lines, n)) for n in (16, 32, 64)}
+    grids = {n: _Grid(lines, amplitudes, _grid_size(lines, n)) for _, n in GRID_POINTS}
     evaluations = 0
     iters = maxiter if isinstance(maxiter, tuple) else (maxiter,) * len(P_BLOCKS)
+    candidates = np.array(candidates)
     for b, block in enumerate(P_BLOCKS):
-        for i, phases in enumerate(candidates):
-            for p in block:
-                grid = grids[16 if p <= 64 else 32 if p <= 256 else 64]
-                res = minimize(
-                    grid.log_lp,
-                    phases,
-                    args=(p,),
-                    jac=True,
-                    method="L-BFGS-B",
-                    options={"maxiter": iters[b]},
-                )
-                phases = res.x
-                evaluations += res.nfev
-            candidates[i] = phases
+        for p in block:
+            grid = grids[next(n for p_max, n in GRID_POINTS if p <= p_max)]
+            candidates, n_eval = _lbfgs(
+                lambda ph, g=grid, p=p: g.log_lp(ph, p), candidates, iters[b]
+            )
+            evaluations += n_eval
         crests = np.array([exact.crest(c) for c in candidates])
         if b < len(P_BLOCKS) - 1:
             n_keep = max(1, round(len(candidates) * keep))
-            order = np.argsort(crests, kind="stable")[:n_keep]
-            candidates = [candidates[i] for i in order]
+            candidates = candidates[np.argsort(crests, kind="stable")[:n_keep]]
     best = candidates[int(np.argmin(crests))]
-    best, cf = _polish(grids[64], exact, best, polish_iterations)
+    best, cf = _polish(grids[GRID_POINTS[-1][1]], exact, best, polish_iterations)
     return CrestResult(np.mod(best, 2 * np.pi), cf, max(1, starts), evaluations)
 
 
@@ -225,7 +314,7 @@ def _polish(
         a_ub = np.hstack([sign * jac, -np.ones((peaks.size, 1))])
         b_ub = -sign[:, 0] * x[peaks]
         bounds = [(-delta, delta)] * k_count + [(0, None)]
-        lp = linprog(cost, A_ub=a_ub, b_ub=b_ub, bounds=bounds, method="highs")
+        lp = linprog(cost, A_ub=a_ub, b_ub=b_ub, bounds=bounds, method="highs-ipm")
         if lp.status != 0:
             delta *= 0.5
             continue
