@@ -8,7 +8,9 @@ in three steps:
 1. **Lp-norm continuation** (Guillaume et al., 1991): minimise ``log ||x||_p`` for a
    slowly increasing ``p`` (4 ... 1024 in steps of sqrt(2)) with L-BFGS; the gradient
    with respect to all phases costs two FFTs.  ``||x||_p`` tends to the peak as ``p``
-   grows, while small ``p`` gives a smooth landscape.
+   grows, while small ``p`` gives a smooth landscape.  All candidates are optimised as
+   one batch (:func:`_lbfgs`), so each step is one FFT over all of them rather than one
+   small call per candidate.
 2. **Successive halving** over random starts: many random phase vectors enter the
    low-``p`` stages, and after each block of ``p`` values only the better half (by crest
    factor) continues.  The Lp landscape has many local minima; this spends the effort on
