@@ -20,14 +20,16 @@ import functools
 import json
 import math
 import os
+import sys
 import tempfile
 from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
-from typing import Any, BinaryIO
-
-import numpy as np
+from typing import TYPE_CHECKING, Any, BinaryIO
 
 from forcetune.errors import InputError
+
+if TYPE_CHECKING:
+    import numpy as np
 
 #: Inputs of the command being run (see :func:`command_inputs`).
 _COMMAND_INPUTS: contextvars.ContextVar[tuple[Path, ...]] = contextvars.ContextVar(
@@ -329,6 +331,8 @@ def json_array(d: dict[str, Any], key: str, *, whole: bool = False) -> np.ndarra
     ValueError
         A value that is not a number, naming the key; a ragged nesting.
     """
+    import numpy as np
+
     a = np.asarray(_numbers(d[key], key), dtype=np.float64)
     if whole:
         if not np.all(np.isfinite(a)) or not np.all(a == np.round(a)):
@@ -354,14 +358,19 @@ def json_count(d: dict[str, Any], key: str) -> int:
 
 
 def jsonable(obj: Any) -> Any:
-    """Convert numpy scalars and arrays, paths and non-finite floats (to ``None``) for JSON."""
+    """Convert numpy scalars and arrays, paths and non-finite floats (to ``None``) for JSON.
+
+    numpy is not imported for this: an object can only be a numpy one if numpy is loaded
+    (so ``forcetune rigs --json`` starts without it).
+    """
     if isinstance(obj, dict):
         return {str(k): jsonable(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
         return [jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
+    np_ = sys.modules.get("numpy")
+    if np_ is not None and isinstance(obj, np_.ndarray):
         return jsonable(obj.tolist())
-    if isinstance(obj, np.generic):
+    if np_ is not None and isinstance(obj, np_.generic):
         return jsonable(obj.item())
     if isinstance(obj, float) and not math.isfinite(obj):
         return None

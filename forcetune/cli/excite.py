@@ -86,7 +86,12 @@ def excite(
     force: bool = typer.Option(False, "--force", help="Replace existing output files."),
     json_out: bool = typer.Option(False, "--json", help="Print a machine-readable summary."),
 ) -> None:
-    """Design a crest-factor-minimised multisine and write it for the rig."""
+    """Design a crest-factor-minimised multisine and write it for the rig.
+
+    Exit status: 0 written; 2 bad input (an option out of range, a file too large for
+    the arguments, a rig file that does not load, a multisine over a rig limit, an
+    existing file without --force).
+    """
     result = run_excite(
         out,
         limits=RigLimits(stroke, max_velocity, max_acceleration, max_force),

@@ -47,7 +47,13 @@ def identify(
     force: bool = typer.Option(False, "--force", help="Replace existing output files."),
     json_out: bool = typer.Option(False, "--json", help="Print a machine-readable summary."),
 ) -> None:
-    """Identify the inner-loop delay, the structure and k_LC from multisine test logs."""
+    """Identify the inner-loop delay, the structure and k_LC from multisine test logs.
+
+    Exit status: 0 written (doubtful data gives warnings in the model's quality); 2 bad
+    input (a log that does not read, a missing channel or excitation, a command that does
+    not match the excitation, too few whole measured periods, clipping, limit events or
+    damaged samples in the measured periods, an existing file without --force).
+    """
     band_hz = None if band is None or band[0] is None else (band[0], band[1])
     result = run_identify(
         logs,

@@ -97,6 +97,9 @@ def info(
     Signals are used together only if they share one sample rate (within 1 ppm) and their
     sampling instants coincide (within 0.1 sample); the "time bases" section shows which
     signals can be combined.
+
+    Exit status: 0 described (damage is listed as warnings); 2 a file that is not a log
+    forcetune reads, or a wrong channel map.
     """
     if suggest_map:
         _suggest(log, str(map_file) if map_file else _STDOUT, json_out, force, channel_map)

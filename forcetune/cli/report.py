@@ -36,7 +36,12 @@ def report(
     json_out: bool = typer.Option(False, "--json", help="Print a machine-readable summary."),
 ) -> None:
     """Write the test report: provenance, excitation, FRFs and models, force tracking,
-    time histories, J1-J3, limit events and warnings, in one offline HTML file."""
+    time histories, J1-J3, limit events and warnings, in one offline HTML file.
+
+    Exit status: 0 written (doubts are warnings on the page and on stderr); 2 bad input
+    (a log, model, coefficient or verify file that does not read, an existing file
+    without --force).
+    """
     result = run_report(
         logs or [],
         out=out,

@@ -16,7 +16,10 @@ def rigs(
     ),
     json_out: bool = typer.Option(False, "--json", help="Print a machine-readable list."),
 ) -> None:
-    """List the bundled rigs (or print one rig's file with --show)."""
+    """List the bundled rigs (or print one rig's file with --show).
+
+    Exit status: 0 listed; 2 an unknown rig name.
+    """
     if show is not None:
         rig = load_rig(show)
         if json_out:

@@ -48,8 +48,9 @@ def simulate(
 ) -> None:
     """Simulate a test run on a rig and write its log (MCAP).
 
-    A run stopped by the stroke interlock is still logged; the command then exits with
-    status 1 and says when and why.
+    Exit status: 0 written; 1 the run was stopped by the stroke interlock (it is still
+    logged; the message says when and why); 2 bad input (an excitation or rig file that
+    does not load, an existing file without --force).
     """
     run = simulate_to_log(
         out,
