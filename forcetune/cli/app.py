@@ -55,7 +55,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
         " time histories, J1-J3, limit events and warnings, in one offline HTML file.",
     ),
     "rigs": ("forcetune.cli.rigs", "List the bundled rigs (or print one rig's file with --show)."),
-    "simulate": ("forcetune.cli.simulate", "Simulate a test run on a rig and write its log (MCAP)."),
+    "simulate": (
+        "forcetune.cli.simulate",
+        "Simulate a test run on a rig and write its log (MCAP).",
+    ),
     "tune": (
         "forcetune.cli.tune",
         "Design the outer-loop compensator (G_r, G_y) for an identified rig and write it.",

@@ -2,43 +2,16 @@
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import typer
 
 from forcetune.cli.common import file_roles, handle_errors, print_json, print_table
+from forcetune.cli.progress import progress_display
 from forcetune.compensator.prediction import Spec
 from forcetune.pipeline.demo import STEPS
 from forcetune.pipeline.demo import demo as run_demo
 from forcetune.rig import DEFAULT_RIG
-
-
-def _progress_display(enabled: bool):
-    """A rich progress display with one line per step (or a no-op when disabled)."""
-    if not enabled:
-        return None, None
-    from rich.console import Console
-    from rich.progress import BarColumn, Progress, SpinnerColumn, TextColumn, TimeElapsedColumn
-
-    progress = Progress(
-        SpinnerColumn(finished_text="[green]done[/]"),
-        TextColumn("{task.description:<55}"),
-        BarColumn(bar_width=20),
-        TimeElapsedColumn(),
-        console=Console(stderr=True),
-        transient=False,
-    )
-    tasks = {name: progress.add_task(f"{name}: {text}", total=1, start=False)
-             for name, text in STEPS.items()}  # fmt: skip
-
-    def update(step: str, event: str) -> None:
-        if event == "start":
-            progress.start_task(tasks[step])
-        else:
-            progress.update(tasks[step], completed=1)
-
-    return progress, update
 
 
 def _fmt(value: float, unit: str) -> str:
@@ -77,23 +50,17 @@ def demo(
     if magnitude_tol is not None or phase_tol is not None:
         spec = Spec(magnitude_tol if magnitude_tol is not None else 0.02,
                     phase_tol if phase_tol is not None else 3.0)  # fmt: skip
-    progress, update = _progress_display(not json_out and sys.stderr.isatty())
-    if progress is None and not json_out:
+    with progress_display(STEPS, json_out=json_out) as update:
+        if update is None and not json_out:  # not a terminal: one line per step
 
-        def update(step: str, event: str) -> None:
-            if event == "start":
-                typer.echo(f"{step}: {STEPS[step]} ...", err=True)
+            def update(step: str, event: str) -> None:
+                if event == "start":
+                    typer.echo(f"{step}: {STEPS[step]} ...", err=True)
 
-    if progress is not None:
-        progress.start()
-    try:
         result = run_demo(
             rig, out, seed=seed, spec=spec, write_report=not no_report, force=force,
             progress=update,
         )  # fmt: skip
-    finally:
-        if progress is not None:
-            progress.stop()
     summary = result.summary()
     if json_out:
         print_json(summary)

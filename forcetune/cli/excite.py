@@ -7,7 +7,9 @@ from pathlib import Path
 import typer
 
 from forcetune.cli.common import file_roles, handle_errors, print_json, print_table
+from forcetune.cli.progress import progress_display
 from forcetune.excitation import RigLimits
+from forcetune.pipeline.excite import STEPS
 from forcetune.pipeline.excite import excite as run_excite
 
 
@@ -92,30 +94,32 @@ def excite(
     the arguments, a rig file that does not load, a multisine over a rig limit, an
     existing file without --force).
     """
-    result = run_excite(
-        out,
-        limits=RigLimits(stroke, max_velocity, max_acceleration, max_force),
-        rig=rig or None,
-        formats=formats,
-        plot=plot,
-        force=force,
-        sample_rate_hz=sample_rate,
-        period_s=period,
-        period_samples=period_samples,
-        band_hz=band,
-        grid=grid,
-        ratio=ratio,
-        shape=amplitudes if amplitudes else shape,
-        peak=peak,
-        rms=rms,
-        kind=kind,
-        periods=periods,
-        transient_periods=transient_periods,
-        fade_s=fade,
-        seed=seed,
-        phase_method=phases,
-        starts=starts,
-    )
+    with progress_display(STEPS, json_out=json_out) as progress:
+        result = run_excite(
+            out,
+            limits=RigLimits(stroke, max_velocity, max_acceleration, max_force),
+            rig=rig or None,
+            formats=formats,
+            plot=plot,
+            force=force,
+            sample_rate_hz=sample_rate,
+            period_s=period,
+            period_samples=period_samples,
+            band_hz=band,
+            grid=grid,
+            ratio=ratio,
+            shape=amplitudes if amplitudes else shape,
+            peak=peak,
+            rms=rms,
+            kind=kind,
+            periods=periods,
+            transient_periods=transient_periods,
+            fade_s=fade,
+            seed=seed,
+            phase_method=phases,
+            starts=starts,
+            progress=progress,
+        )
     summary = result.summary()
     if json_out:
         print_json(summary)

@@ -7,6 +7,8 @@ from pathlib import Path
 import typer
 
 from forcetune.cli.common import file_roles, handle_errors, print_json, print_table
+from forcetune.cli.progress import progress_display
+from forcetune.pipeline.identify import STEPS
 from forcetune.pipeline.identify import identify as run_identify
 
 
@@ -55,16 +57,18 @@ def identify(
     damaged samples in the measured periods, an existing file without --force).
     """
     band_hz = None if band is None or band[0] is None else (band[0], band[1])
-    result = run_identify(
-        logs,
-        excitation=excitation,
-        channel_map=channel_map,
-        band_hz=band_hz,
-        dynamic=not no_dynamic,
-        out=out,
-        plot_dir=plot,
-        force=force,
-    )
+    with progress_display(STEPS, json_out=json_out) as progress:
+        result = run_identify(
+            logs,
+            excitation=excitation,
+            channel_map=channel_map,
+            band_hz=band_hz,
+            dynamic=not no_dynamic,
+            out=out,
+            plot_dir=plot,
+            force=force,
+            progress=progress,
+        )
     if json_out:
         print_json(result.summary())
         return

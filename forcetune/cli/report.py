@@ -7,6 +7,8 @@ from pathlib import Path
 import typer
 
 from forcetune.cli.common import file_roles, handle_errors, print_json
+from forcetune.cli.progress import progress_display
+from forcetune.pipeline.report import STEPS
 from forcetune.pipeline.report import report as run_report
 
 
@@ -42,16 +44,18 @@ def report(
     (a log, model, coefficient or verify file that does not read, an existing file
     without --force).
     """
-    result = run_report(
-        logs or [],
-        out=out,
-        model=model,
-        coefficients=coeffs,
-        verify=verify,
-        channel_map=channel_map,
-        pdf=pdf,
-        force=force,
-    )
+    with progress_display(STEPS, json_out=json_out) as progress:
+        result = run_report(
+            logs or [],
+            out=out,
+            model=model,
+            coefficients=coeffs,
+            verify=verify,
+            channel_map=channel_map,
+            pdf=pdf,
+            force=force,
+            progress=progress,
+        )
     s = result.summary()
     if json_out:
         print_json(s)

@@ -8,7 +8,8 @@ from pathlib import Path
 import typer
 
 from forcetune.cli.common import file_roles, handle_errors, print_json, print_table
-from forcetune.pipeline.simulate import simulate_to_log
+from forcetune.cli.progress import progress_display
+from forcetune.pipeline.simulate import STEPS, simulate_to_log
 from forcetune.rig import DEFAULT_RIG
 
 #: Events listed in the human summary (the log and --json hold all of them).
@@ -52,18 +53,20 @@ def simulate(
     logged; the message says when and why); 2 bad input (an excitation or rig file that
     does not load, an existing file without --force).
     """
-    run = simulate_to_log(
-        out,
-        rig=rig,
-        excitation=excitation,
-        mode=mode,
-        coefficients=coeffs,
-        seed=seed,
-        noise=noise,
-        nonlinear=nonlinear,
-        substeps=substeps,
-        force=force,
-    )
+    with progress_display(STEPS, json_out=json_out) as progress:
+        run = simulate_to_log(
+            out,
+            rig=rig,
+            excitation=excitation,
+            mode=mode,
+            coefficients=coeffs,
+            seed=seed,
+            noise=noise,
+            nonlinear=nonlinear,
+            substeps=substeps,
+            force=force,
+            progress=progress,
+        )
     s = run.summary()
     if json_out:
         print_json(s)

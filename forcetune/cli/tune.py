@@ -7,9 +7,10 @@ from pathlib import Path
 import typer
 
 from forcetune.cli.common import file_roles, handle_errors, print_json, print_table
+from forcetune.cli.progress import progress_display
 from forcetune.compensator.equaliser import Rolloff
 from forcetune.compensator.prediction import Spec
-from forcetune.pipeline.tune import DEFAULT_MAX_COMMAND_GAIN, DEFAULT_MC_DRAWS, SpecNotMet
+from forcetune.pipeline.tune import DEFAULT_MAX_COMMAND_GAIN, DEFAULT_MC_DRAWS, STEPS, SpecNotMet
 from forcetune.pipeline.tune import tune as run_tune
 
 
@@ -183,16 +184,18 @@ def tune(
         seed=seed,
     )
     try:
-        result = run_tune(
-            model,
-            out,
-            baseline_out=baseline_out,
-            header=header,
-            matlab=matlab,
-            excitation_path=excitation,
-            force=force,
-            **options,
-        )
+        with progress_display(STEPS, json_out=json_out) as progress:
+            result = run_tune(
+                model,
+                out,
+                baseline_out=baseline_out,
+                header=header,
+                matlab=matlab,
+                excitation_path=excitation,
+                force=force,
+                **options,
+                progress=progress,
+            )
     except SpecNotMet as exc:
         if json_out:
             print_json(

@@ -8,12 +8,14 @@ from pathlib import Path
 import typer
 
 from forcetune.cli.common import file_roles, handle_errors, print_json, print_table
+from forcetune.cli.progress import progress_display
 from forcetune.compensator.prediction import Spec
 from forcetune.pipeline.verify import (
     DEFAULT_PERIOD_S,
     DEFAULT_PERIODS,
     DEFAULT_TRANSIENT_PERIODS,
     RANDOM_PERIOD_S,
+    STEPS,
     VerifyResult,
 )
 from forcetune.pipeline.verify import verify as run_verify
@@ -138,29 +140,31 @@ def verify(
 
     Exit status: 0 pass, 1 fail, 2 bad input.
     """
-    result = run_verify(
-        coeffs,
-        rig,
-        band_hz=band,
-        spec=Spec(magnitude_tol, phase_tol),
-        peak_force=peak_force,
-        seed=seed,
-        noise=noise,
-        nonlinear=nonlinear,
-        perturb=perturb,
-        perturb_ranges=perturb_range,
-        perturb_pass=perturb_pass,
-        period_s=period,
-        periods=periods,
-        transient_periods=transient_periods,
-        random_period_s=random_period,
-        history=history,
-        model=model,
-        iterations=iterate,
-        mass_kg=mass,
-        out_dir=out,
-        force=force,
-    )
+    with progress_display(STEPS, json_out=json_out) as progress:
+        result = run_verify(
+            coeffs,
+            rig,
+            band_hz=band,
+            spec=Spec(magnitude_tol, phase_tol),
+            peak_force=peak_force,
+            seed=seed,
+            noise=noise,
+            nonlinear=nonlinear,
+            perturb=perturb,
+            perturb_ranges=perturb_range,
+            perturb_pass=perturb_pass,
+            period_s=period,
+            periods=periods,
+            transient_periods=transient_periods,
+            random_period_s=random_period,
+            history=history,
+            model=model,
+            iterations=iterate,
+            mass_kg=mass,
+            out_dir=out,
+            force=force,
+            progress=progress,
+        )
     if json_out:
         print_json(result.summary())
     else:

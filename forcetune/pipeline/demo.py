@@ -35,6 +35,8 @@ from forcetune.pipeline.report import ReportResult, report
 from forcetune.pipeline.simulate import SimulateRun, simulate_to_log
 from forcetune.pipeline.tune import SpecNotMet, TuneResult, tune
 from forcetune.pipeline.verify import HISTORY_LOG_FILES, LOG_FILES, VerifyResult, verify
+from forcetune.progress import Progress
+from forcetune.progress import step as progress_step
 from forcetune.rig import DEFAULT_RIG, Rig, load_rig
 from forcetune.simulator.response import true_parameters
 
@@ -72,8 +74,6 @@ PARAMETERS = {
     "k_lc": "N/m",
 }
 
-#: A progress callback: ``progress(step, event)`` with ``event`` ``"start"`` or ``"done"``.
-Progress = Callable[[str, str], None]
 
 
 def output_paths(out_dir: str | os.PathLike) -> dict[str, Path]:
@@ -262,13 +262,10 @@ def demo(
     step_s: dict[str, float] = {}
 
     def step(name: str, fn: Callable[[], Any]) -> Any:
-        if progress:
-            progress(name, "start")
-        t0 = time.perf_counter()
-        out = fn()
-        step_s[name] = time.perf_counter() - t0
-        if progress:
-            progress(name, "done")
+        with progress_step(progress, name):
+            t0 = time.perf_counter()
+            out = fn()
+            step_s[name] = time.perf_counter() - t0
         return out
 
     stem = files["excitation"].with_suffix("")

@@ -23,6 +23,7 @@ from forcetune.excitation import (
 from forcetune.excitation.export import output_paths
 from forcetune.excitation.spectrum import load_amplitudes
 from forcetune.fileio import check_new
+from forcetune.progress import Progress, step
 from forcetune.rig import Rig, load_rig
 
 #: Sample rate when neither a rate nor a rig is given, Hz.
@@ -77,6 +78,13 @@ class ExciteResult:
         }
 
 
+#: The steps of :func:`excite`, with what each one does (for progress displays).
+STEPS = {
+    "excite": "design the multisine (crest-factor search)",
+    "write": "check it against the rig's limits and write its files",
+}
+
+
 def excite(
     out: str | os.PathLike,
     *,
@@ -85,6 +93,7 @@ def excite(
     formats: Iterable[str] = SIGNAL_FORMATS,
     plot: bool = False,
     force: bool = False,
+    progress: Progress | None = None,
     **design: Any,
 ) -> ExciteResult:
     """Design, check and write an excitation.
@@ -102,6 +111,8 @@ def excite(
         override the rig's one by one.
     formats, plot, force
         See :func:`~forcetune.excitation.write_excitation`.
+    progress : callable, optional
+        ``progress(step, "start" | "done")`` around each step of :data:`STEPS`.
     **design
         Keyword arguments of :func:`~forcetune.excitation.design_multisine`; ``shape``
         may also be a :class:`~pathlib.Path` of a user amplitude file
@@ -136,8 +147,10 @@ def excite(
                     " options can tighten a rig's limits, not widen them (edit the rig file)"
                 )
         limits = dataclasses.replace(base, **given)
-    ms = design_multisine(**design)
-    checks = enforce_limits(ms, limits or RigLimits())
-    ms = dataclasses.replace(ms, limits={c.quantity: c.to_dict() for c in checks})
-    files = write_excitation(ms, out, formats=formats, plot=plot, force=force)
+    with step(progress, "excite"):
+        ms = design_multisine(**design)
+    with step(progress, "write"):
+        checks = enforce_limits(ms, limits or RigLimits())
+        ms = dataclasses.replace(ms, limits={c.quantity: c.to_dict() for c in checks})
+        files = write_excitation(ms, out, formats=formats, plot=plot, force=force)
     return ExciteResult(ms, checks, files, time.perf_counter() - t0)

@@ -26,6 +26,7 @@ from forcetune.errors import InputError
 from forcetune.excitation import Multisine, load_excitation
 from forcetune.fileio import check_new
 from forcetune.logs import Log, open_log
+from forcetune.progress import Progress, Steps
 from forcetune.sysid.checks import events_in, find_clipping
 from forcetune.sysid.compliance import fit_compliance
 from forcetune.sysid.frf import (
@@ -331,6 +332,14 @@ def _fit_warning(name: str, what: str, fit: RelationFit, warnings: list[str]) ->
         )
 
 
+#: The steps of :func:`identify`, with what each one does (for progress displays).
+STEPS = {
+    "read": "read the logs, locate the excitation, check the measured periods",
+    "identify": "identify inner loop, structure and k_LC",
+    "write": "write the model (and plots)",
+}
+
+
 def identify(
     logs: Sequence[Log | str | os.PathLike],
     *,
@@ -341,6 +350,7 @@ def identify(
     out: str | os.PathLike | None = None,
     plot_dir: str | os.PathLike | None = None,
     force: bool = False,
+    progress: Progress | None = None,
 ) -> IdentifyResult:
     """Identify the rig from one or more logged multisine tests.
 
@@ -364,6 +374,8 @@ def identify(
         Directory for PNG plots of the FRFs with uncertainty bands and fitted models.
     force : bool
         Replace existing files.
+    progress : callable, optional
+        ``progress(step, "start" | "done")`` around each step of :data:`STEPS`.
 
     Returns
     -------
@@ -392,6 +404,8 @@ def identify(
     if not isinstance(excitation, Multisine):
         read.append(excitation)
     check_new(targets, force, inputs=read)
+    steps = Steps(progress)
+    steps("read")
     paths = [lg for lg in logs if not isinstance(lg, Log)]
     if paths:
         by_path = iter(read_logs(paths, channel_map))
@@ -404,6 +418,7 @@ def identify(
     if len(set(names)) != len(names):
         raise InputError(f"the same log is given twice ({', '.join(names)})")
 
+    steps("identify")
     inner = [relation_data(a.spectra, "x_cmd", "x_p", "lpm") for a in analyses]
     struct = [relation_data(a.spectra, "x_st", "f") for a in analyses]
     comp = [relation_data(a.spectra, "x_p-x_st", "f") for a in analyses]
@@ -527,11 +542,13 @@ def identify(
     )
     model.validate("identified model")
     result = IdentifyResult(model, analyses, {**fits})
+    steps("write")
     files: list[Path] = []
     if plot_dir is not None:
         files += write_plots(model, plot_dir, force=force)
     if out is not None:
         files.append(model.save(out, force=force))
+    steps.done()
     result.files = files
     result.wall_s = time.perf_counter() - t_start
     return result

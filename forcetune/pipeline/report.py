@@ -21,6 +21,7 @@ from forcetune.errors import InputError
 from forcetune.fileio import check_new, write_text
 from forcetune.logs import Log, read_log
 from forcetune.pipeline.identify import read_logs
+from forcetune.progress import Progress, Steps
 from forcetune.report.gather import FileRef, Note, ReportData, gather
 from forcetune.report.html import render
 from forcetune.report.pdf import print_pdf, require_chromium
@@ -101,6 +102,14 @@ def _verify_logs(paths: dict[str, Path]) -> tuple[dict[str, Log], list[Note]]:
     return logs, notes
 
 
+#: The steps of :func:`report`, with what each one does (for progress displays).
+STEPS = {
+    "read": "read the logs and the model, coefficient and verify files",
+    "report": "analyse the runs and draw the figures",
+    "write": "write the report (and its PDF)",
+}
+
+
 def report(
     logs: Sequence[str | os.PathLike] = (),
     *,
@@ -111,6 +120,7 @@ def report(
     channel_map: str | os.PathLike | None = None,
     pdf: bool = False,
     force: bool = False,
+    progress: Progress | None = None,
 ) -> ReportResult:
     """Write the HTML report of a test (and optionally its PDF).
 
@@ -130,6 +140,8 @@ def report(
         Also write ``out`` with the suffix ``.pdf`` through headless Chromium.
     force : bool
         Replace existing outputs.
+    progress : callable, optional
+        ``progress(step, "start" | "done")`` around each step of :data:`STEPS`.
 
     Returns
     -------
@@ -149,6 +161,8 @@ def report(
         raise InputError(f"--out {out} ends in .pdf; give the HTML name (the PDF goes next to it)")
     check_new(targets, force, inputs=[*logs, model, coefficients, verify, channel_map])
     chromium = require_chromium() if pdf else None
+    steps = Steps(progress)
+    steps("read")
     read = read_logs(logs, channel_map)
     m = load_model(model) if model is not None else None
     c = load_coefficients(coefficients) if coefficients is not None else None
@@ -156,6 +170,7 @@ def report(
     if v is not None:  # the verify file's force logs are read too: inputs as well
         check_new(targets, force, inputs=list(v.logs.values()))
     v_logs, notes = _verify_logs(v.logs) if v is not None else ({}, [])
+    steps("report")
     data = gather(
         read,
         model=m,
@@ -168,8 +183,10 @@ def report(
         notes=notes,
     )
     text, info = render(data)
+    steps("write")
     path = write_text(out, text, force=force)
     pdf_out = print_pdf(path, pdf_path(out), force=force, chromium=chromium) if pdf else None
+    steps.done()
     return ReportResult(
         data=data,
         path=path,

@@ -12,6 +12,7 @@ from forcetune.compensator import Coefficients, load_coefficients
 from forcetune.excitation import Multisine, enforce_limits, load_excitation
 from forcetune.fileio import check_new
 from forcetune.logs import write_log
+from forcetune.progress import Progress, step
 from forcetune.rig import Rig, load_rig
 from forcetune.simulator import SimulationResult, simulate
 
@@ -41,6 +42,13 @@ class SimulateRun:
         return {"log": str(self.path), **head, "events": events, **s, "write_s": self.write_s}
 
 
+#: The steps of :func:`simulate_to_log`, with what each one does (for progress displays).
+STEPS = {
+    "simulate": "play the excitation on the simulated rig",
+    "write": "write the log (MCAP)",
+}
+
+
 def simulate_to_log(
     out: str | os.PathLike,
     *,
@@ -53,6 +61,7 @@ def simulate_to_log(
     nonlinear: bool = False,
     substeps: int | None = None,
     force: bool = False,
+    progress: Progress | None = None,
 ) -> SimulateRun:
     """Simulate a run and write its MCAP log.
 
@@ -71,6 +80,8 @@ def simulate_to_log(
         Force mode's compensator (``forcetune.coefficients/1`` file); default ``C2 = 1``.
     force : bool
         Replace an existing log.
+    progress : callable, optional
+        ``progress(step, "start" | "done")`` around each step of :data:`STEPS`.
 
     Returns
     -------
@@ -86,16 +97,18 @@ def simulate_to_log(
         coefficients = load_coefficients(coefficients)
     # As a rig's controller would: refuse an excitation over the rig's limits up front.
     enforce_limits(excitation, rig.limits.for_kind(excitation.kind))
-    result = simulate(
-        rig,
-        excitation,
-        mode=mode,
-        coefficients=coefficients,
-        seed=seed,
-        noise=noise,
-        nonlinear=nonlinear,
-        substeps=substeps,
-    )
+    with step(progress, "simulate"):
+        result = simulate(
+            rig,
+            excitation,
+            mode=mode,
+            coefficients=coefficients,
+            seed=seed,
+            noise=noise,
+            nonlinear=nonlinear,
+            substeps=substeps,
+        )
     t0 = time.perf_counter()
-    path = write_log(result.log, out, force=force)
+    with step(progress, "write"):
+        path = write_log(result.log, out, force=force)
     return SimulateRun(result, Path(path), time.perf_counter() - t0)

@@ -26,6 +26,7 @@ from forcetune.compensator.export import c_header
 from forcetune.compensator.matlab import mat_bytes
 from forcetune.excitation import load_excitation
 from forcetune.fileio import check_new, write_outputs
+from forcetune.progress import Progress, step
 from forcetune.sysid.model import load_model
 
 __all__ = [
@@ -56,6 +57,13 @@ def default_outputs(out: str | os.PathLike) -> tuple[Path, Path, Path, Path]:
     )
 
 
+#: The steps of :func:`tune`, with what each one does (for progress displays).
+STEPS = {
+    "tune": "tune the compensator (candidates, stroke, stability, rig variation)",
+    "write": "write the coefficients, the C header and the MATLAB file",
+}
+
+
 def tune(
     model_path: str | os.PathLike,
     out: str | os.PathLike = "coefficients.json",
@@ -66,6 +74,7 @@ def tune(
     excitation_path: str | os.PathLike | None = None,
     force: bool = False,
     replace: bool | None = None,
+    progress: Progress | None = None,
     **options: Any,
 ) -> TuneResult:
     """Load a model, design and check the compensator, write its files (all or none).
@@ -87,6 +96,8 @@ def tune(
         also replaces files).
     replace : bool, optional
         Replace existing files (default ``force``).
+    progress : callable, optional
+        ``progress(step, "start" | "done")`` around each step of :data:`STEPS`.
     **options
         Keyword arguments of :func:`design`.
     """
@@ -102,20 +113,24 @@ def tune(
     check_new([out, baseline_out, header, matlab], replace, inputs=read)
     model = load_model(model_path)
     excitation = load_excitation(excitation_path) if excitation_path is not None else None
-    result = design(model, excitation=excitation, force=force, model_source=model_path, **options)
+    with step(progress, "tune"):
+        result = design(
+            model, excitation=excitation, force=force, model_source=model_path, **options
+        )
     text = result.coefficients.to_json().encode()
     base_text = result.baseline.to_json().encode()
     h_text = c_header(result.coefficients, prefix=_prefix(out), source=out.name).encode()
     mat = mat_bytes(result.coefficients, source=out.name)
-    files = write_outputs(
-        {
-            out: lambda fh: fh.write(text),
-            baseline_out: lambda fh: fh.write(base_text),
-            header: lambda fh: fh.write(h_text),
-            matlab: lambda fh: fh.write(mat),
-        },
-        force=replace,
-    )
+    with step(progress, "write"):
+        files = write_outputs(
+            {
+                out: lambda fh: fh.write(text),
+                baseline_out: lambda fh: fh.write(base_text),
+                header: lambda fh: fh.write(h_text),
+                matlab: lambda fh: fh.write(mat),
+            },
+            force=replace,
+        )
     return dataclasses.replace(result, files=files, wall_s=time.perf_counter() - t0)
 
 

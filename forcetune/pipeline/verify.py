@@ -49,6 +49,7 @@ from forcetune.excitation import Multisine
 from forcetune.fileio import check_new, jsonable, write_outputs
 from forcetune.history import load_history
 from forcetune.logs import write_log
+from forcetune.progress import Progress, Steps
 from forcetune.rig import Rig, load_rig
 from forcetune.simulator import force_frf, force_loop_poles
 from forcetune.sysid.model import IdentifiedModel, load_model
@@ -430,6 +431,18 @@ def _tracking_dict(t: TrackingError) -> dict[str, Any]:
     return d
 
 
+#: The steps of :func:`verify`, with what each one does (for progress displays); a run
+#: takes only those its options ask for.
+STEPS = {
+    "plan": "read the files, scale the force signals within the rig's limits",
+    "verify": "verify force control on the simulator (vs C2 = 1)",
+    "nonlinear": "the same on the nonlinear rig",
+    "perturbed": "the compensator on perturbed rigs",
+    "history": "the force history: compensator, C2 = 1, zero-delay and iterated drives",
+    "write": "write verify.json and the logs",
+}
+
+
 def verify(
     coefficients: Coefficients | str | os.PathLike,
     rig: Rig | str | os.PathLike,
@@ -454,6 +467,7 @@ def verify(
     mass_kg: float | None = None,
     out_dir: str | os.PathLike | None = None,
     force: bool = False,
+    progress: Progress | None = None,
 ) -> VerifyResult:
     """Verify a compensator on the rig simulator against a force-tracking spec.
 
@@ -507,6 +521,8 @@ def verify(
         Directory for ``verify.json`` and the force-run logs.
     force : bool
         Replace existing files in ``out_dir``.
+    progress : callable, optional
+        ``progress(step, "start" | "done")`` around each step of :data:`STEPS` it takes.
 
     Returns
     -------
@@ -528,6 +544,8 @@ def verify(
             names += list(HISTORY_LOG_FILES.values())
         read = [x for x in (coefficients, rig, history, model) if isinstance(x, (str, os.PathLike))]
         check_new([Path(out_dir) / n for n in names], force, inputs=read)
+    steps = Steps(progress)
+    steps("plan")
     coeffs, source, coeff_file = _load_coefficients(coefficients)
     rig = load_rig(rig) if not isinstance(rig, Rig) else rig
     fs = rig.controller.outer_rate_hz
@@ -568,6 +586,7 @@ def verify(
         random_plan = plan_force(r_uses, peak_force, LIMIT_FRACTION, "the random force")
         rnd = scaled(rnd, random_plan.peak_force)
 
+    steps("verify")
     tests = _Tests(rig, pairs, ms, rnd, band, spec, seed, noise)
     compensated, base_check, tau_d = tests.checks(nonlinear=False, tau_file=tau_file)
     if tau_file is not None:
@@ -582,16 +601,19 @@ def verify(
         delay_source = "none"
     nl_checks = None
     if nonlinear:
+        steps("nonlinear")
         nl_comp, nl_base, _ = tests.checks(nonlinear=True, tau_file=tau_d)
         nl_checks = {"compensated": nl_comp, "baseline": nl_base}
     ensemble = None
     if ensemble_rigs:
+        steps("perturbed")
         runs = [tests.perturbed(pr.rig, i, tau_d) for i, pr in enumerate(ensemble_rigs)]
         ensemble = EnsembleCheck(ensemble_rigs, runs, seed, ranges, perturb_pass)
     exact = _exact(rig, coeffs, baseline, ms, band, tau_d, spec, compensated.multisine)
     warnings += _notes(compensated, [base_check, *(nl_checks or {}).values()], exact)
     hist_check = None
     if history is not None:
+        steps("history")
         hist_check = _history(
             rig, history, model, coeffs, baseline, iterations, mass_kg, seed, noise, nonlinear
         )
@@ -620,7 +642,9 @@ def verify(
         history=hist_check,
         warnings=warnings,
     )
+    steps("write")
     files = _write(result, Path(out_dir), force) if out_dir is not None else []
+    steps.done()
     return dataclasses.replace(result, files=files, wall_s=time.perf_counter() - t0)
 
 
