@@ -36,10 +36,11 @@ from forcetune.pipeline.identify import identify
 from forcetune.pipeline.iterate import RUN_LOG, SUMMARY
 from forcetune.pipeline.report import pdf_path
 from forcetune.pipeline.tune import default_outputs
-from forcetune.pipeline.verify import LOG_FILES, RESULT_FILE
+from forcetune.pipeline.verify import RESULT_FILE
 from forcetune.rig import load_rig
 from forcetune.simulator import simulate
 from forcetune.sysid.plot import PLOTS
+from forcetune.verify.result import LOG_FILES
 
 RIG = "paper-case2"
 

@@ -23,12 +23,13 @@ from forcetune.errors import InputError
 from forcetune.excitation import design_multisine
 from forcetune.logs import read_log
 from forcetune.pipeline.tune import design
-from forcetune.pipeline.verify import LOG_FILES, verify
+from forcetune.pipeline.verify import verify
 from forcetune.simulator import force_frf, simulate
 from forcetune.simulator.response import inner_loop_frf
 from forcetune.sysid.model import FRF
 from forcetune.verify.perturb import perturbed_rigs
 from forcetune.verify.plan import LimitUse, plan_force
+from forcetune.verify.result import LOG_FILES
 from forcetune.verify.tracking import tracking_indices
 
 SHORT = {"period_s": 4.0, "periods": 4, "transient_periods": 2, "random_period_s": 8.0}

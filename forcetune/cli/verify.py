@@ -16,10 +16,10 @@ from forcetune.pipeline.verify import (
     DEFAULT_TRANSIENT_PERIODS,
     RANDOM_PERIOD_S,
     STEPS,
-    VerifyResult,
 )
 from forcetune.pipeline.verify import verify as run_verify
 from forcetune.verify.perturb import DEFAULT_RANGES
+from forcetune.verify.result import VerifyResult
 
 
 def _num(v: float | None, fmt: str, scale: float = 1.0) -> str:

@@ -34,11 +34,12 @@ from forcetune.pipeline.identify import IdentifyResult, identify, read_logs
 from forcetune.pipeline.report import ReportResult, report
 from forcetune.pipeline.simulate import SimulateRun, simulate_to_log
 from forcetune.pipeline.tune import SpecNotMet, TuneResult, tune
-from forcetune.pipeline.verify import HISTORY_LOG_FILES, LOG_FILES, VerifyResult, verify
+from forcetune.pipeline.verify import verify
 from forcetune.progress import Progress
 from forcetune.progress import step as progress_step
 from forcetune.rig import DEFAULT_RIG, Rig, load_rig
 from forcetune.simulator.response import true_parameters
+from forcetune.verify.result import HISTORY_LOG_FILES, LOG_FILES, VerifyResult
 
 #: The steps, in order, with what each one does (for progress displays).
 STEPS = {

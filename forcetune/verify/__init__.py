@@ -9,5 +9,11 @@ The pieces :func:`forcetune.pipeline.verify.verify` puts together:
   identification's FRF estimator, limit events) and a compensator's checks;
 - :mod:`~forcetune.verify.tracking`: the RTHS benchmark's time-domain indices J1-J3;
 - :mod:`~forcetune.verify.perturb`: rigs drawn around the nominal one, and the check
-  repeated on them.
+  repeated on them;
+- :mod:`~forcetune.verify.band`: the band, designed delay and ``C2 = 1`` law the check is
+  judged against, from the coefficient file;
+- :mod:`~forcetune.verify.runs`: the runs of one verification and the verdict's notes;
+- :mod:`~forcetune.verify.exact`: the simulator's exact linear ``f/f_des``;
+- :mod:`~forcetune.verify.history`: a force history played every way;
+- :mod:`~forcetune.verify.result`: the result and its ``verify.json``.
 """
