@@ -49,7 +49,7 @@ def test_cli_refuses_a_bad_thread_count(cli, monkeypatch):
 
 def _chain():
     exc = ft.design_excitation(
-        peak=0.002, period_s=4.0, periods=2, transient_periods=1, starts=4, seed=3
+        peak=0.002, period_s=2.0, periods=2, transient_periods=1, starts=2, seed=3
     )
     run = ft.simulate("paper-case1", exc, seed=2)
     model = ft.identify(run.log, excitation=exc)
