@@ -21,6 +21,8 @@ and where the sample's time comes from::
     topic = "/daq/sample"       # MCAP topic ...
     field = "position[1]"       # ... and field path in the decoded message
     # column = "x_p_mm"         # CSV: the column instead of topic + field
+    # channel = "LVDT 1"        # RPC III / TDMS / HDF5: the channel instead (see below)
+    # raw_unit = "mm"           # the unit the file states for it (checked when given)
     scale = 0.001               # SI value = raw * scale + offset
     offset = 0.0
     unit = "m"                  # SI unit of the result; for a canonical signal, its unit
@@ -40,6 +42,15 @@ Time sources
     ``unit = "s"`` / ``"ms"`` / ``"us"`` / ``"ns"`` names one number in that unit (ns
     integers are kept exact; seconds as floating point are as exact as the file).  In a
     CSV map, ``source`` is the time column (default unit ``s``).
+Channels (RPC III, TDMS, HDF5)
+    ``channel`` names a channel by its name in the file: an RPC III ``DESC.CHAN_n``, a
+    TDMS ``group/channel`` (or ``channel`` alone when no other group has one of that
+    name), an HDF5 dataset path (``/daq/load``; ``/daq/data[2]`` for column 2 of a 2-D
+    dataset).  The default time source (``log_time``, or no ``[time]``) means the file's
+    own sample interval (RPC III ``DELTA_T``, TDMS ``wf_increment``, an HDF5 dataset's
+    ``sample_rate_hz`` / ``dt`` attribute); a ``[time] source`` naming a channel of
+    the file reads its numbers as time stamps (unit ``s`` unless given), as a CSV
+    time column.  Details: :mod:`forcetune.logs.formats.channels`.
 CSV numbers
     Every cell is read by one strict grammar (:mod:`forcetune.number_text`): optional
     sign, ASCII digits, one decimal mark, optional exponent (``-0.25``, ``1e-3``).
@@ -84,7 +95,9 @@ _SIGNAL_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 _TOP_KEYS = {"format", "time", "csv", "signals", "description"}
 _TIME_KEYS = {"source", "unit", "rate_hz"}
 _CSV_KEYS = {"delimiter", "comment", "decimal", "missing"}
-_SIGNAL_KEYS = {"topic", "field", "column", "scale", "offset", "unit", "time", "rate_hz"}
+_SIGNAL_KEYS = {
+    "topic", "field", "column", "channel", "raw_unit", "scale", "offset", "unit", "time", "rate_hz"
+}  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -212,6 +225,12 @@ class ChannelSpec:
     unit : str
         SI unit of the result.
     time : TimeSource
+    channel : str or None
+        Channel of an RPC III, TDMS or HDF5 file, by its name there
+        (:mod:`forcetune.logs.formats.channels`).
+    raw_unit : str or None
+        The unit that file states for the channel, if the map gives one: a file that
+        states another unit is refused (the scale was written for this one).
     """
 
     signal: str
@@ -222,11 +241,15 @@ class ChannelSpec:
     offset: float
     unit: str
     time: TimeSource
+    channel: str | None = None
+    raw_unit: str | None = None
 
     def where(self) -> str:
         """``/topic field`` or ``column c``, for messages."""
         if self.topic is not None:
             return f"{self.topic} {self.field}"
+        if self.channel is not None:
+            return f"channel {self.channel!r}"
         return f"column {self.column!r}"
 
 
@@ -291,6 +314,21 @@ class ChannelMap:
                 raise InputError(
                     f"{self.source}: signals.{s.signal}: time source {s.time.source!r} is an"
                     f" MCAP record field; a CSV log needs its time column ([time] source)"
+                )
+
+
+    def for_channels(self, log_name: str, kind: str) -> None:
+        """Check every signal names a channel (RPC III, TDMS, HDF5 files).
+
+        Raises
+        ------
+        InputError
+        """
+        for s in self.signals.values():
+            if s.channel is None:
+                raise InputError(
+                    f"{self.source}: signals.{s.signal} has no channel (needed to read the"
+                    f" {kind} log {log_name})"
                 )
 
 
@@ -424,12 +462,15 @@ def parse_channel_map(data: dict[str, Any], source: str = "channel map") -> Chan
             except ValueError as exc:
                 raise InputError(f"{src}: {key}.field: {exc}") from None
         column = _string(src, f"{key}.column", spec["column"]) if "column" in spec else None
+        channel = _string(src, f"{key}.channel", spec["channel"]) if "channel" in spec else None
+        raw_unit = _string(src, f"{key}.raw_unit", spec["raw_unit"]) if "raw_unit" in spec else None
         if (topic is None) != (fpath is None):
             missing = "field" if fpath is None else "topic"
             raise InputError(f"{src}: {key} has a {'topic' if topic else 'field'} but no {missing}")
-        if topic is None and column is None:
+        if topic is None and column is None and channel is None:
             raise InputError(
-                f"{src}: {key} names neither a topic + field (MCAP) nor a column (CSV)"
+                f"{src}: {key} names neither a topic + field (MCAP), a column (CSV) nor a"
+                " channel (RPC III, TDMS, HDF5)"
             )
         scale = _number(src, f"{key}.scale", spec.get("scale", 1.0), nonzero=True)
         offset = _number(src, f"{key}.offset", spec.get("offset", 0.0))
@@ -451,7 +492,9 @@ def parse_channel_map(data: dict[str, Any], source: str = "channel map") -> Chan
         if "rate_hz" in spec:
             rate = _number(src, f"{key}.rate_hz", spec["rate_hz"], positive=True)
             t = TimeSource(t.source, t.unit, rate)
-        out[name] = ChannelSpec(name, topic, fpath, column, scale, offset, unit, t)
+        out[name] = ChannelSpec(
+            name, topic, fpath, column, scale, offset, unit, t, channel, raw_unit
+        )
     return ChannelMap(out, src, delimiter, comment, default_time, decimal, tuple(missing))
 
 

@@ -6,6 +6,11 @@ Dispatch:
 - an MCAP file in forcetune's block layout (``/rig/<signal>`` channels of
   ``forcetune.SignalBlock``): :func:`forcetune.logs.mcap.reader.read_log` (a channel map
   is not needed and not used);
+- RPC III (``.rsp``, ``.tim``, ``.drv``, ``.rpc``), TDMS (``.tdms``) and HDF5 (``.h5``,
+  ``.hdf5``), by suffix or, for another suffix, by the file's first bytes:
+  :mod:`~forcetune.logs.formats.rpc3`, :mod:`~forcetune.logs.formats.tdms`,
+  :mod:`~forcetune.logs.formats.hdf5` (a map is needed unless the channels carry
+  forcetune's signal names);
 - any other MCAP file (per-sample messages from another logger):
   :func:`forcetune.logs.formats.per_sample.read_per_sample` with the channel map, or a refusal
   that says how to write one (``forcetune info LOG --suggest-map map.toml``).
@@ -20,16 +25,68 @@ from pathlib import Path
 
 from forcetune.errors import InputError
 from forcetune.logs.channel_map import ChannelMap, as_channel_map
-from forcetune.logs.formats import per_sample
+from forcetune.logs.formats import hdf5, per_sample, rpc3, tdms
+from forcetune.logs.formats.channels import ChannelFile
 from forcetune.logs.formats.csv_log import read_csv_log
 from forcetune.logs.log import Log
 from forcetune.logs.mcap import reader as mcap_reader
 from forcetune.logs.mcap.container import open_mcap
 
+#: Bytes read to recognise a format by its first bytes.
+RECORD_HEAD = 128
+
 
 def is_csv(path: str | os.PathLike) -> bool:
     """Whether ``path`` is read as CSV (by its suffix)."""
     return Path(path).suffix.lower() in (".csv", ".tsv", ".txt")
+
+
+#: Formats of named channels: name -> (suffixes, test of the first bytes).
+CHANNEL_FORMATS = {
+    "rpc3": (rpc3.SUFFIXES, rpc3.is_rpc3),
+    "tdms": (tdms.SUFFIXES, tdms.is_tdms),
+    "hdf5": (hdf5.SUFFIXES, hdf5.is_hdf5),
+}
+_READERS = {"rpc3": rpc3.read_rpc3, "tdms": tdms.read_tdms, "hdf5": hdf5.read_hdf5}
+_CHANNEL_READERS = {
+    "rpc3": rpc3.read_rpc3_channels,
+    "tdms": tdms.read_tdms_channels,
+    "hdf5": hdf5.read_hdf5_channels,
+}
+
+
+def channel_format(path: str | os.PathLike) -> str | None:
+    """``rpc3``, ``tdms`` or ``hdf5`` for a file of named channels (by suffix, else by
+    its first bytes), or None (MCAP, CSV)."""
+    suffix = Path(path).suffix.lower()
+    for fmt, (suffixes, _) in CHANNEL_FORMATS.items():
+        if suffix in suffixes:
+            return fmt
+    if suffix == ".mcap" or is_csv(path):
+        return None
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(RECORD_HEAD)
+    except OSError:
+        return None
+    for fmt, (_, sniff) in CHANNEL_FORMATS.items():
+        if sniff(head):
+            return fmt
+    return None
+
+
+def read_channels(path: str | os.PathLike) -> ChannelFile:
+    """The raw channels of an RPC III, TDMS or HDF5 file (for ``--suggest-map``).
+
+    Raises
+    ------
+    InputError
+        Not one of these formats, or unreadable.
+    """
+    fmt = channel_format(path)
+    if fmt is None:
+        raise InputError(f"{path}: not an RPC III, TDMS or HDF5 file")
+    return _CHANNEL_READERS[fmt](path)
 
 
 def open_log(
@@ -44,7 +101,7 @@ def open_log(
     ----------
     path : path-like
         ``.mcap`` (forcetune's block layout, or per-sample messages in ``json``,
-        ``protobuf`` or ``cdr``) or ``.csv``.
+        ``protobuf`` or ``cdr``), ``.csv``, RPC III, TDMS or HDF5.
     channel_map : ChannelMap or path-like, optional
         Required for per-sample MCAP and CSV logs
         (:mod:`forcetune.logs.channel_map`).
@@ -63,6 +120,9 @@ def open_log(
     """
     cmap = as_channel_map(channel_map)
     name = str(path)
+    fmt = channel_format(path)
+    if fmt is not None:
+        return _READERS[fmt](path, cmap)
     if is_csv(path):
         if cmap is None:
             raise InputError(
