@@ -78,7 +78,10 @@ def excite(
         Path("excitation"), "--out", "-o", help="Output stem: STEM.json, STEM.csv, ..."
     ),
     formats: list[str] = typer.Option(
-        ["csv", "npz", "mat"], "--format", help="Signal formats to write (repeat): csv, npz, mat."
+        ["csv", "npz", "mat"],
+        "--format",
+        help="Signal formats to write (repeat): csv, npz, mat, rpc (RPC III drive file STEM.drv,"
+        " float32), rpc16 (STEM.i16.drv, 16-bit), mcap (log layout).",
     ),
     plot: bool = typer.Option(
         False, "--plot", help="Also write STEM.png (time signal and spectrum)."

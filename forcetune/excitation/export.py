@@ -1,4 +1,15 @@
-"""Excitation files: the JSON definition and the signal as CSV, NPZ, MATLAB and PNG."""
+"""Excitation files: the JSON definition and the signal as CSV, NPZ, MATLAB, RPC III drive
+files, MCAP and PNG.
+
+``rpc`` writes ``STEM.drv``, an RPC III drive file (``TIME_TYPE`` DRIVE, one channel named
+by the signal, ``x_cmd`` in m or ``f_des`` in N) in ``FLOATING_POINT``: each value is its
+nearest float32 (relative error at most 2^-24 = 6e-8).  ``rpc16`` writes ``STEM.i16.drv``
+in ``SHORT_INTEGER``: ``SCALE = peak / 32752``, every value within half a step
+(``SCALE / 2``: 1.5e-5 of the peak) of the designed one
+(:mod:`forcetune.logs.formats.rpc3`).  ``mcap`` writes ``STEM.mcap`` in forcetune's log
+layout: the signal, the run metadata (mode, excitation id, sample rate) and the definition
+attached; values float64, identical.
+"""
 
 from __future__ import annotations
 
@@ -15,7 +26,14 @@ from forcetune.excitation.multisine import Multisine
 from forcetune.fileio import write_outputs
 from forcetune.plotting import envelope, new_figure
 
-SIGNAL_FORMATS = ("csv", "npz", "mat")
+#: Signal formats and the suffix each adds to the stem.
+SUFFIXES = {
+    "csv": ".csv", "npz": ".npz", "mat": ".mat", "rpc": ".drv", "rpc16": ".i16.drv",
+    "mcap": ".mcap",
+}  # fmt: skip
+SIGNAL_FORMATS = tuple(SUFFIXES)
+#: What ``forcetune excite`` writes unless told otherwise.
+DEFAULT_FORMATS = ("csv", "npz", "mat")
 
 
 def _csv(ms: Multisine) -> Callable[[BinaryIO], None]:
@@ -65,6 +83,33 @@ def _mat(ms: Multisine) -> Callable[[BinaryIO], None]:
             },
             do_compression=True,
         )
+
+    return write
+
+
+def _rpc(ms: Multisine, data_type: str) -> Callable[[BinaryIO], None]:
+    def write(fh: BinaryIO) -> None:
+        from forcetune.logs.formats.rpc3 import rpc3_bytes
+
+        chans = [(ms.signal_name, ms.signal(), ms.unit)]
+        fh.write(rpc3_bytes(chans, ms.sample_rate_hz, data_type=data_type, time_type="DRIVE"))
+
+    return write
+
+
+def _mcap(ms: Multisine) -> Callable[[BinaryIO], None]:
+    def write(fh: BinaryIO) -> None:
+        from forcetune import __version__
+        from forcetune.logs.log import EXCITATION_ATTACHMENT, Log, Signal
+        from forcetune.logs.mcap.writer import write_log_to
+
+        sig = Signal(ms.signal_name, ms.signal(), ms.sample_rate_hz, 0, ms.unit)
+        meta = {
+            "mode": ms.kind, "excitation_id": ms.id,
+            "sample_rate_hz": repr(float(ms.sample_rate_hz)), "toolkit_version": __version__,
+        }  # fmt: skip
+        log = Log({sig.name: sig}, meta, {EXCITATION_ATTACHMENT: ms.to_json().encode()})
+        write_log_to(log, fh)
 
     return write
 
@@ -124,7 +169,7 @@ def output_paths(stem: str | os.PathLike, formats: Iterable[str], plot: bool) ->
             raise InputError(
                 f"unknown signal format {fmt!r}; choose from {', '.join(SIGNAL_FORMATS)}"
             )
-        out[fmt] = stem.with_name(f"{stem.name}.{fmt}")
+        out[fmt] = stem.with_name(stem.name + SUFFIXES[fmt])
     if plot:
         out["png"] = stem.with_name(stem.name + ".png")
     return out
@@ -133,7 +178,7 @@ def output_paths(stem: str | os.PathLike, formats: Iterable[str], plot: bool) ->
 def write_excitation(
     ms: Multisine,
     stem: str | os.PathLike,
-    formats: Iterable[str] = SIGNAL_FORMATS,
+    formats: Iterable[str] = DEFAULT_FORMATS,
     plot: bool = False,
     force: bool = False,
 ) -> list[Path]:
@@ -143,9 +188,9 @@ def write_excitation(
     ----------
     ms : Multisine
     stem : path-like
-        Output name without extension; ``.json``, ``.csv``, ``.npz``, ``.mat`` and
-        ``.png`` are added.
-    formats : iterable of {"csv", "npz", "mat"}
+        Output name without extension; ``.json``, ``.csv``, ``.npz``, ``.mat``,
+        ``.drv``, ``.i16.drv``, ``.mcap`` and ``.png`` are added.
+    formats : iterable of {"csv", "npz", "mat", "rpc", "rpc16", "mcap"}
         Signal formats to write next to the JSON definition.
     plot : bool
         Also write a PNG of the time signal and its amplitude spectrum.
@@ -163,6 +208,9 @@ def write_excitation(
         "csv": _csv(ms),
         "npz": _npz(ms),
         "mat": _mat(ms),
+        "rpc": _rpc(ms, "float"),
+        "rpc16": _rpc(ms, "int16"),
+        "mcap": _mcap(ms),
     }
     if plot:
         makers["png"] = _png(ms)

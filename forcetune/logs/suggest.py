@@ -112,10 +112,14 @@ def survey(path: str | os.PathLike, *, check_crc: bool = True) -> dict:
     ------
     InputError
     """
-    from forcetune.logs.formats.dispatch import is_csv
+    from forcetune.logs.formats.dispatch import channel_format, is_csv
 
     if is_csv(path):
         return _survey_csv(path)
+    if channel_format(path) is not None:  # RPC III, TDMS, HDF5
+        from forcetune.logs.formats.channel_survey import survey_channels
+
+        return survey_channels(path)
     from forcetune.logs.formats.per_sample import make_decoder
     from forcetune.logs.mcap.container import open_mcap
 
@@ -207,6 +211,10 @@ def _fmt(v) -> str:
 
 def starter_map(s: dict) -> str:
     """A channel map (TOML text) to start from, from :func:`survey`."""
+    if s["kind"] in ("rpc3", "tdms", "hdf5"):
+        from forcetune.logs.formats.channel_survey import channel_starter_map
+
+        return channel_starter_map(s)
     csv = s["kind"] == "csv"
     out = [
         f"# Starter channel map for {s['file']}, written by forcetune info --suggest-map.",

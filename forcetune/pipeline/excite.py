@@ -12,7 +12,6 @@ from typing import Any
 
 from forcetune.errors import InputError
 from forcetune.excitation import (
-    SIGNAL_FORMATS,
     LimitCheck,
     Multisine,
     RigLimits,
@@ -20,7 +19,7 @@ from forcetune.excitation import (
     enforce_limits,
     write_excitation,
 )
-from forcetune.excitation.export import output_paths
+from forcetune.excitation.export import DEFAULT_FORMATS, output_paths
 from forcetune.excitation.spectrum import load_amplitudes
 from forcetune.fileio import check_new
 from forcetune.rig import Rig, load_rig
@@ -82,7 +81,7 @@ def excite(
     *,
     limits: RigLimits | None = None,
     rig: Rig | str | os.PathLike | None = None,
-    formats: Iterable[str] = SIGNAL_FORMATS,
+    formats: Iterable[str] = DEFAULT_FORMATS,
     plot: bool = False,
     force: bool = False,
     **design: Any,

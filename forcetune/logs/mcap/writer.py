@@ -6,6 +6,7 @@ import itertools
 import json
 import os
 from pathlib import Path
+from typing import BinaryIO
 
 import numpy as np
 from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, IndexType, Writer
@@ -120,6 +121,27 @@ def write_log(
         If the log cannot be written in this layout (no signals, a negative time, a bad
         rate or name), or ``path`` exists and ``force`` is false.
     """
+    with atomic_write(path, force) as fh:
+        write_log_to(log, fh, block_s=block_s, chunk_size=chunk_size, compression=compression)
+    return Path(path)
+
+
+def write_log_to(
+    log: Log,
+    fh: BinaryIO,
+    *,
+    block_s: float = 0.5,
+    chunk_size: int = 1 << 20,
+    compression: str = "zstd",
+) -> None:
+    """Write ``log`` in forcetune's MCAP layout to an open binary file (:func:`write_log`
+    writes a named file atomically through this).
+
+    Raises
+    ------
+    InputError
+        If the log cannot be written in this layout.
+    """
     _check(log, block_s)
     try:
         comp = _COMPRESSION[compression]
@@ -130,65 +152,63 @@ def write_log(
     signals = _ordered(log)
     start_ns = min(s.t0_ns for s in signals)
 
-    with atomic_write(path, force) as fh:
-        writer = Writer(
-            fh,
-            chunk_size=chunk_size,
-            compression=comp,
-            index_types=IndexType.ALL,
-            use_chunking=True,
-            use_statistics=True,
-            use_summary_offsets=True,
-            enable_crcs=True,
-            enable_data_crcs=True,
+    writer = Writer(
+        fh,
+        chunk_size=chunk_size,
+        compression=comp,
+        index_types=IndexType.ALL,
+        use_chunking=True,
+        use_statistics=True,
+        use_summary_offsets=True,
+        enable_crcs=True,
+        enable_data_crcs=True,
+    )
+    writer.start(profile="", library=LIBRARY)
+    if log.metadata:
+        writer.add_metadata(RUN_METADATA, {str(k): str(v) for k, v in log.metadata.items()})
+    for name, data in log.attachments.items():
+        writer.add_attachment(
+            create_time=0,
+            log_time=start_ns,
+            name=name,
+            media_type=log.attachment_media_types.get(name) or layout.media_type(name),
+            data=data.encode("utf-8") if isinstance(data, str) else bytes(data),
         )
-        writer.start(profile="", library=LIBRARY)
-        if log.metadata:
-            writer.add_metadata(RUN_METADATA, {str(k): str(v) for k, v in log.metadata.items()})
-        for name, data in log.attachments.items():
-            writer.add_attachment(
-                create_time=0,
-                log_time=start_ns,
-                name=name,
-                media_type=log.attachment_media_types.get(name) or layout.media_type(name),
-                data=data.encode("utf-8") if isinstance(data, str) else bytes(data),
-            )
 
-        block_schema = writer.register_schema(SCHEMA_NAME, "protobuf", FILE_DESCRIPTOR_SET)
-        event_schema = writer.register_schema(
-            layout.EVENT_SCHEMA_NAME, "jsonschema", layout.EVENT_JSON_SCHEMA
+    block_schema = writer.register_schema(SCHEMA_NAME, "protobuf", FILE_DESCRIPTOR_SET)
+    event_schema = writer.register_schema(
+        layout.EVENT_SCHEMA_NAME, "jsonschema", layout.EVENT_JSON_SCHEMA
+    )
+    # (log_time, sort key, channel, payload maker arguments): blocks and events in
+    # time order; at equal times, signals in channel order, events last.
+    queue: list[tuple[int, int, int, object]] = []
+    for order, sig in enumerate(signals):
+        channel = writer.register_channel(
+            layout.topic_for(sig.name),
+            layout.SIGNAL_ENCODING,
+            block_schema,
+            {"unit": sig.unit, "sample_rate_hz": repr(float(sig.sample_rate_hz))},
         )
-        # (log_time, sort key, channel, payload maker arguments): blocks and events in
-        # time order; at equal times, signals in channel order, events last.
-        queue: list[tuple[int, int, int, object]] = []
-        for order, sig in enumerate(signals):
-            channel = writer.register_channel(
-                layout.topic_for(sig.name),
-                layout.SIGNAL_ENCODING,
-                block_schema,
-                {"unit": sig.unit, "sample_rate_hz": repr(float(sig.sample_rate_hz))},
-            )
-            per_block = max(1, round(block_s * sig.sample_rate_hz))
-            for a, b, t_first in _runs(sig):
-                for i in range(a, b, per_block):
-                    t = t_first + round((i - a) * 1e9 / sig.sample_rate_hz)
-                    queue.append((t, order, channel, (sig, i, min(i + per_block, b), t)))
-        events_channel = writer.register_channel(
-            layout.EVENTS_TOPIC, layout.EVENT_ENCODING, event_schema
-        )
-        for ev in log.events:
-            queue.append((ev.time_ns, len(signals), events_channel, ev))
-        queue.sort(key=lambda q: (q[0], q[1]))
+        per_block = max(1, round(block_s * sig.sample_rate_hz))
+        for a, b, t_first in _runs(sig):
+            for i in range(a, b, per_block):
+                t = t_first + round((i - a) * 1e9 / sig.sample_rate_hz)
+                queue.append((t, order, channel, (sig, i, min(i + per_block, b), t)))
+    events_channel = writer.register_channel(
+        layout.EVENTS_TOPIC, layout.EVENT_ENCODING, event_schema
+    )
+    for ev in log.events:
+        queue.append((ev.time_ns, len(signals), events_channel, ev))
+    queue.sort(key=lambda q: (q[0], q[1]))
 
-        sequence: dict[int, int] = {}
-        for t, _, channel, item in queue:
-            if isinstance(item, tuple):
-                sig, i, j, t_block = item
-                payload = encode_block(t_block, sig.sample_rate_hz, sig.values[i:j], sig.unit)
-            else:
-                payload = json.dumps(item.to_dict()).encode()
-            seq = sequence.get(channel, 0)
-            sequence[channel] = seq + 1
-            writer.add_message(channel, log_time=t, data=payload, publish_time=t, sequence=seq)
-        writer.finish()
-    return Path(path)
+    sequence: dict[int, int] = {}
+    for t, _, channel, item in queue:
+        if isinstance(item, tuple):
+            sig, i, j, t_block = item
+            payload = encode_block(t_block, sig.sample_rate_hz, sig.values[i:j], sig.unit)
+        else:
+            payload = json.dumps(item.to_dict()).encode()
+        seq = sequence.get(channel, 0)
+        sequence[channel] = seq + 1
+        writer.add_message(channel, log_time=t, data=payload, publish_time=t, sequence=seq)
+    writer.finish()
