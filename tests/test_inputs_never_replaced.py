@@ -51,7 +51,7 @@ NOT_FILES = {
     "excite": {"grid", "shape", "kind", "phases", "formats"},
     "iterate": HISTORY_COLUMNS,
     "tune": {"form", "delay_method", "inner_loop", "equalise", "objective"},
-    "simulate": {"mode"},
+    "simulate": {"mode", "fmt"},
     "verify": {"perturb_range"},
 }
 

@@ -43,6 +43,12 @@ def simulate(
         None, "--substeps", min=1, help="Nonlinear integration steps per inner sample."
     ),
     out: Path = typer.Option(Path("run.mcap"), "--out", "-o", help="Log file to write (MCAP)."),
+    fmt: str = typer.Option(
+        None,
+        "--format",
+        help="Log format: mcap, hdf5, tdms or rpc (RPC III, float32); default from --out's"
+        " suffix (.mcap, .h5, .tdms, .rsp), else mcap.",
+    ),
     force: bool = typer.Option(False, "--force", help="Replace an existing log."),
     json_out: bool = typer.Option(False, "--json", help="Print a machine-readable summary."),
 ) -> None:
@@ -62,6 +68,7 @@ def simulate(
         nonlinear=nonlinear,
         substeps=substeps,
         force=force,
+        fmt=fmt,
     )
     s = run.summary()
     if json_out:

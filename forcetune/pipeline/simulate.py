@@ -11,7 +11,7 @@ from typing import Any
 from forcetune.compensator import Coefficients, load_coefficients
 from forcetune.excitation import Multisine, enforce_limits, load_excitation
 from forcetune.fileio import check_new
-from forcetune.logs import write_log
+from forcetune.logs.formats.save import log_format, save_log
 from forcetune.rig import Rig, load_rig
 from forcetune.simulator import SimulationResult, simulate
 
@@ -53,6 +53,7 @@ def simulate_to_log(
     nonlinear: bool = False,
     substeps: int | None = None,
     force: bool = False,
+    fmt: str | None = None,
 ) -> SimulateRun:
     """Simulate a run and write its MCAP log.
 
@@ -71,6 +72,9 @@ def simulate_to_log(
         Force mode's compensator (``forcetune.coefficients/1`` file); default ``C2 = 1``.
     force : bool
         Replace an existing log.
+    fmt : {"mcap", "hdf5", "tdms", "rpc"}, optional
+        Log format (default: from the suffix of ``out``, else ``mcap``;
+        :mod:`forcetune.logs.formats.save`).
 
     Returns
     -------
@@ -79,6 +83,7 @@ def simulate_to_log(
     out = Path(out)
     inputs = [x for x in (rig, excitation, coefficients) if isinstance(x, (str, os.PathLike))]
     check_new([out], force, inputs=inputs)  # before anything is read
+    fmt = log_format(out, fmt)
     rig = rig if isinstance(rig, Rig) else load_rig(rig)
     if not isinstance(excitation, Multisine):
         excitation = load_excitation(excitation)
@@ -97,5 +102,5 @@ def simulate_to_log(
         substeps=substeps,
     )
     t0 = time.perf_counter()
-    path = write_log(result.log, out, force=force)
+    path = save_log(result.log, out, fmt, force=force)
     return SimulateRun(result, Path(path), time.perf_counter() - t0)
