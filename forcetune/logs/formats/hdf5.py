@@ -193,16 +193,16 @@ def write_log_hdf5(log: Log, path: str | os.PathLike, *, force: bool = False) ->
     with atomic_write(path, force) as fh, h5py.File(fh, "w") as f:
         f.attrs["format"] = FORMAT
         f.attrs["events"] = json.dumps([e.to_dict() for e in log.events])
-        sig = f.create_group("signals")
+        sig = f.create_group("signals", track_order=True)  # read back in order
         for s in log.signals.values():
             ds = sig.create_dataset(s.name, data=np.asarray(s.values, np.float64))
             ds.attrs["unit"] = s.unit
             ds.attrs["sample_rate_hz"] = float(s.sample_rate_hz)
             ds.attrs["t0_ns"] = np.int64(s.t0_ns)
-        meta = f.create_group("metadata")
+        meta = f.create_group("metadata", track_order=True)
         for k, v in log.metadata.items():
             meta.attrs[str(k)] = str(v)
-        att = f.create_group("attachments")
+        att = f.create_group("attachments", track_order=True)
         for k, v in log.attachments.items():
             raw = v.encode("utf-8") if isinstance(v, str) else bytes(v)
             ds = att.create_dataset(k, data=np.void(raw))
