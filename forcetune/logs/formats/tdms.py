@@ -12,7 +12,8 @@ truncated.
 
 Writing (:func:`write_log_tdms`): one group ``forcetune``, one float64 channel per
 signal named by its canonical name, with ``unit_string``, ``wf_increment``,
-``wf_start_offset`` (s) and ``wf_samples``; the run metadata as file properties
+``wf_start_offset`` (s, from the earliest signal), ``wf_samples`` and
+``forcetune_t0_ns`` (the start on the log's clock, int64 ns); the run metadata as file properties
 ``forcetune.<key>``.  Values read back bit-identical.
 """
 
@@ -38,6 +39,8 @@ SUFFIXES = (".tdms",)
 MAGIC = b"TDSm"
 GROUP = "forcetune"
 _META = "forcetune."
+#: Channel property: the first sample's time on the log's clock, int64 ns (exact).
+_T0 = "forcetune_t0_ns"
 #: Longest message of npTDMS kept in a warning, characters.
 _MESSAGE_CHARS = 160
 
@@ -125,6 +128,8 @@ def read_tdms_channels(path: str | os.PathLike) -> ChannelFile:
         if rate is not None and abs(rate - round(rate)) <= 1e-9 * rate:
             rate = float(round(rate))
         start = _float(props, "wf_start_offset") or 0.0
+        t0 = props.get(_T0)
+        t0_ns = int(t0) if isinstance(t0, (int, np.integer)) else round(start * 1e9)
         declared = props.get("wf_samples")
         if isinstance(declared, (int, np.integer)) and values.size < int(declared):
             warnings.append(
@@ -135,7 +140,7 @@ def read_tdms_channels(path: str | os.PathLike) -> ChannelFile:
         channels.append(
             RawChannel(
                 f"{group}/{c.name}", np.asarray(values, dtype=np.float64),
-                str(unit) if unit else None, rate, round(start * 1e9), aliases=(c.name,),
+                str(unit) if unit else None, rate, t0_ns, aliases=(c.name,),
             )
         )  # fmt: skip
     metadata = {k[len(_META) :]: str(v) for k, v in f.properties.items() if k.startswith(_META)}
@@ -182,6 +187,7 @@ def write_log_tdms(log: Log, path: str | os.PathLike, *, force: bool = False) ->
             "wf_increment": 1.0 / s.sample_rate_hz,
             "wf_start_offset": (s.t0_ns - t0) * 1e-9,
             "wf_samples": s.n,
+            _T0: np.int64(s.t0_ns),
         }
         objects.append(ChannelObject(GROUP, s.name, np.asarray(s.values, np.float64), props))
     with atomic_write(path, force) as fh, TdmsWriter(fh) as w:
