@@ -305,3 +305,11 @@ def test_identify_on_exported_runs_gives_the_mcap_model(tmp_path, cli):
     assert models["hdf5"] == models["mcap"]  # float64 bit-identical: the same model
     # RPC III float32 (relative 6e-8 per sample, far below the 1 um / 1 N sensor noise)
     np.testing.assert_allclose(models["rpc"], models["mcap"], rtol=1e-5)
+
+
+def test_run_metadata_is_checked_against_the_signals(tmp_path):
+    log = _log()
+    log.metadata["sample_rate_hz"] = "1000"
+    back = open_log(save_log(log, tmp_path / "run.h5"))
+    assert "sample_rate_hz" not in back.metadata and back.metadata["rig"] == "lab-1"
+    assert any("run metadata sample_rate_hz = '1000'" in w for w in back.warnings)

@@ -23,7 +23,9 @@ Time
     rows (:mod:`forcetune.logs.stamps`), which reports gaps and jitter.
 
 Values the file holds as NaN or infinite are kept and reported (``nonfinite`` gaps);
-nothing is interpolated.
+nothing is interpolated.  The run metadata (HDF5 ``/metadata``, TDMS ``forcetune.*``
+file properties) is checked against the signals and attachments as an MCAP log's is
+(:mod:`forcetune.logs.run_metadata`).
 """
 
 from __future__ import annotations
@@ -35,6 +37,7 @@ import numpy as np
 
 from forcetune.errors import InputError
 from forcetune.logs.channel_map import ChannelMap, ChannelSpec
+from forcetune.logs import run_metadata
 from forcetune.logs.log import SIGNALS, Event, Log, Signal
 from forcetune.logs.stamps import fit_time_base, nonfinite_gaps, place
 
@@ -284,9 +287,16 @@ def build_log(cf: ChannelFile, cmap: ChannelMap | None) -> Log:
     """
     warnings = list(cf.warnings)
     signals = _canonical(cf, warnings) if cmap is None else _mapped(cf, cmap, warnings)
+    # The metadata the analysis would trust, checked against the signals and attachments
+    # (forcetune.logs.run_metadata), as for MCAP logs.
+    held = None if cmap is not None else list(signals)
+    metadata, mw = run_metadata.cross_check(
+        dict(cf.metadata), signals, held, cf.attachments, source=cf.path
+    )
+    warnings.extend(mw)
     return Log(
         signals,
-        metadata=dict(cf.metadata),
+        metadata=metadata,
         attachments=dict(cf.attachments),
         events=list(cf.events),
         warnings=warnings,
