@@ -36,8 +36,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from forcetune.errors import InputError
-from forcetune.logs.channel_map import ChannelMap, ChannelSpec
 from forcetune.logs import run_metadata
+from forcetune.logs.channel_map import ChannelMap, ChannelSpec
 from forcetune.logs.log import SIGNALS, Event, Log, Signal
 from forcetune.logs.stamps import fit_time_base, nonfinite_gaps, place
 
