@@ -202,8 +202,14 @@ def test_verdicts():
 
 def test_drive_directory_round_trip(drive, tmp_path):
     files = save_drive(drive, tmp_path / "d")
-    assert [p.name for p in files] == ["drive.json", "drive.csv", "drive.npz"]
+    assert [p.name for p in files] == ["drive.json", "drive.csv", "drive.npz", "drive.drv"]
     back = load_drive(tmp_path / "d")
+    # drive.drv: the RPC III drive file the controller plays, each value its float32
+    from forcetune.logs import open_log
+
+    drv = open_log(tmp_path / "d" / "drive.drv").signals["x_cmd"]
+    assert np.array_equal(drv.values, drive.signal.astype(np.float32).astype(float))
+    assert drv.sample_rate_hz == drive.sample_rate_hz and drv.unit == "m"
     assert np.array_equal(back.signal, drive.signal) and back.layout == drive.layout
     assert np.array_equal(back.response.force, drive.response.force)
     assert back.predicted.j2 == pytest.approx(drive.predicted.j2)

@@ -313,3 +313,4 @@ def test_run_metadata_is_checked_against_the_signals(tmp_path):
     back = open_log(save_log(log, tmp_path / "run.h5"))
     assert "sample_rate_hz" not in back.metadata and back.metadata["rig"] == "lab-1"
     assert any("run metadata sample_rate_hz = '1000'" in w for w in back.warnings)
+

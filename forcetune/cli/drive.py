@@ -187,7 +187,8 @@ def drive(
     compensator is the desired one), by FFT over the padded, faded history, rolled off
     above the band.  It is checked against every rig limit before anything is written.
     Writes DIR/drive.csv (time_s,x_cmd_m or time_s,f_des_N: what the rig plays),
-    DIR/drive.npz and DIR/drive.json (what `forcetune iterate` reads back).
+    DIR/drive.drv (the same as an RPC III drive file, float32), DIR/drive.npz and
+    DIR/drive.json (what `forcetune iterate` reads back).
 
     Exit status: 0 written; 2 bad input (a file, a number, a record with gaps or
     non-monotonic time, a rate mismatch with --no-resample, a drive over a rig limit,

@@ -1,11 +1,15 @@
 """Drive directories: what ``forcetune drive`` and ``forcetune iterate`` write and read.
 
-A drive directory holds three files, written together (all or none) and never over
+A drive directory holds four files, written together (all or none) and never over
 existing files without ``force``:
 
 ``drive.csv``
     The signal the rig plays: ``time_s,x_cmd_m`` (position drive) or ``time_s,f_des_N``
     (force drive), one row per outer-loop sample, from rest to rest.
+``drive.drv``
+    The same signal as an RPC III drive file for the controller's playback
+    (``TIME_TYPE`` DRIVE, one channel ``x_cmd`` in m or ``f_des`` in N, ``FLOATING_POINT``:
+    each value its nearest float32; :mod:`forcetune.logs.formats.rpc3`).
 ``drive.npz``
     The same signal (``time_s``, ``x_cmd`` or ``f_des``) and what iteration needs: the
     desired force over the drive (``f_target``), the predicted force, the model's
@@ -43,7 +47,7 @@ from forcetune.errors import InputError
 from forcetune.fileio import check_new, json_count, json_number, jsonable, read_json, write_outputs
 
 FORMAT = "forcetune.drive/1"
-FILES = {"json": "drive.json", "csv": "drive.csv", "npz": "drive.npz"}
+FILES = {"json": "drive.json", "csv": "drive.csv", "npz": "drive.npz", "rpc": "drive.drv"}
 
 
 def drive_paths(directory: str | os.PathLike) -> dict[str, Path]:
@@ -84,7 +88,7 @@ def drive_definition(drive: Drive, npz_sha256: str) -> dict[str, Any]:
     return {
         "format": FORMAT,
         **drive.summary(),
-        "files": {"csv": FILES["csv"], "npz": FILES["npz"]},
+        "files": {"csv": FILES["csv"], "npz": FILES["npz"], "rpc": FILES["rpc"]},
         "npz_sha256": npz_sha256,
         "toolkit_version": __version__,
     }
@@ -97,7 +101,7 @@ def save_drive(
     force: bool = False,
     inputs: list[str | os.PathLike] | tuple = (),
 ) -> list[Path]:
-    """Write a drive directory atomically (all three files or none).
+    """Write a drive directory atomically (all four files or none).
 
     Parameters
     ----------
@@ -123,11 +127,16 @@ def save_drive(
     digest = hashlib.sha256(npz).hexdigest()
     text = json.dumps(jsonable(drive_definition(drive, digest)), indent=2) + "\n"
     csv = _csv_bytes(drive)
+    from forcetune.logs.formats.rpc3 import rpc3_bytes
+
+    chans = [(drive.signal_name, drive.signal, drive.unit)]
+    rpc = rpc3_bytes(chans, drive.sample_rate_hz, time_type="DRIVE")
     return write_outputs(
         {
             paths["json"]: _write(text.encode("utf-8")),
             paths["csv"]: _write(csv),
             paths["npz"]: _write(npz),
+            paths["rpc"]: _write(rpc),
         },
         force=force,
     )

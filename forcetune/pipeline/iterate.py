@@ -8,7 +8,7 @@ the zero-delay drive of a history (or a drive directory to start from), then pla
 measure, correct, play again, up to a number of runs, with every drive and every log
 written under one directory::
 
-    DIR/iteration-0/drive.json, drive.csv, drive.npz, run.mcap
+    DIR/iteration-0/drive.json, drive.csv, drive.drv, drive.npz, run.mcap
     DIR/iteration-1/...
     DIR/iterate.json          the runs, their errors and the verdict
 """
