@@ -70,6 +70,16 @@ def test_rpc3_float_and_16_bit_round_trip(tmp_path):
         err = np.max(np.abs(back.signals[k].values - s.values))
         assert err <= 0.5 * lsb * (1 + 1e-9), k
         assert err > 0.1 * lsb  # it is quantised (the test can fail)
+    # The same file big-endian (FORMAT BINARY_IEEE_BIG_END) reads to the same values.
+    data = bytearray(p.read_bytes())
+    head = int(bytes(data[128 + 32 : 256]).rstrip(b"\x00")) * 512  # NUM_HEADER_BLOCKS
+    value = b"BINARY_IEEE_BIG_END".ljust(96, b"\x00")
+    data[32:128] = value
+    data[head:] = np.frombuffer(bytes(data[head:]), "<i2").astype(">i2").tobytes()
+    (tmp_path / "big.rsp").write_bytes(bytes(data))
+    big = open_log(tmp_path / "big.rsp")
+    for k in log.signals:
+        assert np.array_equal(big.signals[k].values, back.signals[k].values), k
 
 
 def _foreign_rpc(tmp_path, **kw):
@@ -313,4 +323,3 @@ def test_run_metadata_is_checked_against_the_signals(tmp_path):
     back = open_log(save_log(log, tmp_path / "run.h5"))
     assert "sample_rate_hz" not in back.metadata and back.metadata["rig"] == "lab-1"
     assert any("run metadata sample_rate_hz = '1000'" in w for w in back.warnings)
-

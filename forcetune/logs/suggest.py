@@ -3,7 +3,9 @@ starter channel map.
 
 :func:`survey` lists, for an MCAP file, every numeric field of every topic (decoded in
 bulk over the whole file, with the same decoders the reader uses) with its message rate
-and value range, and the time stamp fields found; for a CSV file, every numeric column.
+and value range, and the time stamp fields found; for a CSV file, every numeric column;
+for RPC III, TDMS and HDF5 files, every channel with its unit
+(:mod:`forcetune.logs.formats.channel_survey`).
 :func:`starter_map` turns that into a channel map: a field whose name is an obvious
 canonical signal (``force`` -> ``f``, ``x_p``, ``piston_position`` -> ``x_p``, ...) is
 mapped, each other numeric field is listed in a comment, and every scale is 1.0 with a

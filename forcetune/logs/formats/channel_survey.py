@@ -131,7 +131,7 @@ def channel_starter_map(s: dict) -> str:
             out.append(f"scale = 1.0  # the file states no unit: check it; {span}")
         out.append(f'unit = "{si}"')
         if not f["rate_hz"] and not s["time_channel"]:
-            out.append("rate_hz = 1000.0  # the file states no sample interval: set the rate")
+            out.append("# rate_hz = ?  # the file states no sample interval: give the rate, Hz")
     others = [f for f in fields if not f["signal"]]
     if others:
         out += ["", "# Other channels (map them as [signals.<name>] if needed):"]
