@@ -323,3 +323,15 @@ def test_run_metadata_is_checked_against_the_signals(tmp_path):
     back = open_log(save_log(log, tmp_path / "run.h5"))
     assert "sample_rate_hz" not in back.metadata and back.metadata["rig"] == "lab-1"
     assert any("run metadata sample_rate_hz = '1000'" in w for w in back.warnings)
+
+
+def test_hdf5_checksums_refuse_a_damaged_value(tmp_path):
+    log = _log()
+    p = save_log(log, tmp_path / "run.h5")
+    data = bytearray(p.read_bytes())
+    i = data.find(log.signals["x_p"].values[500:501].tobytes())
+    assert i > 0
+    data[i + 2] ^= 0x08  # one bit of one value: still a valid float64
+    (tmp_path / "bad.h5").write_bytes(bytes(data))
+    with pytest.raises(InputError, match=r"dataset /signals/x_p cannot be read \(damaged"):
+        open_log(tmp_path / "bad.h5")

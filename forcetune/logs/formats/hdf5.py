@@ -4,13 +4,15 @@ forcetune's layout (``format = "forcetune.hdf5_log/1"``, what :func:`write_log_h
 writes)::
 
     /                      attrs: format, events (JSON list of events)
-    /signals/<name>        float64 (n,); attrs: unit, sample_rate_hz, t0_ns (int64)
+    /signals/<name>        float64 (n,), chunked with Fletcher-32 checksums;
+                           attrs: unit, sample_rate_hz, t0_ns (int64)
     /metadata              attrs: the run metadata (forcetune.run), strings
     /attachments/<name>    opaque bytes (the rig, excitation, coefficient files);
                            attr media_type
 
-Values, the sample rate, the start time, metadata, attachments and events read back
-identical (per-sample time stamps and gap records other than NaN values are not
+A chunk of values damaged in the file fails its checksum: the file is refused, never
+read as other numbers.  Values, the sample rate, the start time, metadata, attachments
+and events read back identical (per-sample time stamps and gap records other than NaN values are not
 written).
 
 Other HDF5 files: every numeric dataset of one or two dimensions is offered, by its path
@@ -98,9 +100,15 @@ def _own(f, name: str) -> ChannelFile:
     chans = []
     for key, ds in f["signals"].items():
         a = ds.attrs
+        try:
+            values = ds[()].astype(np.float64, copy=False)
+        except OSError as exc:  # a Fletcher-32 checksum failed, or a chunk is cut off
+            raise InputError(
+                f"{name}: dataset {ds.name} cannot be read (damaged file: {exc})"
+            ) from None
         chans.append(
             RawChannel(
-                key, ds[()].astype(np.float64, copy=False), _text(a["unit"]),
+                key, values, _text(a["unit"]),
                 float(a["sample_rate_hz"]), int(a["t0_ns"]),
             )
         )  # fmt: skip
@@ -153,6 +161,8 @@ def read_hdf5_channels(path: str | os.PathLike) -> ChannelFile:
             own = _text(f.attrs.get("format", "")) == FORMAT
             try:
                 cf = _own(f, name) if own else _foreign(f, name)
+            except InputError:
+                raise
             except (KeyError, ValueError, TypeError) as exc:
                 if not own:
                     raise
@@ -195,7 +205,9 @@ def write_log_hdf5(log: Log, path: str | os.PathLike, *, force: bool = False) ->
         f.attrs["events"] = json.dumps([e.to_dict() for e in log.events])
         sig = f.create_group("signals", track_order=True)  # read back in order
         for s in log.signals.values():
-            ds = sig.create_dataset(s.name, data=np.asarray(s.values, np.float64))
+            ds = sig.create_dataset(
+                s.name, data=np.asarray(s.values, np.float64), chunks=True, fletcher32=True
+            )
             ds.attrs["unit"] = s.unit
             ds.attrs["sample_rate_hz"] = float(s.sample_rate_hz)
             ds.attrs["t0_ns"] = np.int64(s.t0_ns)
