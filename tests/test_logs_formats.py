@@ -76,7 +76,8 @@ def test_rpc3_float_and_16_bit_round_trip(tmp_path):
     value = b"BINARY_IEEE_BIG_END".ljust(96, b"\x00")
     data[32:128] = value
     data[head:] = np.frombuffer(bytes(data[head:]), "<i2").astype(">i2").tobytes()
-    (tmp_path / "big.rsp").write_bytes(bytes(data))
+    # another tool's file: no forcetune CRC (it covers FORMAT and the stored bytes)
+    (tmp_path / "big.rsp").write_bytes(bytes(data).replace(b"FORCETUNE_CRC", b"OTHERTOOL_CRC"))
     big = open_log(tmp_path / "big.rsp")
     for k in log.signals:
         assert np.array_equal(big.signals[k].values, back.signals[k].values), k
@@ -335,3 +336,23 @@ def test_hdf5_checksums_refuse_a_damaged_value(tmp_path):
     (tmp_path / "bad.h5").write_bytes(bytes(data))
     with pytest.raises(InputError, match=r"dataset /signals/x_p cannot be read \(damaged"):
         open_log(tmp_path / "bad.h5")
+
+
+@pytest.mark.parametrize("suffix", [".rsp", ".tdms"])
+def test_crc_refuses_a_damaged_value_of_forcetune_files(tmp_path, suffix):
+    log = _log()
+    p = save_log(log, tmp_path / f"run{suffix}")
+    data = bytearray(p.read_bytes())
+    v = log.signals["x_p"].values[500:501]
+    i = data.find((v.astype("<f4") if suffix == ".rsp" else v).tobytes())
+    assert i > 0
+    data[i + 1] ^= 0x04  # one bit of one value: still a valid number
+    (tmp_path / f"bad{suffix}").write_bytes(bytes(data))
+    with pytest.raises(InputError, match=r"x_p.* fails its CRC-32.*damaged"):
+        open_log(tmp_path / f"bad{suffix}")
+    # a foreign file without the CRC reads as it says (the format has no checksum)
+    if suffix == ".rsp":
+        text = bytes(data).replace(b"FORCETUNE_CRC32.CHAN_", b"OTHERTOOL_CRC32.CHAN_")
+        (tmp_path / "foreign.rsp").write_bytes(text)
+        back = open_log(tmp_path / "foreign.rsp")
+        assert back.signals["x_p"].values[500] != np.float32(v[0])

@@ -31,6 +31,8 @@ file properties) is checked against the signals and attachments as an MCAP log's
 from __future__ import annotations
 
 import math
+import zlib
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -51,6 +53,18 @@ UNIT_SCALES = {
     "pa": ("Pa", 1.0), "kpa": ("Pa", 1e3), "mpa": ("Pa", 1e6), "bar": ("Pa", 1e5),
     "psi": ("Pa", 6894.757293168),
 }  # fmt: skip
+
+
+def channel_crc(texts: Sequence[str], stored: np.ndarray) -> int:
+    """CRC-32 of a channel as forcetune writes it: the header texts its values depend on
+    (name, unit, scale, rate, layout), one per line, then its stored samples' bytes.
+
+    RPC III and TDMS have no checksum of their own; forcetune's writers add this one
+    (RPC III ``FORCETUNE_CRC32.CHAN_n``, TDMS ``forcetune_crc32``) and its readers refuse
+    a complete channel that fails it.
+    """
+    head = "\n".join(texts).encode("utf-8") + b"\n"
+    return zlib.crc32(np.ascontiguousarray(stored).tobytes(), zlib.crc32(head))
 
 
 def si_scale(unit: str | None) -> tuple[str, float] | None:

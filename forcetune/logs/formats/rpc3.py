@@ -38,7 +38,10 @@ Written files (:func:`write_rpc3`): ``FLOATING_POINT`` (float32: each value is i
 nearest float32, the format's only float type) or ``SHORT_INTEGER`` (``SCALE =
 max|x| / INT_FULL_SCALE`` per channel, ``INT_FULL_SCALE`` = 32752, so every value is
 within half a step ``SCALE / 2`` of the one given), ``SAMPLES`` set, the last frame padded
-with the last value (a player that ignores ``SAMPLES`` holds the end).
+with the last value (a player that ignores ``SAMPLES`` holds the end), and per channel
+``FORCETUNE_CRC32.CHAN_n``: a CRC-32 of its samples and the header values they depend on
+(:func:`~forcetune.logs.formats.channels.channel_crc`).  The reader checks it on a
+complete file that has it: a damaged value or header value is refused, not read.
 """
 
 from __future__ import annotations
@@ -56,7 +59,7 @@ from forcetune import __version__
 from forcetune.errors import InputError
 from forcetune.fileio import atomic_write
 from forcetune.logs.channel_map import ChannelMap
-from forcetune.logs.formats.channels import ChannelFile, RawChannel, build_log
+from forcetune.logs.formats.channels import ChannelFile, RawChannel, build_log, channel_crc
 from forcetune.logs.log import Log
 
 SUFFIXES = (".rsp", ".tim", ".drv", ".rpc")
@@ -67,6 +70,13 @@ BLOCK = 512
 INT_FULL_SCALE = 32752
 _ENDIAN = {"BINARY": "<", "BINARY_IEEE_LITTLE_END": "<", "BINARY_IEEE_BIG_END": ">"}
 _TYPES = {"SHORT_INTEGER": "i2", "FLOATING_POINT": "f4"}
+#: Header keys every channel's CRC covers (besides its own DESC, UNITS and SCALE).
+_LAYOUT_KEYS = (
+    "FORMAT", "DATA_TYPE", "CHANNELS", "DELTA_T", "PTS_PER_FRAME", "PTS_PER_GROUP", "FRAMES",
+    "SAMPLES",
+)  # fmt: skip
+#: Header key of a channel's CRC-32 (:func:`~forcetune.logs.formats.channels.channel_crc`).
+CRC_KEY = "FORCETUNE_CRC32.CHAN_{}"
 #: Data types of :func:`write_rpc3`.
 DATA_TYPES = {"float": "FLOATING_POINT", "int16": "SHORT_INTEGER"}
 
@@ -126,6 +136,11 @@ class Header:
         if not math.isfinite(v):
             raise InputError(f"{self.path}: RPC III {key} = {t!r} is not finite")
         return v
+
+
+def _crc_texts(params: dict, i: int) -> list[str]:
+    keys = [*_LAYOUT_KEYS, f"DESC.CHAN_{i}", f"UNITS.CHAN_{i}", f"SCALE.CHAN_{i}"]
+    return [f"{k}={params.get(k, '')}" for k in keys]
 
 
 def _record(data: bytes, i: int) -> tuple[str, str]:
@@ -271,9 +286,19 @@ def read_rpc3_channels(path: str | os.PathLike) -> ChannelFile:
     if abs(fs - round(fs)) <= 1e-9 * fs:
         fs = float(round(fs))
     channels = []
+    whole = complete == groups
     for i in range(1, n_ch + 1):
         scale = h.number(f"SCALE.CHAN_{i}", 1.0)
-        v = per_channel[i - 1, :points].astype(np.float64)
+        stored = per_channel[i - 1, :points]
+        if whole and CRC_KEY.format(i) in h.params:
+            crc = h.integer(CRC_KEY.format(i))
+            if channel_crc(_crc_texts(h.params, i), stored) != crc:
+                raise InputError(
+                    f"{name}: RPC III channel {i} ({h.params.get(f'DESC.CHAN_{i}')!r}) fails its"
+                    f" CRC-32 ({CRC_KEY.format(i)}): the file is damaged"
+                )
+        with np.errstate(invalid="ignore"):  # a NaN the file holds stays NaN
+            v = stored.astype(np.float64)
         if data_type == "SHORT_INTEGER":
             if scale == 0:
                 raise InputError(f"{name}: RPC III SCALE.CHAN_{i} = 0")
@@ -406,6 +431,9 @@ def rpc3_bytes(
             f"UPPER_LIMIT.CHAN_{i}": float(a.max()),
             f"MAP.CHAN_{i}": i,
         }
+    texts = {k: _value_text(k, v) for k, v in params.items()} | {"FORMAT": "BINARY"}
+    for i, q in enumerate(stored, start=1):
+        params[CRC_KEY.format(i)] = channel_crc(_crc_texts(texts, i), q)
     n_params = len(params) + 3
     blocks = -(-n_params // (BLOCK // RECORD))
     records = {"FORMAT": "BINARY", "NUM_HEADER_BLOCKS": blocks, "NUM_PARAMS": n_params} | params

@@ -13,7 +13,9 @@ truncated.
 Writing (:func:`write_log_tdms`): one group ``forcetune``, one float64 channel per
 signal named by its canonical name, with ``unit_string``, ``wf_increment``,
 ``wf_start_offset`` (s, from the earliest signal), ``wf_samples`` and
-``forcetune_t0_ns`` (the start on the log's clock, int64 ns); the run metadata as file properties
+``forcetune_t0_ns`` (the start on the log's clock, int64 ns) and ``forcetune_crc32``
+(a CRC-32 of the values and those properties: a complete channel that fails it is
+refused); the run metadata as file properties
 ``forcetune.<key>``.  Values read back bit-identical.
 """
 
@@ -32,7 +34,7 @@ import numpy as np
 from forcetune.errors import InputError
 from forcetune.fileio import atomic_write
 from forcetune.logs.channel_map import ChannelMap
-from forcetune.logs.formats.channels import ChannelFile, RawChannel, build_log
+from forcetune.logs.formats.channels import ChannelFile, RawChannel, build_log, channel_crc
 from forcetune.logs.log import Log
 
 SUFFIXES = (".tdms",)
@@ -41,6 +43,15 @@ GROUP = "forcetune"
 _META = "forcetune."
 #: Channel property: the first sample's time on the log's clock, int64 ns (exact).
 _T0 = "forcetune_t0_ns"
+#: Channel property: CRC-32 of the values and the properties they depend on.
+_CRC = "forcetune_crc32"
+
+
+def _crc_texts(name: str, props) -> list[str]:
+    keys = ("unit_string", "wf_increment", "wf_start_offset", "wf_samples", _T0)
+    return [f"name={name}", *(f"{k}={props.get(k)!r}" for k in keys)]
+
+
 #: Longest message of npTDMS kept in a warning, characters.
 _MESSAGE_CHARS = 160
 
@@ -81,6 +92,15 @@ def _nptdms_messages() -> Iterator[list[str]]:
         for log, handlers, propagate in saved:
             log.handlers = handlers
             log.propagate = propagate
+
+
+def _plain(v):
+    """A property value as Python writes and npTDMS reads it back (int, float, str)."""
+    if isinstance(v, (np.integer, int)) and not isinstance(v, bool):
+        return int(v)
+    if isinstance(v, (np.floating, float)):
+        return float(v)
+    return str(v)
 
 
 def _float(props, key: str) -> float | None:
@@ -131,11 +151,24 @@ def read_tdms_channels(path: str | os.PathLike) -> ChannelFile:
         t0 = props.get(_T0)
         t0_ns = int(t0) if isinstance(t0, (int, np.integer)) else round(start * 1e9)
         declared = props.get("wf_samples")
+        if isinstance(declared, (int, np.integer)) and values.size > int(declared):
+            raise InputError(
+                f"{name}: TDMS channel {group}/{c.name} holds {values.size} samples, more than"
+                f" its wf_samples = {int(declared)}: the file is damaged"
+            )
         if isinstance(declared, (int, np.integer)) and values.size < int(declared):
             warnings.append(
                 f"{name}: truncated: channel {group}/{c.name} holds {values.size} of its"
                 f" {int(declared)} samples (wf_samples); the rest is missing"
             )
+        crc = props.get(_CRC)
+        if isinstance(crc, (int, np.integer)) and values.size == declared:
+            texts = _crc_texts(c.name, {k: _plain(v) for k, v in props.items()})
+            if channel_crc(texts, np.asarray(values, "<f8")) != int(crc):
+                raise InputError(
+                    f"{name}: TDMS channel {group}/{c.name} fails its CRC-32 ({_CRC}): the"
+                    " file is damaged"
+                )
         unit = props.get("unit_string")
         channels.append(
             RawChannel(
@@ -189,7 +222,10 @@ def write_log_tdms(log: Log, path: str | os.PathLike, *, force: bool = False) ->
             "wf_samples": s.n,
             _T0: np.int64(s.t0_ns),
         }
-        objects.append(ChannelObject(GROUP, s.name, np.asarray(s.values, np.float64), props))
+        values = np.asarray(s.values, "<f8")
+        texts = _crc_texts(s.name, {k: _plain(v) for k, v in props.items()})
+        props[_CRC] = np.int64(channel_crc(texts, values))
+        objects.append(ChannelObject(GROUP, s.name, values, props))
     with atomic_write(path, force) as fh, TdmsWriter(fh) as w:
         w.write_segment(objects)
     return Path(path)
