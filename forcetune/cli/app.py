@@ -55,7 +55,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
         " time histories, J1-J3, limit events and warnings, in one offline HTML file.",
     ),
     "rigs": ("forcetune.cli.rigs", "List the bundled rigs (or print one rig's file with --show)."),
-    "simulate": ("forcetune.cli.simulate", "Simulate a test run on a rig and write its log (MCAP)."),
+    "simulate": (
+        "forcetune.cli.simulate",
+        "Simulate a test run on a rig and write its log (MCAP).",
+    ),
     "tune": (
         "forcetune.cli.tune",
         "Design the outer-loop compensator (G_r, G_y) for an identified rig and write it.",
@@ -162,8 +165,27 @@ def _version(value: bool) -> None:
 
 @app.callback()
 def _root(
+    ctx: typer.Context,
     version: bool = typer.Option(
         False, "--version", callback=_version, is_eager=True, help="Print the version and exit."
     ),
+    threads: str = typer.Option(
+        None,
+        "--threads",
+        metavar="N",
+        help=(
+            "Threads the numerical libraries (BLAS, OpenMP) may use; default"
+            " $FORCETUNE_THREADS, else 1 (small repeated calls run faster on one thread,"
+            " and a shared machine stays usable). Results do not depend on it."
+        ),
+    ),
 ) -> None:
     """forcetune command line."""
+    from forcetune.errors import InputError
+    from forcetune.threads import thread_count, thread_limit
+
+    try:
+        count = thread_count(threads)
+    except InputError as exc:
+        raise typer.BadParameter(str(exc), param_hint="--threads") from None
+    ctx.with_resource(thread_limit(count))

@@ -7,6 +7,8 @@ from pathlib import Path
 import typer
 
 from forcetune.cli.common import file_roles, handle_errors, print_json
+from forcetune.cli.progress import progress_display
+from forcetune.pipeline.report import STEPS
 from forcetune.pipeline.report import report as run_report
 
 
@@ -36,17 +38,24 @@ def report(
     json_out: bool = typer.Option(False, "--json", help="Print a machine-readable summary."),
 ) -> None:
     """Write the test report: provenance, excitation, FRFs and models, force tracking,
-    time histories, J1-J3, limit events and warnings, in one offline HTML file."""
-    result = run_report(
-        logs or [],
-        out=out,
-        model=model,
-        coefficients=coeffs,
-        verify=verify,
-        channel_map=channel_map,
-        pdf=pdf,
-        force=force,
-    )
+    time histories, J1-J3, limit events and warnings, in one offline HTML file.
+
+    Exit status: 0 written (doubts are warnings on the page and on stderr); 2 bad input
+    (a log, model, coefficient or verify file that does not read, an existing file
+    without --force).
+    """
+    with progress_display(STEPS, json_out=json_out) as progress:
+        result = run_report(
+            logs or [],
+            out=out,
+            model=model,
+            coefficients=coeffs,
+            verify=verify,
+            channel_map=channel_map,
+            pdf=pdf,
+            force=force,
+            progress=progress,
+        )
     s = result.summary()
     if json_out:
         print_json(s)

@@ -12,6 +12,7 @@ from forcetune.compensator import Coefficients, load_coefficients
 from forcetune.excitation import Multisine, enforce_limits, load_excitation
 from forcetune.fileio import check_new
 from forcetune.logs.formats.save import log_format, save_log
+from forcetune.progress import Progress, step
 from forcetune.rig import Rig, load_rig
 from forcetune.simulator import SimulationResult, simulate
 
@@ -41,6 +42,13 @@ class SimulateRun:
         return {"log": str(self.path), **head, "events": events, **s, "write_s": self.write_s}
 
 
+#: The steps of :func:`simulate_to_log`, with what each one does (for progress displays).
+STEPS = {
+    "simulate": "play the excitation on the simulated rig",
+    "write": "write the log (MCAP)",
+}
+
+
 def simulate_to_log(
     out: str | os.PathLike,
     *,
@@ -54,6 +62,7 @@ def simulate_to_log(
     substeps: int | None = None,
     force: bool = False,
     fmt: str | None = None,
+    progress: Progress | None = None,
 ) -> SimulateRun:
     """Simulate a run and write its MCAP log.
 
@@ -75,6 +84,8 @@ def simulate_to_log(
     fmt : {"mcap", "hdf5", "tdms", "rpc"}, optional
         Log format (default: from the suffix of ``out``, else ``mcap``;
         :mod:`forcetune.logs.formats.save`).
+    progress : callable, optional
+        ``progress(step, "start" | "done")`` around each step of :data:`STEPS`.
 
     Returns
     -------
@@ -91,16 +102,18 @@ def simulate_to_log(
         coefficients = load_coefficients(coefficients)
     # As a rig's controller would: refuse an excitation over the rig's limits up front.
     enforce_limits(excitation, rig.limits.for_kind(excitation.kind))
-    result = simulate(
-        rig,
-        excitation,
-        mode=mode,
-        coefficients=coefficients,
-        seed=seed,
-        noise=noise,
-        nonlinear=nonlinear,
-        substeps=substeps,
-    )
+    with step(progress, "simulate"):
+        result = simulate(
+            rig,
+            excitation,
+            mode=mode,
+            coefficients=coefficients,
+            seed=seed,
+            noise=noise,
+            nonlinear=nonlinear,
+            substeps=substeps,
+        )
     t0 = time.perf_counter()
-    path = save_log(result.log, out, fmt, force=force)
+    with step(progress, "write"):
+        path = save_log(result.log, out, fmt, force=force)
     return SimulateRun(result, Path(path), time.perf_counter() - t0)
