@@ -43,7 +43,9 @@ def simulate(
     substeps: int = typer.Option(
         None, "--substeps", min=1, help="Nonlinear integration steps per inner sample."
     ),
-    out: Path = typer.Option(Path("run.mcap"), "--out", "-o", help="Log file to write (MCAP)."),
+    out: Path = typer.Option(
+        Path("run.mcap"), "--out", "-o", help="Log file to write (MCAP unless --format says)."
+    ),
     fmt: str = typer.Option(
         None,
         "--format",
