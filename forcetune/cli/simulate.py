@@ -43,7 +43,15 @@ def simulate(
     substeps: int = typer.Option(
         None, "--substeps", min=1, help="Nonlinear integration steps per inner sample."
     ),
-    out: Path = typer.Option(Path("run.mcap"), "--out", "-o", help="Log file to write (MCAP)."),
+    out: Path = typer.Option(
+        Path("run.mcap"), "--out", "-o", help="Log file to write (MCAP unless --format says)."
+    ),
+    fmt: str = typer.Option(
+        None,
+        "--format",
+        help="Log format: mcap, hdf5, tdms or rpc (RPC III, float32); default from --out's"
+        " suffix (.mcap, .h5, .tdms, .rsp), else mcap.",
+    ),
     force: bool = typer.Option(False, "--force", help="Replace an existing log."),
     json_out: bool = typer.Option(False, "--json", help="Print a machine-readable summary."),
 ) -> None:
@@ -66,6 +74,7 @@ def simulate(
             substeps=substeps,
             force=force,
             progress=progress,
+            fmt=fmt,
         )
     s = run.summary()
     if json_out:

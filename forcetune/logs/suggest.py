@@ -3,7 +3,9 @@ starter channel map.
 
 :func:`survey` lists, for an MCAP file, every numeric field of every topic (decoded in
 bulk over the whole file, with the same decoders the reader uses) with its message rate
-and value range, and the time stamp fields found; for a CSV file, every numeric column.
+and value range, and the time stamp fields found; for a CSV file, every numeric column;
+for RPC III, TDMS and HDF5 files, every channel with its unit
+(:mod:`forcetune.logs.formats.channel_survey`).
 :func:`starter_map` turns that into a channel map: a field whose name is an obvious
 canonical signal (``force`` -> ``f``, ``x_p``, ``piston_position`` -> ``x_p``, ...) is
 mapped, each other numeric field is listed in a comment, and every scale is 1.0 with a
@@ -112,10 +114,14 @@ def survey(path: str | os.PathLike, *, check_crc: bool = True) -> dict:
     ------
     InputError
     """
-    from forcetune.logs.formats.dispatch import is_csv
+    from forcetune.logs.formats.dispatch import channel_format, is_csv
 
     if is_csv(path):
         return _survey_csv(path)
+    if channel_format(path) is not None:  # RPC III, TDMS, HDF5
+        from forcetune.logs.formats.channel_survey import survey_channels
+
+        return survey_channels(path)
     from forcetune.logs.formats.per_sample import make_decoder
     from forcetune.logs.mcap.container import open_mcap
 
@@ -207,6 +213,10 @@ def _fmt(v) -> str:
 
 def starter_map(s: dict) -> str:
     """A channel map (TOML text) to start from, from :func:`survey`."""
+    if s["kind"] in ("rpc3", "tdms", "hdf5"):
+        from forcetune.logs.formats.channel_survey import channel_starter_map
+
+        return channel_starter_map(s)
     csv = s["kind"] == "csv"
     out = [
         f"# Starter channel map for {s['file']}, written by forcetune info --suggest-map.",

@@ -11,7 +11,7 @@ from typing import Any
 from forcetune.compensator import Coefficients, load_coefficients
 from forcetune.excitation import Multisine, enforce_limits, load_excitation
 from forcetune.fileio import check_new
-from forcetune.logs import write_log
+from forcetune.logs.formats.save import log_format, save_log
 from forcetune.progress import Progress, step
 from forcetune.rig import Rig, load_rig
 from forcetune.simulator import SimulationResult, simulate
@@ -61,6 +61,7 @@ def simulate_to_log(
     nonlinear: bool = False,
     substeps: int | None = None,
     force: bool = False,
+    fmt: str | None = None,
     progress: Progress | None = None,
 ) -> SimulateRun:
     """Simulate a run and write its MCAP log.
@@ -80,6 +81,9 @@ def simulate_to_log(
         Force mode's compensator (``forcetune.coefficients/1`` file); default ``C2 = 1``.
     force : bool
         Replace an existing log.
+    fmt : {"mcap", "hdf5", "tdms", "rpc"}, optional
+        Log format (default: from the suffix of ``out``, else ``mcap``;
+        :mod:`forcetune.logs.formats.save`).
     progress : callable, optional
         ``progress(step, "start" | "done")`` around each step of :data:`STEPS`.
 
@@ -90,6 +94,7 @@ def simulate_to_log(
     out = Path(out)
     inputs = [x for x in (rig, excitation, coefficients) if isinstance(x, (str, os.PathLike))]
     check_new([out], force, inputs=inputs)  # before anything is read
+    fmt = log_format(out, fmt)
     rig = rig if isinstance(rig, Rig) else load_rig(rig)
     if not isinstance(excitation, Multisine):
         excitation = load_excitation(excitation)
@@ -110,5 +115,5 @@ def simulate_to_log(
         )
     t0 = time.perf_counter()
     with step(progress, "write"):
-        path = write_log(result.log, out, force=force)
+        path = save_log(result.log, out, fmt, force=force)
     return SimulateRun(result, Path(path), time.perf_counter() - t0)
