@@ -70,6 +70,7 @@ INPUTS = {
         "logs": (None, "log"),
         "excitation": ("--excitation", "excitation"),
         "channel_map": ("--map", "map"),
+        "rig": ("--rig", "rig"),
     },
     "info": {"log": (None, "log"), "channel_map": ("--map", "map")},
     "iterate": {

@@ -21,7 +21,7 @@ def _chi2(model, key: str) -> str:
 
 
 @handle_errors
-@file_roles(reads=("logs", "excitation", "channel_map"), writes=("out", "plot"))
+@file_roles(reads=("logs", "excitation", "channel_map", "rig"), writes=("out", "plot"))
 def identify(
     logs: list[Path] = typer.Argument(
         ..., help="Logged multisine runs (MCAP); several are fitted together."
@@ -31,6 +31,12 @@ def identify(
     ),
     channel_map: Path = typer.Option(
         None, "--map", help="Channel map (TOML) for logs of other loggers (per-sample MCAP, CSV)."
+    ),
+    rig: str = typer.Option(
+        None,
+        "--rig",
+        help="Rig (bundled name or rig file) the identified structure and k_LC must agree"
+        " with (default: the rig a forcetune log carries).",
     ),
     band: tuple[float, float] | None = typer.Option(
         None, "--band", help="Band of the fits F_LO F_HI, Hz (default: all excited lines)."
@@ -58,7 +64,10 @@ def identify(
         out=out,
         plot_dir=plot,
         force=force,
+        rig=rig,
     )
+    for w in result.model.quality["map_checks"]["warnings"]:
+        typer.echo(f"warning: {w}", err=True)
     if json_out:
         print_json(result.summary())
         return
@@ -112,7 +121,9 @@ def identify(
         f" periods {', '.join(str(p) for p in m.provenance['periods'])}"
     )
     print_table(rows, header=["parameter", "value +- std", "notes"])
+    map_warnings = set(m.quality["map_checks"]["warnings"])
     for w in m.warnings:
-        typer.echo(f"warning: {w}")
+        if w not in map_warnings:
+            typer.echo(f"warning: {w}")
     for f in result.files:
         typer.echo(f"wrote {f}")

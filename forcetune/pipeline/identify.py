@@ -26,6 +26,11 @@ from forcetune.errors import InputError
 from forcetune.excitation import Multisine, load_excitation
 from forcetune.fileio import check_new
 from forcetune.logs import Log, open_log
+from forcetune.logs.channel_map import as_channel_map
+from forcetune.logs.log import RIG_ATTACHMENT
+from forcetune.logs.map_lines import map_origin
+from forcetune.rig import Rig, load_rig
+from forcetune.rig.file import parse_rig
 from forcetune.sysid.checks import events_in, find_clipping
 from forcetune.sysid.compliance import fit_compliance
 from forcetune.sysid.frf import (
@@ -46,6 +51,12 @@ from forcetune.sysid.inner_loop import (
 )
 from forcetune.sysid.locate import ExcitationMatch, locate_excitation
 from forcetune.sysid.model import FRF, IdentifiedModel
+from forcetune.sysid.plausibility import (
+    check_against_rig,
+    check_spectra,
+    check_structure,
+    settle,
+)
 from forcetune.sysid.plot import PLOTS, write_plots
 from forcetune.sysid.relation import RelationFit, joint_covariance, relation_data
 from forcetune.sysid.structure import fit_structure
@@ -191,9 +202,15 @@ def analyse_log(
             f" {match.correlation:.4f} only (a recorded command normally matches to 0.999+)"
         )
     if abs(match.scale - 1) > 0.01:
+        why = (
+            "it enters no FRF"
+            if ms.signal_name != "x_cmd"
+            else "played at another level than defined, or x_cmd's scale is off by that"
+            " factor: the inner loop's gain check tells which"
+        )
         warnings.append(
             f"{log.name}: {ms.signal_name} is {match.scale:.4g} x the amplitude of excitation"
-            f" {ms.id} (FRFs are ratios and do not depend on it)"
+            f" {ms.id} ({why})"
         )
     if ps.periods == 2:
         warnings.append(
@@ -341,6 +358,7 @@ def identify(
     out: str | os.PathLike | None = None,
     plot_dir: str | os.PathLike | None = None,
     force: bool = False,
+    rig: Rig | str | os.PathLike | None = None,
 ) -> IdentifyResult:
     """Identify the rig from one or more logged multisine tests.
 
@@ -364,6 +382,9 @@ def identify(
         Directory for PNG plots of the FRFs with uncertainty bands and fitted models.
     force : bool
         Replace existing files.
+    rig : Rig, bundled rig name or path-like, optional
+        Rig file the identified structure and ``k_lc`` must agree with
+        (:mod:`forcetune.sysid.plausibility`); default: the rig a forcetune log carries.
 
     Returns
     -------
@@ -388,7 +409,7 @@ def identify(
     if plot_dir is not None:
         targets += [Path(plot_dir) / f"{name}.png" for name in PLOTS]
     sources = [lg.source if isinstance(lg, Log) else lg for lg in logs]
-    read = [*sources, channel_map]
+    read = [*sources, channel_map, None if isinstance(rig, Rig) else rig]
     if not isinstance(excitation, Multisine):
         read.append(excitation)
     check_new(targets, force, inputs=read)
@@ -403,6 +424,10 @@ def identify(
     names = [a.name for a in analyses]
     if len(set(names)) != len(names):
         raise InputError(f"the same log is given twice ({', '.join(names)})")
+
+    origin = map_origin(as_channel_map(channel_map))
+    checks = MapChecks(origin, _rig_for_checks(rig, analyses))
+    warnings += checks.spectra(analyses)
 
     inner = [relation_data(a.spectra, "x_cmd", "x_p", "lpm") for a in analyses]
     struct = [relation_data(a.spectra, "x_st", "f") for a in analyses]
@@ -453,6 +478,8 @@ def identify(
             f" (max error {100 * pure.model.max_magnitude_error:.3g} %,"
             f" {pure.model.max_phase_error_deg:.3g} deg over {band[0]:g}-{band[1]:g} Hz){better}"
         )
+    warnings += checks.model(structure, compliance)
+    quality["map_checks"] = checks.summary()
     quality["transient"] = []
     for a in analyses:
         for tc in a.transients:
@@ -535,6 +562,72 @@ def identify(
     result.files = files
     result.wall_s = time.perf_counter() - t_start
     return result
+
+
+@dataclass
+class MapChecks:
+    """The map sanity checks of one identification (:mod:`forcetune.sysid.plausibility`).
+
+    Attributes
+    ----------
+    origin : callable
+        ``origin(signal)``: the map line a signal comes from.
+    rig : (Rig, str) or None
+        The rig file to agree with and its name.
+    figures : dict
+        What the checks measured.
+    """
+
+    origin: Any
+    rig: tuple[Rig, str] | None
+    figures: dict[str, Any] = field(default_factory=dict)
+    messages: list[str] = field(default_factory=list)
+
+    def spectra(self, analyses: Sequence[LogAnalysis]) -> list[str]:
+        """Check the spectra before the fits; refuse gross faults, return warnings."""
+        scales = [a.match.scale for a in analyses if a.excitation.signal_name == "x_cmd"]
+        scale = float(np.median(scales)) if scales else None
+        found, self.figures["spectra"] = check_spectra(
+            [a.spectra for a in analyses], self.origin, scale
+        )
+        return self._settle(found)
+
+    def model(self, structure, compliance) -> list[str]:
+        """Check the fitted structure and ``k_lc`` (and against the rig file, if any)."""
+        found = check_structure(structure, self.origin)
+        if self.rig is not None:
+            more, self.figures["rig"] = check_against_rig(
+                structure, compliance, self.rig[0], self.origin, self.rig[1]
+            )
+            found += more
+        return self._settle(found)
+
+    def _settle(self, found) -> list[str]:
+        out = settle(found)
+        self.messages += out
+        return out
+
+    def summary(self) -> dict[str, Any]:
+        """``quality["map_checks"]``: the figures and the warnings given."""
+        return {**self.figures, "warnings": list(self.messages)}
+
+
+def _rig_for_checks(
+    rig: Rig | str | os.PathLike | None, analyses: Sequence[LogAnalysis]
+) -> tuple[Rig, str] | None:
+    """The rig given, or the one the first log carries (a forcetune log's attachment)."""
+    if isinstance(rig, Rig):
+        return rig, f"rig {rig.name}"
+    if rig is not None:
+        return load_rig(rig), f"rig {rig}"
+    for a in analyses:
+        text = a.log.attachment_text(RIG_ATTACHMENT)
+        if text is not None:
+            try:
+                return parse_rig(text, f"{a.name}: attached rig"), f"the rig attached to {a.name}"
+            except InputError:
+                return None
+    return None
 
 
 def _inner_transient(a: LogAnalysis) -> str:

@@ -30,6 +30,14 @@ class Stiffness:
         return np.ones((1, s.size), dtype=complex)
 
 
+def linear_stiffness(data: Sequence[RelationData]) -> float:
+    """Linear least-squares ``k = sum Re(conj(Z) F) / sum |Z|^2`` over every line, N/m
+    (``Z`` the period-averaged input, ``F`` the output); NaN without input."""
+    num = sum(float(np.sum(np.real(np.conj(d.u.mean(0)) * d.y.mean(0)))) for d in data)
+    den = sum(float(np.sum(np.abs(d.u.mean(0)) ** 2)) for d in data)
+    return num / den if den > 0 else float("nan")
+
+
 def fit_compliance(
     data: Sequence[RelationData], transient_degree: int = 3
 ) -> tuple[ComplianceModel, RelationFit]:
@@ -49,9 +57,7 @@ def fit_compliance(
     InputError
         If the fitted stiffness is not positive.
     """
-    num = sum(float(np.sum(np.real(np.conj(d.u.mean(0)) * d.y.mean(0)))) for d in data)
-    den = sum(float(np.sum(np.abs(d.u.mean(0)) ** 2)) for d in data)
-    k0 = num / den if den > 0 else float("nan")
+    k0 = linear_stiffness(data)
     if not (np.isfinite(k0) and k0 > 0):
         raise InputError(
             f"f / (x_p - x_st) does not look like a spring: least-squares k_lc = {k0:.4g} N/m"
