@@ -231,7 +231,10 @@ def test_bad_input_one_line_exit_2(cli, files, tmp_path):
         p.write_bytes(data)
         r = cli("info", p, "--map", mp)
         assert r.code == 2 and want in r.err and len(r.err.strip().splitlines()) == 1
-    r = cli("info", files["json"])  # per-sample without a map
+    # per-sample without a map: info describes it (issue 13 item 2), a reader refuses
+    r = cli("info", files["json"])
+    assert r.code == 0 and "--suggest-map" in r.out and "load.force" in r.out
+    r = cli("identify", files["json"], "--out", tmp_path / "model.json")
     assert r.code == 2 and "--suggest-map" in r.err
     bad_field = fs.CHANNEL_MAP.replace('field = "valve"', 'field = "status"')
     r = cli("info", files["json"], "--map", _bad(tmp_path, bad_field))

@@ -9,8 +9,7 @@ import typer
 from forcetune.cli.common import file_roles, handle_errors, print_json, print_table
 from forcetune.errors import InputError
 from forcetune.fileio import check_new, write_text
-from forcetune.logs import open_log
-from forcetune.logs.describe import describe
+from forcetune.logs.describe import describe_file
 from forcetune.logs.suggest import starter_map, survey
 
 #: Value of --suggest-map given without a file: print the map.
@@ -72,6 +71,87 @@ def _suggest(
         typer.echo(f"starter map written to {target}")
 
 
+def _ns(v) -> str:
+    return "-" if v is None else str(v)
+
+
+def _print_mcap(d: dict) -> None:
+    """An MCAP file read without a map: its records, channels and numeric fields."""
+    typer.echo(f"{d['file']}  {_size(d['size_bytes'])}  sha256 {d['sha256']}")
+    typer.echo(
+        f"MCAP, profile {d['profile'] or '-'!s}, library {d['library'] or '-'!s};"
+        f" {d['messages']} messages on {len(d['channels'])} channels"
+        + ("" if d["duration_s"] is None else f" over {d['duration_s']:.6g} s")
+        + f", {len(d['schemas'])} schemas, {len(d['attachments'])} attachments,"
+        f" {len(d['metadata'])} metadata records"
+    )
+    if d["schemas"]:
+        typer.echo("\nschemas")
+        print_table(
+            [
+                [sc["id"], sc["name"], sc["encoding"] or "-", sc["size_bytes"]]
+                for sc in d["schemas"]
+            ],
+            header=["id", "name", "encoding", "bytes"],
+        )
+    if d["channels"]:
+        typer.echo("\nchannels")
+        print_table(
+            [
+                [
+                    c["id"],
+                    c["topic"],
+                    c["message_encoding"] or "-",
+                    c["schema"] or "-",
+                    c["messages"],
+                    _opt(c["rate_hz"]),
+                    _ns(c["start_ns"]),
+                    _ns(c["end_ns"]),
+                ]
+                for c in d["channels"]
+            ],
+            header=[
+                "id",
+                "topic",
+                "encoding",
+                "schema",
+                "messages",
+                "rate_hz",
+                "first_ns",
+                "last_ns",
+            ],
+        )
+    for c in d["channels"]:
+        if c["note"]:
+            typer.echo(f"\n{c['topic']}: {c['note']}")
+        elif c["fields"]:
+            typer.echo(f"\n{c['topic']}: numeric fields")
+            print_table(
+                [[f["field"], f["samples"], _opt(f["min"]), _opt(f["max"])] for f in c["fields"]],
+                header=["field", "samples", "min", "max"],
+            )
+    if d["attachments"]:
+        typer.echo("\nattachments")
+        print_table(
+            [
+                [a["name"], a["media_type"] or "-", _size(a["size_bytes"]), a["log_time_ns"]]
+                for a in d["attachments"]
+            ],
+            header=["name", "media type", "size", "log_time_ns"],
+        )
+    if d["metadata"]:
+        typer.echo("\nmetadata")
+        print_table(
+            [[m["name"], k, v] for m in d["metadata"] for k, v in m["values"].items()]
+            or [[m["name"], "", ""] for m in d["metadata"]],
+            header=["record", "key", "value"],
+        )
+    typer.echo(f"\nwarnings: {len(d['warnings'])}")
+    for w in d["warnings"]:
+        typer.echo(f"  {w}")
+    typer.echo(f"\nhint: {d['hint']}")
+
+
 @handle_errors
 @file_roles(reads=("log", "channel_map"), writes=("map_file",))
 def info(
@@ -103,9 +183,12 @@ def info(
         return
     if map_file is not None:
         raise InputError(f"unexpected argument {map_file} (a FILE goes with --suggest-map)")
-    d = describe(open_log(log, channel_map))
+    d = describe_file(log, channel_map)
     if json_out:
         print_json(d)
+        return
+    if d["kind"] == "mcap":
+        _print_mcap(d)
         return
     typer.echo(f"{d['file']}  {_size(d['size_bytes'])}  sha256 {d['sha256']}")
     span = f"{d['duration_s']:.3f} s"

@@ -8,8 +8,11 @@ from typing import Any
 
 import numpy as np
 
+from forcetune.errors import InputError
+from forcetune.logs.channel_map import ChannelMap
 from forcetune.logs.log import SIGNALS, Log
 from forcetune.logs.mcap import layout
+from forcetune.logs.mcap.signal_block import SCHEMA_NAME
 
 #: Times at or after this (ns) are taken as Unix time and also shown as UTC dates.
 _UNIX_CLOCK_FROM_NS = 10**17  # 1973
@@ -137,3 +140,45 @@ def time_bases(log: Log) -> list[dict[str, Any]]:
         else:
             groups.append({"signals": [name], "sample_rate_hz": s.sample_rate_hz, "t0_ns": s.t0_ns})
     return groups
+
+
+#: What forcetune reads, for the message on a file it does not.
+SUPPORTED_FORMATS = (
+    "MCAP (.mcap: forcetune's own layout, or any other with a channel map, --map, for"
+    " json, protobuf or ROS 2 cdr messages) and CSV (.csv, .tsv, .txt, with --map)"
+)
+
+
+def describe_file(
+    path: str | os.PathLike, channel_map: ChannelMap | str | os.PathLike | None = None
+) -> dict[str, Any]:
+    """Describe a log file: :func:`describe` of what :func:`open_log` reads, or for an
+    MCAP file whose channels need a channel map that is not given,
+    :func:`~forcetune.logs.mcap.overview.describe_mcap` (``kind`` ``mcap``).
+
+    Returns
+    -------
+    dict
+        ``kind`` is ``log`` (:func:`describe`'s keys) or ``mcap``.
+
+    Raises
+    ------
+    InputError
+        The file is missing, not a format forcetune reads (the message names those it
+        does), or a forcetune log that cannot be read.
+    """
+    from forcetune.logs.formats.dispatch import is_csv, open_log
+    from forcetune.logs.mcap.overview import MAGIC, describe_mcap
+
+    try:
+        return {"kind": "log", **describe(open_log(path, channel_map))}
+    except InputError as exc:
+        if channel_map is not None or is_csv(path) or not os.path.isfile(path):
+            raise
+        with open(path, "rb") as fh:
+            if fh.read(len(MAGIC)) != MAGIC:
+                raise InputError(f"{exc}; forcetune reads {SUPPORTED_FORMATS}") from None
+        d = describe_mcap(path)
+        if any(c["schema"] == SCHEMA_NAME for c in d["channels"]):
+            raise  # a forcetune log its reader refuses: that is the answer
+        return d

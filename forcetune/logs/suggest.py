@@ -35,6 +35,15 @@ ALIASES = {
 _TIME_NAMES = ("t", "time", "time_s", "timestamp", "t_s", "seconds")
 
 
+def suggest_hint(path: str | os.PathLike) -> str:
+    """The one hint to read a foreign file's channels as forcetune signals."""
+    return (
+        f"to read its channels as signals, write a channel map: `forcetune info {path}"
+        " --suggest-map map.toml` lists every numeric field and writes a starter map; then"
+        " give it with --map map.toml"
+    )
+
+
 def _guess(name: str) -> str | None:
     key = re.sub(r"\[\d+\]", "", name.split(".")[-1]).lower()
     for sig, names in ALIASES.items():
@@ -116,50 +125,73 @@ def survey(path: str | os.PathLike, *, check_crc: bool = True) -> dict:
 
     if is_csv(path):
         return _survey_csv(path)
-    from forcetune.logs.formats.per_sample import make_decoder
     from forcetune.logs.mcap.container import open_mcap
 
-    topics: dict[int, dict] = {}
     with open_mcap(path, check_crc=check_crc) as mcap:
-        state: dict[int, list] = {}
-        for table, buf in mcap.tables():
-            for cid in np.unique(table.channel_id).tolist():
-                ch = mcap.channels.get(cid)
-                if ch is None:
-                    continue
-                rows = np.flatnonzero(table.channel_id == cid)
-                if cid not in state:
-                    try:
-                        paths, stamps = _mcap_fields(mcap, ch, buf, table, rows)
-                    except Exception:  # undecodable first message, unknown encoding
-                        paths, stamps = [], []
+        topics = survey_mcap(mcap)
+    return {"file": str(path), "kind": "mcap", "topics": list(topics.values())}
+
+
+#: Message encodings whose numeric fields forcetune decodes.
+DECODED_ENCODINGS = ("json", "protobuf", "cdr")
+
+
+def survey_mcap(mcap) -> dict[int, dict]:
+    """The topics of an open MCAP container by channel id (see :func:`survey`), each also
+    with ``start_ns``, ``end_ns`` (log times) and ``decoded`` (its fields were decoded).
+
+    Walks every message table of the file, so the container knows every channel and
+    schema afterwards (also those only inside chunks).
+    """
+    from forcetune.logs.formats.per_sample import make_decoder
+
+    topics: dict[int, dict] = {}
+    state: dict[int, list] = {}
+    for table, buf in mcap.tables():
+        for cid in np.unique(table.channel_id).tolist():
+            ch = mcap.channels.get(cid)
+            if ch is None:
+                continue
+            rows = np.flatnonzero(table.channel_id == cid)
+            if cid not in state:
+                decoded = ch.message_encoding in DECODED_ENCODINGS
+                try:
+                    paths, stamps = _mcap_fields(mcap, ch, buf, table, rows)
                     wants = [Want(FieldPath.parse(p)) for p in paths]
                     dec = make_decoder(mcap, ch, wants) if wants else None
-                    sch = mcap.schemas.get(ch.schema_id)
-                    state[cid] = [dec, wants, stamps, [], []]
-                    topics[cid] = {
-                        "topic": ch.topic,
-                        "encoding": ch.message_encoding,
-                        "schema": sch.name if sch else None,
-                        "stamps": stamps,
-                    }
-                dec, wants, _, parts, times = state[cid]
-                times.append(table.log_time[rows].astype(np.int64))
-                if dec is not None:
-                    parts.append(dec.decode(buf, table.data_start[rows], table.data_stop[rows]))
-        for cid, (_, wants, _, parts, times) in state.items():
-            t = np.concatenate(times)
-            info = topics[cid]
-            info.update(_stats(np.zeros(t.size), t))
-            info["messages"] = info.pop("samples")
-            del info["min"], info["max"]
-            fields = []
-            for w in wants:
-                vals = np.concatenate([d.values[w][d.present[w]] for d in parts])
-                st = _stats(vals, t)
-                fields.append({"field": w.path.text, **st, "signal": _guess(w.path.text)})
-            info["fields"] = fields
-        return {"file": str(path), "kind": "mcap", "topics": list(topics.values())}
+                except Exception:  # undecodable first message or schema, unknown encoding
+                    paths, stamps, wants, dec, decoded = [], [], [], None, False
+                sch = mcap.schemas.get(ch.schema_id)
+                state[cid] = [dec, wants, stamps, [], []]
+                topics[cid] = {
+                    "topic": ch.topic,
+                    "encoding": ch.message_encoding,
+                    "schema": sch.name if sch else None,
+                    "stamps": stamps,
+                    "decoded": decoded,
+                }
+            st = state[cid]
+            st[4].append(table.log_time[rows].astype(np.int64))
+            if st[0] is not None:
+                try:
+                    st[3].append(st[0].decode(buf, table.data_start[rows], table.data_stop[rows]))
+                except Exception:  # a message the schema does not decode: fields not shown
+                    st[0], st[1], st[3] = None, [], []
+                    topics[cid]["decoded"] = False
+    for cid, (_, wants, _, parts, times) in state.items():
+        t = np.concatenate(times)
+        info = topics[cid]
+        info.update(_stats(np.zeros(t.size), t))
+        info["messages"] = info.pop("samples")
+        del info["min"], info["max"]
+        info["start_ns"] = int(t.min()) if t.size else None
+        info["end_ns"] = int(t.max()) if t.size else None
+        fields = []
+        for w in wants:
+            vals = np.concatenate([d.values[w][d.present[w]] for d in parts])
+            fields.append({"field": w.path.text, **_stats(vals, t), "signal": _guess(w.path.text)})
+        info["fields"] = fields
+    return topics
 
 
 def _survey_csv(path) -> dict:

@@ -25,6 +25,7 @@ from forcetune.logs.formats.csv_log import read_csv_log
 from forcetune.logs.log import Log
 from forcetune.logs.mcap import reader as mcap_reader
 from forcetune.logs.mcap.container import open_mcap
+from forcetune.logs.suggest import suggest_hint
 
 
 def is_csv(path: str | os.PathLike) -> bool:
@@ -85,8 +86,6 @@ def open_log(
                 f"{c.topic} ({c.message_encoding or 'no encoding'})" for c in channels
             )
             raise InputError(
-                f"{name}: per-sample messages from another logger ({topics}); reading them"
-                f" needs a channel map (--map FILE; `forcetune info {name} --suggest-map"
-                " map.toml` lists the fields and writes a starter map)"
+                f"{name}: per-sample messages from another logger ({topics}); {suggest_hint(name)}"
             )
         return per_sample._read(mcap, cmap)

@@ -35,6 +35,7 @@ from forcetune.logs.mcap import layout, records
 from forcetune.logs.mcap.container import Container, open_mcap
 from forcetune.logs.mcap.signal_block import SCHEMA_NAME, Blocks, decode_blocks
 from forcetune.logs.stamps import nonfinite_gaps
+from forcetune.logs.suggest import suggest_hint
 
 
 class _BlockChannel:
@@ -222,7 +223,7 @@ def _read(mcap: Container, wanted: set[str] | None) -> Log:
         topics = ", ".join(ch.topic for ch in mcap.channels.values()) or "none"
         raise InputError(
             f"{name}: no forcetune signal channels (/rig/<signal> with {SCHEMA_NAME});"
-            f" the file has topics: {topics}"
+            f" the file has topics: {topics}; {suggest_hint(name)}"
         )
     if sinks.foreign:
         warnings.append(
