@@ -66,6 +66,7 @@ INPUTS = {
         "coeffs": ("--coeffs", "coeffs"),
     },
     "excite": {"amplitudes": ("--amplitudes", "amplitudes"), "rig": ("--rig", "rig")},
+    "export": {"log": (None, "log"), "channel_map": ("--map", "map")},
     "identify": {
         "logs": (None, "log"),
         "excitation": ("--excitation", "excitation"),
@@ -153,6 +154,7 @@ def _outputs(
         ("info", "map_file"): [([f], ["--suggest-map"], f)],
         ("report", "out"): [([], ["--out", f], f), ([], ["--out", f, "--pdf"], pdf_path(f))],
         ("simulate", "out"): [([], ["--out", f], f)],
+        ("export", "out"): [([], ["--out", f], f)],
         ("tune", "out"): [([], ["--out", f], p) for p in default_outputs(f)],
         ("tune", "baseline_out"): [([], ["--baseline-out", f], f)],
         ("tune", "header"): [([], ["--header", f], f)],

@@ -35,6 +35,11 @@ COMMANDS: dict[str, tuple[str, str]] = {
         "forcetune.cli.excite",
         "Design a crest-factor-minimised multisine and write it for the rig.",
     ),
+    "export": (
+        "forcetune.cli.export",
+        "Write a log as MCAP with per-sample plot topics (Foxglove, PlotJuggler) next to its"
+        " blocks.",
+    ),
     "identify": (
         "forcetune.cli.identify",
         "Identify the inner-loop delay, the structure and k_LC from multisine test logs.",
@@ -55,7 +60,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
         " time histories, J1-J3, limit events and warnings, in one offline HTML file.",
     ),
     "rigs": ("forcetune.cli.rigs", "List the bundled rigs (or print one rig's file with --show)."),
-    "simulate": ("forcetune.cli.simulate", "Simulate a test run on a rig and write its log (MCAP)."),
+    "simulate": (
+        "forcetune.cli.simulate",
+        "Simulate a test run on a rig and write its log (MCAP).",
+    ),
     "tune": (
         "forcetune.cli.tune",
         "Design the outer-loop compensator (G_r, G_y) for an identified rig and write it.",

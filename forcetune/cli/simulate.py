@@ -42,6 +42,14 @@ def simulate(
     substeps: int = typer.Option(
         None, "--substeps", min=1, help="Nonlinear integration steps per inner sample."
     ),
+    foxglove: bool = typer.Option(
+        False,
+        "--foxglove",
+        help="Also write per-sample plot topics (/plot/signals) for Foxglove and PlotJuggler.",
+    ),
+    plot_decimate: int = typer.Option(
+        1, "--plot-decimate", min=1, help="With --foxglove: one plot message per N samples."
+    ),
     out: Path = typer.Option(Path("run.mcap"), "--out", "-o", help="Log file to write (MCAP)."),
     force: bool = typer.Option(False, "--force", help="Replace an existing log."),
     json_out: bool = typer.Option(False, "--json", help="Print a machine-readable summary."),
@@ -62,6 +70,7 @@ def simulate(
         nonlinear=nonlinear,
         substeps=substeps,
         force=force,
+        plot_decimate=plot_decimate if foxglove else None,
     )
     s = run.summary()
     if json_out:

@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from forcetune.compensator import Coefficients, load_coefficients
+from forcetune.errors import InputError
 from forcetune.excitation import Multisine, enforce_limits, load_excitation
 from forcetune.fileio import check_new
 from forcetune.logs import write_log
@@ -53,6 +54,7 @@ def simulate_to_log(
     nonlinear: bool = False,
     substeps: int | None = None,
     force: bool = False,
+    plot_decimate: int | None = None,
 ) -> SimulateRun:
     """Simulate a run and write its MCAP log.
 
@@ -71,12 +73,17 @@ def simulate_to_log(
         Force mode's compensator (``forcetune.coefficients/1`` file); default ``C2 = 1``.
     force : bool
         Replace an existing log.
+    plot_decimate : int, optional
+        Also write every ``plot_decimate``-th sample on the per-sample plot topics
+        (:mod:`forcetune.logs.mcap.plot_topics`, for Foxglove and PlotJuggler).
 
     Returns
     -------
     SimulateRun
     """
     out = Path(out)
+    if plot_decimate is not None and not (isinstance(plot_decimate, int) and plot_decimate >= 1):
+        raise InputError(f"plot decimation must be a positive whole number, got {plot_decimate!r}")
     inputs = [x for x in (rig, excitation, coefficients) if isinstance(x, (str, os.PathLike))]
     check_new([out], force, inputs=inputs)  # before anything is read
     rig = rig if isinstance(rig, Rig) else load_rig(rig)
@@ -97,5 +104,5 @@ def simulate_to_log(
         substeps=substeps,
     )
     t0 = time.perf_counter()
-    path = write_log(result.log, out, force=force)
+    path = write_log(result.log, out, force=force, plot_decimate=plot_decimate)
     return SimulateRun(result, Path(path), time.perf_counter() - t0)

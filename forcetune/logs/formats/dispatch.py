@@ -33,6 +33,13 @@ def is_csv(path: str | os.PathLike) -> bool:
     return Path(path).suffix.lower() in (".csv", ".tsv", ".txt")
 
 
+def _maps_other_topics(cmap: ChannelMap, channels, schemas) -> bool:
+    """Whether every topic the map names is in the file and not a forcetune block topic."""
+    other = {c.topic for c in channels if not mcap_reader._is_block_channel(c, schemas)}
+    topics = {s.topic for s in cmap.signals.values()}
+    return bool(topics) and topics <= other
+
+
 def open_log(
     path: str | os.PathLike,
     channel_map: ChannelMap | str | os.PathLike | None = None,
@@ -74,6 +81,8 @@ def open_log(
     with open_mcap(path, check_crc=check_crc) as mcap:
         channels = list(mcap.channels.values())
         block = any(mcap_reader._is_block_channel(c, mcap.schemas) for c in channels)
+        if block and cmap is not None and _maps_other_topics(cmap, channels, mcap.schemas):
+            return per_sample._read(mcap, cmap)  # e.g. the plot topics of a forcetune log
         if block or (cmap is None and not channels):
             log = mcap_reader._read(mcap, None)
             if cmap is not None:

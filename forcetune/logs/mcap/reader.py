@@ -33,6 +33,7 @@ from forcetune.logs.assemble import assemble_blocks
 from forcetune.logs.log import Event, Log, Signal
 from forcetune.logs.mcap import layout, records
 from forcetune.logs.mcap.container import Container, open_mcap
+from forcetune.logs.mcap.plot_topics import is_plot_channel
 from forcetune.logs.mcap.signal_block import SCHEMA_NAME, Blocks, decode_blocks
 from forcetune.logs.stamps import nonfinite_gaps
 from forcetune.logs.suggest import suggest_hint
@@ -112,6 +113,8 @@ class _Sinks:
             kind = "block" if self.wanted is None or bc.name in self.wanted else "skip"
         elif _is_event_channel(ch, schemas):
             kind = "event"
+        elif is_plot_channel(ch, schemas):
+            kind = "skip"  # the blocks' samples again, for plotting tools
         else:
             s = schemas.get(ch.schema_id)
             self.foreign.append(

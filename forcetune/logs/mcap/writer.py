@@ -15,10 +15,19 @@ from forcetune.errors import InputError
 from forcetune.fileio import atomic_write
 from forcetune.logs.log import RUN_METADATA, SIGNALS, Log, Signal
 from forcetune.logs.mcap import layout
+from forcetune.logs.mcap.plot_topics import (
+    PLOT_ENCODING,
+    PLOT_SCHEMA_NAME,
+    plot_groups,
+    plot_schema,
+)
 from forcetune.logs.mcap.signal_block import FILE_DESCRIPTOR_SET, SCHEMA_NAME, encode_block
 
 #: Header ``library`` field of the files forcetune writes.
 LIBRARY = f"forcetune/{__version__} ({LIBRARY_IDENTIFIER})"
+
+#: Schema encoding of the plot topics' JSON schema.
+PLOT_ENCODING_SCHEMA = "jsonschema"
 
 _COMPRESSION = {
     "zstd": CompressionType.ZSTD,
@@ -78,6 +87,7 @@ def write_log(
     block_s: float = 0.5,
     chunk_size: int = 1 << 20,
     compression: str = "zstd",
+    plot_decimate: int | None = None,
 ) -> Path:
     """Write ``log`` to ``path`` in forcetune's MCAP layout.
 
@@ -108,6 +118,10 @@ def write_log(
         Uncompressed chunk size, bytes, after which a chunk is closed.
     compression : {"zstd", "lz4", "none"}
         Chunk compression.
+    plot_decimate : int, optional
+        Also write every ``plot_decimate``-th sample as one JSON message on the plot
+        topics (:mod:`~forcetune.logs.mcap.plot_topics`: what Foxglove's Plot panel and
+        PlotJuggler show as time series); default: none.
 
     Returns
     -------
@@ -129,6 +143,7 @@ def write_log(
         ) from None
     signals = _ordered(log)
     start_ns = min(s.t0_ns for s in signals)
+    groups = [] if plot_decimate is None else plot_groups(signals, plot_decimate)
 
     with atomic_write(path, force) as fh:
         writer = Writer(
@@ -173,16 +188,27 @@ def write_log(
                 for i in range(a, b, per_block):
                     t = t_first + round((i - a) * 1e9 / sig.sample_rate_hz)
                     queue.append((t, order, channel, (sig, i, min(i + per_block, b), t)))
+        plot_payloads = {}
+        for k, g in enumerate(groups):
+            units = {n: log.signals[n].unit for n in g.names}
+            schema = writer.register_schema(
+                PLOT_SCHEMA_NAME, PLOT_ENCODING_SCHEMA, plot_schema(g.names, units)
+            )
+            channel = writer.register_channel(g.topic, PLOT_ENCODING, schema)
+            plot_payloads[channel] = g.payloads()
+            queue += [(t, len(signals) + k, channel, None) for t in g.times_ns.tolist()]
         events_channel = writer.register_channel(
             layout.EVENTS_TOPIC, layout.EVENT_ENCODING, event_schema
         )
         for ev in log.events:
-            queue.append((ev.time_ns, len(signals), events_channel, ev))
+            queue.append((ev.time_ns, len(signals) + len(groups), events_channel, ev))
         queue.sort(key=lambda q: (q[0], q[1]))
 
         sequence: dict[int, int] = {}
         for t, _, channel, item in queue:
-            if isinstance(item, tuple):
+            if item is None:  # the next sample of a plot topic (each in time order)
+                payload = next(plot_payloads[channel])
+            elif isinstance(item, tuple):
                 sig, i, j, t_block = item
                 payload = encode_block(t_block, sig.sample_rate_hz, sig.values[i:j], sig.unit)
             else:
