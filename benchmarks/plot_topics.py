@@ -20,20 +20,8 @@ import numpy as np
 from forcetune import simulator
 from forcetune.excitation import design_multisine
 from forcetune.logs import open_log, write_log
+from forcetune.logs.mcap.plot_topics import plot_channel_map
 from forcetune.rig import load_rig
-
-MAP = """format = "forcetune.channel_map/1"
-[time]
-source = "log_time"
-[signals.x_p]
-topic = "/plot/signals"
-field = "x_p"
-unit = "m"
-[signals.f]
-topic = "/plot/signals"
-field = "f"
-unit = "N"
-"""
 
 
 def main() -> None:
@@ -46,7 +34,7 @@ def main() -> None:
     print(f"{len(log.signals)} signals x {n} samples ({n / 1024:.0f} s at 1024 Hz)")
     with tempfile.TemporaryDirectory() as tmp:
         mp = Path(tmp) / "map.toml"
-        mp.write_text(MAP)
+        mp.write_text(plot_channel_map({"x_p": "m", "f": "N"}))
         for dec in (None, 16, 4, 1):
             p = Path(tmp) / f"log-{dec}.mcap"
             t = time.perf_counter()

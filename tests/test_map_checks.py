@@ -128,3 +128,16 @@ def test_unit_names():
     assert unit_factor(1e-3, "force").endswith("(kN read as N?)")
     assert unit_factor(25.0, "length").endswith("(mm read as in?)")
     assert unit_factor(3.0, "length") == "3"
+
+
+def test_report_names_the_fault(run):
+    """report identifies from the logs: a refused identification is a note naming the map."""
+    from forcetune.report.gather import gather
+
+    log = run["log"]
+    sig = dict(log.signals)
+    sig["f"] = replace(sig["f"], values=-sig["f"].values)
+    data = gather([replace(log, signals=sig)])
+    notes = [n.message for n in data.warnings if "no model identified" in n.message]
+    assert data.model is None and len(notes) == 1
+    assert "the sign of f is flipped" in notes[0] and "/rig/f" in notes[0]

@@ -12,21 +12,7 @@ from logsynth import synthetic_log
 from mcap.reader import make_reader
 
 from forcetune.logs import open_log, write_log
-from forcetune.logs.mcap.plot_topics import PLOT_SCHEMA_NAME, PLOT_TOPIC
-
-PLOT_MAP = """\
-format = "forcetune.channel_map/1"
-[time]
-source = "{time}"
-[signals.x_p]
-topic = "/plot/signals"
-field = "x_p"
-unit = "m"
-[signals.f]
-topic = "/plot/signals"
-field = "f"
-unit = "N"
-"""
+from forcetune.logs.mcap.plot_topics import PLOT_SCHEMA_NAME, PLOT_TOPIC, plot_channel_map
 
 
 def plot_messages(path, topic=PLOT_TOPIC):
@@ -70,7 +56,7 @@ def test_forcetune_reads_the_blocks_and_the_map_reads_the_samples(tmp_path):
         assert np.array_equal(back.signals[name].values, s.values), name
     for source in ("log_time", "timestamp"):
         m = tmp_path / f"{source}.toml"
-        m.write_text(PLOT_MAP.format(time=source))
+        m.write_text(plot_channel_map({"x_p": "m", "f": "N"}, time=source))
         ps = open_log(p, m)
         assert set(ps.signals) == {"x_p", "f"}
         for name in ("x_p", "f"):

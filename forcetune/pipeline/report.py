@@ -166,6 +166,7 @@ def report(
         verify_file=FileRef.of(verify) if verify is not None else None,
         verify_logs=v_logs,
         notes=notes,
+        channel_map=channel_map,
     )
     text, info = render(data)
     path = write_text(out, text, force=force)

@@ -596,6 +596,7 @@ def gather(
     verify_logs: Mapping[str, Log] | None = None,
     identify_model: bool = True,
     notes: Sequence[Note] = (),
+    channel_map: str | os.PathLike | None = None,
 ) -> ReportData:
     """Compute everything a report shows.
 
@@ -617,6 +618,8 @@ def gather(
         Identify a model from the logs when none is given.
     notes : sequence of Note
         Warnings raised before (e.g. a verify log that could not be read).
+    channel_map : path-like, optional
+        The map the logs were read with: the identification's map checks name its lines.
 
     Returns
     -------
@@ -655,7 +658,7 @@ def gather(
         created=_dt.datetime.now(_dt.UTC).isoformat(timespec="seconds").replace("+00:00", "Z"),
     )
     if model is None and identify_model:
-        _identify(data)
+        _identify(data, channel_map)
     data.excitations = _excitations(data.all_logs)
     data.force = _force_tracking(data)
     data.scores = _score_rows(data)
@@ -663,7 +666,7 @@ def gather(
     return data
 
 
-def _identify(data: ReportData) -> None:
+def _identify(data: ReportData, channel_map: str | os.PathLike | None = None) -> None:
     """A model from the position-mode multisine logs, or their nonparametric FRFs."""
     from forcetune.pipeline.identify import identify
 
@@ -675,7 +678,7 @@ def _identify(data: ReportData) -> None:
     if not runs:
         return
     try:
-        data.model = identify([e.log for e in runs]).model
+        data.model = identify([e.log for e in runs], channel_map=channel_map).model
         data.model_origin = "logs"
         return
     except InputError as exc:

@@ -143,7 +143,7 @@ class RigFacts:
             out.append(f"x_p/x_cmd = {_complex(self.inner_gain)} at the lowest lines (not +1)")
         if not self.k_lc > 0:
             out.append(f"f/(x_p - x_st) = {self.k_lc:.4g} N/m (a spring's is positive)")
-        if not (self.m_st > 0 and self.k_st > 0):
+        if not (math.isnan(self.m_st) or (self.m_st > 0 and self.k_st > 0)):
             out.append(
                 f"f/x_st gives m_st = {self.m_st:.4g} kg, k_st = {self.k_st:.4g} N/m"
                 " (a mass-spring-damper's are positive)"
@@ -164,7 +164,12 @@ def rig_facts(spectra: Sequence[PeriodicSpectra]) -> RigFacts:
         den += float(np.sum(np.abs(u) ** 2))
     gain = num / den if den > 0 else complex("nan")
     k_lc = linear_stiffness([relation_data(ps, "x_p-x_st", "f") for ps in spectra])
-    m, _, k = linear_start([relation_data(ps, "x_st", "f") for ps in spectra])
+    struct = [relation_data(ps, "x_st", "f") for ps in spectra]
+    m = k = float("nan")
+    # As many lines as fit_structure needs (3 parameters and a degree-3 transient per
+    # log); with fewer it refuses with its own message, and the start would mean nothing.
+    if 2 * sum(d.s.size for d in struct) >= 3 + 4 * len(struct) + 2:
+        m, _, k = linear_start(struct)
     return RigFacts(complex(gain), float(k_lc), float(m), float(k))
 
 

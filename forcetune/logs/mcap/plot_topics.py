@@ -143,3 +143,20 @@ def is_plot_channel(channel, schemas: dict) -> bool:
         and s.name == PLOT_SCHEMA_NAME
         and channel.topic.startswith(PLOT_TOPIC)
     )
+
+
+def plot_channel_map(units: dict[str, str], topic: str = PLOT_TOPIC, time: str = "log_time") -> str:
+    """A channel map (TOML text) that reads signals back from a plot topic.
+
+    Parameters
+    ----------
+    units : dict of str to str
+        Signal -> SI unit, for the signals to read.
+    topic : str
+    time : str
+        ``log_time`` or ``timestamp`` (the same instant).
+    """
+    out = ['format = "forcetune.channel_map/1"', "[time]", f'source = "{time}"']
+    for name, unit in units.items():
+        out += [f"[signals.{name}]", f'topic = "{topic}"', f'field = "{name}"', f'unit = "{unit}"']
+    return "\n".join(out) + "\n"
