@@ -115,7 +115,9 @@ def test_x_p_scale_points_at_x_p(run):
     log = run["log"]
     sig = dict(log.signals)
     sig["x_p"] = replace(sig["x_p"], values=sig["x_p"].values * 1e3)
-    with pytest.raises(InputError, match=r"x_p is read 99\d\.\d \(mm read as m\?\) x too large.*/rig/x_p"):
+    with pytest.raises(
+        InputError, match=r"x_p is read 99\d\.\d \(mm read as m\?\) x too large.*/rig/x_p"
+    ):
         identify([replace(log, signals=sig)], dynamic=False)
 
 

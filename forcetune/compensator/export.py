@@ -127,9 +127,7 @@ def _step_function(p: str, up: str, tfs: list[tuple[str, DiscreteTF]]) -> list[s
         "typedef struct {",
     ]
     for name, _ in tfs:
-        out.append(
-            f"    double {name.lower()}[{max(sizes[name] - 1, 1)}]; /* {name}'s delay line */"
-        )
+        out.append(f"    double {name.lower()}[{max(sizes[name] - 1, 1)}]; /* {name}'s delay line */")
     out += [
         f"}} {p}_state;",
         "",

@@ -400,7 +400,7 @@ def parse_channel_map(data: dict[str, Any], source: str = "channel map") -> Chan
     missing = csv.get("missing", [])
     if not isinstance(missing, list) or not all(isinstance(m, str) for m in missing):
         raise InputError(
-            f'{src}: csv.missing = {missing!r} must be a list of strings (e.g. ["", "NaN"])'
+            f"{src}: csv.missing = {missing!r} must be a list of strings (e.g. [\"\", \"NaN\"])"
         )
     default_time = _time(src, "time", data.get("time", {"source": "log_time"}), None)
     sigs = data.get("signals")

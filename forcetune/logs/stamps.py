@@ -111,7 +111,9 @@ def nonfinite_gaps(
     return out
 
 
-def bad_value_gaps(bad: np.ndarray, t0_ns: int, fs: float, label: str, origin_ns: int) -> list[Gap]:
+def bad_value_gaps(
+    bad: np.ndarray, t0_ns: int, fs: float, label: str, origin_ns: int
+) -> list[Gap]:
     """``bad_value`` gap records for the samples whose text in the file is not a number.
 
     Parameters

@@ -43,9 +43,7 @@ def _differs(true: float, value: float, std: float | None) -> bool:
     return diff > limit
 
 
-def _inner_loop_response(
-    model: dict[str, Any], f_hz: np.ndarray
-) -> tuple[np.ndarray, float] | None:
+def _inner_loop_response(model: dict[str, Any], f_hz: np.ndarray) -> tuple[np.ndarray, float] | None:
     """The recorded inner-loop model's response and its residual (the best one recorded)."""
     from forcetune.errors import InputError
     from forcetune.sysid.model import InnerLoopModel
