@@ -177,7 +177,9 @@ def describe_file(
             raise
         with open(path, "rb") as fh:
             if fh.read(len(MAGIC)) != MAGIC:
-                raise InputError(f"{exc}; forcetune reads {SUPPORTED_FORMATS}") from None
+                if "not an MCAP file" in str(exc):  # no reader took it: say which exist
+                    raise InputError(f"{exc}; forcetune reads {SUPPORTED_FORMATS}") from None
+                raise
         d = describe_mcap(path)
         if any(c["schema"] == SCHEMA_NAME for c in d["channels"]):
             raise  # a forcetune log its reader refuses: that is the answer
