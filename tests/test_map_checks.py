@@ -79,6 +79,15 @@ def test_each_map_fault_is_refused_naming_the_map_line(cli, run, fault):
     assert f"{mp} line" in err and line in err, err
 
 
+def test_f_in_kN_without_a_rig_is_named_by_its_column(cli, run):
+    """Without a rig file only the column's unit name can tell: a warning, on stderr."""
+    r, mp = _identify(cli, run, "f_kN_as_N", "--json")
+    assert r.code == 0, r.err
+    (w,) = r.json()["quality"]["map_checks"]["warnings"]
+    assert "'force_kN', in kN by its name, with scale 1" in w and "to SI is 1000" in w
+    assert f"{mp} line" in w and w in r.err and w in r.json()["quality"]["warnings"]
+
+
 def test_right_map_passes_without_map_warning(cli, run):
     r, _ = _identify(cli, run, "right", "--rig", "paper-case2", "--json")
     assert r.code == 0, r.err

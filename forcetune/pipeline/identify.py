@@ -28,7 +28,7 @@ from forcetune.fileio import check_new
 from forcetune.logs import Log, open_log
 from forcetune.logs.channel_map import as_channel_map
 from forcetune.logs.log import RIG_ATTACHMENT
-from forcetune.logs.map_lines import map_origin
+from forcetune.logs.map_lines import map_origin, name_unit_warnings
 from forcetune.rig import Rig, load_rig
 from forcetune.rig.file import parse_rig
 from forcetune.sysid.checks import events_in, find_clipping
@@ -425,8 +425,9 @@ def identify(
     if len(set(names)) != len(names):
         raise InputError(f"the same log is given twice ({', '.join(names)})")
 
-    origin = map_origin(as_channel_map(channel_map))
-    checks = MapChecks(origin, _rig_for_checks(rig, analyses))
+    cmap = as_channel_map(channel_map)
+    checks = MapChecks(map_origin(cmap), _rig_for_checks(rig, analyses))
+    warnings += checks.names(cmap)
     warnings += checks.spectra(analyses)
 
     inner = [relation_data(a.spectra, "x_cmd", "x_p", "lpm") for a in analyses]
@@ -582,6 +583,12 @@ class MapChecks:
     rig: tuple[Rig, str] | None
     figures: dict[str, Any] = field(default_factory=dict)
     messages: list[str] = field(default_factory=list)
+
+    def names(self, channel_map) -> list[str]:
+        """Map entries whose scale disagrees with their column's or field's unit name."""
+        found = name_unit_warnings(channel_map)
+        self.messages += found
+        return found
 
     def spectra(self, analyses: Sequence[LogAnalysis]) -> list[str]:
         """Check the spectra before the fits; refuse gross faults, return warnings."""
