@@ -35,6 +35,11 @@ COMMANDS: dict[str, tuple[str, str]] = {
         "forcetune.cli.excite",
         "Design a crest-factor-minimised multisine and write it for the rig.",
     ),
+    "export": (
+        "forcetune.cli.export",
+        "Write a log as MCAP with per-sample plot topics (Foxglove, PlotJuggler) next to its"
+        " blocks.",
+    ),
     "identify": (
         "forcetune.cli.identify",
         "Identify the inner-loop delay, the structure and k_LC from multisine test logs.",

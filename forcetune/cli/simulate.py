@@ -43,6 +43,15 @@ def simulate(
     substeps: int = typer.Option(
         None, "--substeps", min=1, help="Nonlinear integration steps per inner sample."
     ),
+    foxglove: bool = typer.Option(
+        False,
+        "--foxglove",
+        help="Also write per-sample plot topics (/plot/signals) for Foxglove and PlotJuggler"
+        " (MCAP only).",
+    ),
+    plot_decimate: int = typer.Option(
+        1, "--plot-decimate", min=1, help="With --foxglove: one plot message per N samples."
+    ),
     out: Path = typer.Option(
         Path("run.mcap"), "--out", "-o", help="Log file to write (MCAP unless --format says)."
     ),
@@ -75,6 +84,7 @@ def simulate(
             force=force,
             progress=progress,
             fmt=fmt,
+            plot_decimate=plot_decimate if foxglove else None,
         )
     s = run.summary()
     if json_out:

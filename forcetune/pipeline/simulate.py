@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from forcetune.compensator import Coefficients, load_coefficients
+from forcetune.errors import InputError
 from forcetune.excitation import Multisine, enforce_limits, load_excitation
 from forcetune.fileio import check_new
 from forcetune.logs.formats.save import log_format, save_log
@@ -62,6 +63,7 @@ def simulate_to_log(
     substeps: int | None = None,
     force: bool = False,
     fmt: str | None = None,
+    plot_decimate: int | None = None,
     progress: Progress | None = None,
 ) -> SimulateRun:
     """Simulate a run and write its MCAP log.
@@ -84,6 +86,9 @@ def simulate_to_log(
     fmt : {"mcap", "hdf5", "tdms", "rpc"}, optional
         Log format (default: from the suffix of ``out``, else ``mcap``;
         :mod:`forcetune.logs.formats.save`).
+    plot_decimate : int, optional
+        Also write every ``plot_decimate``-th sample on the per-sample plot topics
+        (:mod:`forcetune.logs.mcap.plot_topics`, for Foxglove and PlotJuggler; MCAP only).
     progress : callable, optional
         ``progress(step, "start" | "done")`` around each step of :data:`STEPS`.
 
@@ -92,6 +97,8 @@ def simulate_to_log(
     SimulateRun
     """
     out = Path(out)
+    if plot_decimate is not None and not (isinstance(plot_decimate, int) and plot_decimate >= 1):
+        raise InputError(f"plot decimation must be a positive whole number, got {plot_decimate!r}")
     inputs = [x for x in (rig, excitation, coefficients) if isinstance(x, (str, os.PathLike))]
     check_new([out], force, inputs=inputs)  # before anything is read
     fmt = log_format(out, fmt)
@@ -115,5 +122,5 @@ def simulate_to_log(
         )
     t0 = time.perf_counter()
     with step(progress, "write"):
-        path = save_log(result.log, out, fmt, force=force)
+        path = save_log(result.log, out, fmt, force=force, plot_decimate=plot_decimate)
     return SimulateRun(result, Path(path), time.perf_counter() - t0)

@@ -42,6 +42,7 @@ from forcetune.logs import run_metadata
 from forcetune.logs.channel_map import ChannelMap, ChannelSpec
 from forcetune.logs.log import SIGNALS, Event, Log, Signal
 from forcetune.logs.stamps import fit_time_base, nonfinite_gaps, place
+from forcetune.logs.suggest import suggest_hint
 
 #: Factor to SI of the units a lab's files state (lower case keys; ``SI = raw * factor``).
 UNIT_SCALES = {
@@ -262,9 +263,8 @@ def _canonical(cf: ChannelFile, warnings: list[str]) -> dict[str, Signal]:
             continue
         if raw.unit not in (None, "", si):
             raise InputError(
-                f"{cf.path}: channel {raw.name!r} is in {raw.unit!r}, not {si!r}; reading it"
-                f" needs a channel map with its scale (--map FILE; `forcetune info {cf.path}"
-                " --suggest-map map.toml` writes a starter map)"
+                f"{cf.path}: channel {raw.name!r} is in {raw.unit!r}, not {si!r}; it needs its"
+                f" scale in a channel map: {suggest_hint(cf.path)}"
             )
         signals[sig] = _uniform(cf, raw, sig, raw.values, si, None, f"channel {raw.name!r}")
     if not cf.channels:
@@ -275,8 +275,7 @@ def _canonical(cf: ChannelFile, warnings: list[str]) -> dict[str, Signal]:
         more = f" and {len(cf.channels) - 8} more" if len(cf.channels) > 8 else ""
         raise InputError(
             f"{cf.path}: no channel named by a forcetune signal ({', '.join(SIGNALS)}) in this"
-            f" {cf.kind} file (it has {names}{more}); reading it needs a channel map (--map FILE;"
-            f" `forcetune info {cf.path} --suggest-map map.toml` writes a starter map)"
+            f" {cf.kind} file (it has {names}{more}); {suggest_hint(cf.path)}"
         )
     return signals
 

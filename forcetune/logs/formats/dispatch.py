@@ -31,6 +31,7 @@ from forcetune.logs.formats.csv_log import read_csv_log
 from forcetune.logs.log import Log
 from forcetune.logs.mcap import reader as mcap_reader
 from forcetune.logs.mcap.container import open_mcap
+from forcetune.logs.suggest import suggest_hint
 
 #: Bytes read to recognise a format by its first bytes.
 RECORD_HEAD = 128
@@ -87,6 +88,11 @@ def read_channels(path: str | os.PathLike) -> ChannelFile:
     if fmt is None:
         raise InputError(f"{path}: not an RPC III, TDMS or HDF5 file")
     return _CHANNEL_READERS[fmt](path)
+def _maps_other_topics(cmap: ChannelMap, channels, schemas) -> bool:
+    """Whether every topic the map names is in the file and not a forcetune block topic."""
+    other = {c.topic for c in channels if not mcap_reader._is_block_channel(c, schemas)}
+    topics = {s.topic for s in cmap.signals.values()}
+    return bool(topics) and topics <= other
 
 
 def open_log(
@@ -133,6 +139,8 @@ def open_log(
     with open_mcap(path, check_crc=check_crc) as mcap:
         channels = list(mcap.channels.values())
         block = any(mcap_reader._is_block_channel(c, mcap.schemas) for c in channels)
+        if block and cmap is not None and _maps_other_topics(cmap, channels, mcap.schemas):
+            return per_sample._read(mcap, cmap)  # e.g. the plot topics of a forcetune log
         if block or (cmap is None and not channels):
             log = mcap_reader._read(mcap, None)
             if cmap is not None:
@@ -145,8 +153,6 @@ def open_log(
                 f"{c.topic} ({c.message_encoding or 'no encoding'})" for c in channels
             )
             raise InputError(
-                f"{name}: per-sample messages from another logger ({topics}); reading them"
-                f" needs a channel map (--map FILE; `forcetune info {name} --suggest-map"
-                " map.toml` lists the fields and writes a starter map)"
+                f"{name}: per-sample messages from another logger ({topics}); {suggest_hint(name)}"
             )
         return per_sample._read(mcap, cmap)

@@ -44,17 +44,29 @@ def log_format(path: str | os.PathLike, fmt: str | None = None) -> str:
 
 
 def save_log(
-    log: Log, path: str | os.PathLike, fmt: str | None = None, *, force: bool = False
+    log: Log,
+    path: str | os.PathLike,
+    fmt: str | None = None,
+    *,
+    force: bool = False,
+    plot_decimate: int | None = None,
 ) -> Path:
     """Write ``log`` atomically in ``fmt`` (see :func:`log_format`).
+
+    ``plot_decimate`` adds the per-sample plot topics of an MCAP log
+    (:func:`~forcetune.logs.mcap.writer.write_log`); other formats hold every sample anyway.
 
     Raises
     ------
     InputError
-        An unknown format, a log the format cannot hold, or ``path`` exists and
-        ``force`` is false.
+        An unknown format, a log the format cannot hold, plot topics asked of another
+        format than MCAP, or ``path`` exists and ``force`` is false.
     """
     fmt = log_format(path, fmt)
+    if plot_decimate is not None and fmt != "mcap":
+        raise InputError(
+            f"per-sample plot topics (--foxglove) are an MCAP feature; {path} is written as {fmt}"
+        )
     if fmt == "hdf5":
         from forcetune.logs.formats.hdf5 import write_log_hdf5
 
@@ -69,4 +81,4 @@ def save_log(
         return write_log_rpc3(log, path, force=force)
     from forcetune.logs.mcap.writer import write_log
 
-    return write_log(log, path, force=force)
+    return write_log(log, path, force=force, plot_decimate=plot_decimate)
