@@ -16,10 +16,12 @@ from __future__ import annotations
 
 import contextlib
 import contextvars
+import errno
 import functools
 import json
 import math
 import os
+import stat
 import tempfile
 from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
@@ -54,6 +56,90 @@ def command_inputs(paths: Iterable[str | os.PathLike | None]) -> Iterator[None]:
         yield
     finally:
         _COMMAND_INPUTS.reset(token)
+
+
+#: What a file that is not a regular file is, by its ``stat`` type, for messages.
+_KINDS = (
+    (stat.S_ISFIFO, "a FIFO (named pipe)"),
+    (stat.S_ISCHR, "a character device"),
+    (stat.S_ISBLK, "a block device"),
+    (stat.S_ISSOCK, "a socket"),
+)
+
+
+def _not_regular(mode: int) -> str | None:
+    """What a file of ``st_mode`` is if it is neither a regular file nor a directory."""
+    for test, kind in _KINDS:
+        if test(mode):
+            return kind
+    return None
+
+
+def regular_file(path: str | os.PathLike, what: str = "input file") -> Path:
+    """Check that ``path`` names a readable regular file, before it is opened.
+
+    Every input loader calls this first: a FIFO would block the read forever, and a
+    device such as ``/dev/zero`` or ``/dev/urandom`` never ends, so reading one would
+    fill the memory before any parser could say it is not a file of the kind asked for.
+    ``stat`` does neither (it opens nothing).
+
+    Parameters
+    ----------
+    path : path-like
+    what : str
+        What the file is, for the message (``"rig file"``, ``"excitation file"``, ...).
+
+    Returns
+    -------
+    Path
+
+    Raises
+    ------
+    InputError
+        ``<what> <path> does not exist``, ``... is a directory``, ``... is a FIFO (named
+        pipe), not a regular file`` (or a device or socket), ``... is not readable``.
+    """
+    path = Path(path)
+    try:
+        st = os.stat(path)
+    except FileNotFoundError:
+        raise InputError(f"{what} {path} does not exist") from None
+    except (OSError, ValueError) as exc:
+        reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
+        raise InputError(f"{what} {path} cannot be read ({reason})") from None
+    if stat.S_ISDIR(st.st_mode):
+        raise InputError(f"{what} {path} is a directory, not a file")
+    if not stat.S_ISREG(st.st_mode):
+        kind = _not_regular(st.st_mode) or "not a regular file"
+        raise InputError(f"{what} {path} is {kind}, not a regular file; give a file")
+    if not os.access(path, os.R_OK):
+        raise InputError(f"{what} {path} is not readable (permission denied)")
+    return path
+
+
+def check_inputs(paths: Iterable[str | os.PathLike | None]) -> None:
+    """Refuse inputs that exist but are neither regular files nor directories.
+
+    The command line calls this with every file option of a command before the command
+    runs (:func:`forcetune.cli.common.file_roles`), so a FIFO or a device named as any
+    input is refused in one line up front; names that do not exist (a bundled rig's name)
+    and directories (a drive directory) are left to the command.
+
+    Raises
+    ------
+    InputError
+        ``<path> is a FIFO (named pipe), not a regular file ...`` (or a device, socket).
+    """
+    for p in paths:
+        if p is None:
+            continue
+        try:
+            mode = os.stat(p).st_mode
+        except (OSError, ValueError):
+            continue
+        kind = _not_regular(mode)
+        if kind is not None:
+            raise InputError(f"{p} is {kind}, not a regular file; give a file")
 
 
 def file_identity(path: str | os.PathLike) -> tuple[int, int] | None:
@@ -107,6 +193,7 @@ def check_new(
     read = _input_identities(inputs)
     seen: dict[Path | tuple[int, int], Path] = {}
     for p in outputs:
+        _check_name(p)
         ident = file_identity(p)
         if ident is not None and ident in read:
             q = read[ident]
@@ -132,6 +219,49 @@ def check_new(
                 break
 
 
+#: Longest file name assumed where the file system does not say (POSIX NAME_MAX), bytes.
+DEFAULT_NAME_MAX = 255
+
+#: Characters of an output's name kept in its temporary file's name (which adds a dot,
+#: a dot, 8 random characters and ``.part``), so a name the file system allows always
+#: has a temporary name it allows too.
+_TEMP_NAME_CHARS = 100
+
+#: ``errno`` values of a write that failed for want of room or a working device: the
+#: output is reported as not written (one line), the temporary file removed.
+WRITE_ERRNOS = frozenset(
+    {errno.ENOSPC, errno.EDQUOT, errno.EFBIG, errno.EIO, errno.EROFS, errno.ENAMETOOLONG,
+     errno.EACCES, errno.EPERM}
+)  # fmt: skip
+
+
+def _name_max(path: Path) -> int:
+    """Longest file name the file system holding ``path`` allows, bytes."""
+    for parent in path.parents:
+        try:
+            return int(os.pathconf(parent, "PC_NAME_MAX"))
+        except (OSError, ValueError):
+            continue
+    return DEFAULT_NAME_MAX
+
+
+def _check_name(path: Path) -> None:
+    """Refuse an output name longer than its file system allows, before any work."""
+    size = len(os.fsencode(path.name))
+    limit = _name_max(path)
+    if size > limit:
+        raise InputError(
+            f"cannot write {path.name[:40]}...: the name is {size} bytes long and the file"
+            f" system allows {limit}; give a shorter name"
+        )
+
+
+def _write_error(path: Path, exc: OSError) -> InputError:
+    """The one-line error of an output that could not be written."""
+    reason = exc.strerror or str(exc)
+    return InputError(f"cannot write {path}: {reason}; nothing was written under that name")
+
+
 @functools.cache
 def _file_mode() -> int:
     """Permissions of a new regular file under the process umask (``0o666 & ~umask``).
@@ -149,7 +279,12 @@ def _temp_next_to(path: Path) -> tuple[int, str]:
     ``mkstemp`` creates it ``0600``; the file that replaces ``path`` should get what any
     new file gets (readable by the group and others under the usual umask).
     """
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
+    prefix = f".{path.name[:_TEMP_NAME_CHARS]}."
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=prefix, suffix=".part", dir=path.parent)
+    except OSError as exc:
+        raise _write_error(path, exc) from None
     os.fchmod(fd, _file_mode())
     return fd, tmp
 
@@ -173,7 +308,6 @@ def atomic_write(path: str | os.PathLike, force: bool = False) -> Iterator[Binar
     """
     path = Path(path)
     check_new([path], force)
-    path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = _temp_next_to(path)
     try:
         with os.fdopen(fd, "wb") as fh:
@@ -183,9 +317,11 @@ def atomic_write(path: str | os.PathLike, force: bool = False) -> Iterator[Binar
         if not force and path.exists():
             raise InputError(f"{path} appeared while it was being written; not replaced")
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as exc:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
+        if isinstance(exc, OSError) and exc.errno in WRITE_ERRNOS:
+            raise _write_error(path, exc) from None
         raise
 
 
@@ -226,9 +362,8 @@ def write_outputs(
     check_new(paths, force)
     if len(set(paths)) != len(paths):
         raise InputError("two outputs have the same file name")
-    for p in paths:
-        p.parent.mkdir(parents=True, exist_ok=True)
     temps: list[tuple[str, Path]] = []
+    path = paths[0] if paths else Path()
     try:
         for path, write in zip(paths, writers.values(), strict=True):
             fd, tmp = _temp_next_to(path)
@@ -239,10 +374,12 @@ def write_outputs(
                 os.fsync(fh.fileno())
         for tmp, path in temps:
             os.replace(tmp, path)
-    except BaseException:
+    except BaseException as exc:
         for tmp, _ in temps:
             with contextlib.suppress(FileNotFoundError):
                 os.unlink(tmp)
+        if isinstance(exc, OSError) and exc.errno in WRITE_ERRNOS:
+            raise _write_error(path, exc) from None
         raise
     return paths
 
@@ -261,7 +398,7 @@ def read_json(path: str | os.PathLike, what: str) -> Any:
     InputError
         ``<what> <path> does not exist`` or ``<what> <path> is not readable JSON (...)``.
     """
-    path = Path(path)
+    path = regular_file(path, what)
     try:
         return json.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:

@@ -13,14 +13,20 @@ def main(argv: list[str] | None = None) -> None:
     """Run the command line with ``argv`` (default ``sys.argv[1:]``).
 
     A usage error (unknown option, a value of the wrong type or out of range, a missing
-    argument) is one line on stderr naming the command, and exit status 2.
+    argument) is one line on stderr naming the command, and exit status 2; with
+    ``--json`` anywhere among the arguments (it is every command's option, so it may
+    come after the command's name) it is also ``{"error": ..., "exit_status": 2}`` on
+    stdout, as the errors of a running command are (:func:`.common.print_error`).
     """
     import sys
 
     from forcetune.cli.app import app
 
+    args = sys.argv[1:] if argv is None else list(argv)
+    options = args[: args.index("--")] if "--" in args else args
+    as_json = "--json" in options
     try:
-        rv = app(args=argv, prog_name="forcetune", standalone_mode=False)
+        rv = app(args=args, prog_name="forcetune", standalone_mode=False)
     except Exception as exc:
         # click's (or typer's bundled click's) ClickException: format_message, exit_code
         message = getattr(exc, "format_message", None)
@@ -32,6 +38,8 @@ def main(argv: list[str] | None = None) -> None:
             sys.exit(exc.exit_code)
         where = ctx.command_path if ctx is not None else "forcetune"
         hint = f" (see {where} --help)" if ctx is not None else ""
-        print(f"{where}: {' '.join(message().split())}{hint}", file=sys.stderr)
+        from forcetune.cli.common import print_error
+
+        print_error(f"{where}: {' '.join(message().split())}{hint}", exc.exit_code, as_json)
         sys.exit(exc.exit_code)
     sys.exit(rv if isinstance(rv, int) else 0)

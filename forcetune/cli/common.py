@@ -20,23 +20,45 @@ import typer
 
 from forcetune.errors import ForcetuneError
 
+#: Name of the ``--json`` parameter of every command (see :func:`handle_errors`).
+JSON_PARAMETER = "json_out"
+
+
+def print_error(line: str, exit_status: int, as_json: bool) -> None:
+    """Print an error: the line on stderr and, for ``--json``, an object on stdout.
+
+    The object is ``{"error": <the line>, "exit_status": N}``, so a script that reads
+    stdout always gets JSON: the summary on success, this on an error.
+    """
+    print(line, file=sys.stderr)
+    if as_json:
+        print(json.dumps({"error": line, "exit_status": exit_status}))
+
 
 def handle_errors(func: Callable) -> Callable:
     """Turn forcetune's own errors into a one-line message and their exit status.
 
     :class:`~forcetune.errors.ForcetuneError` exits with its ``exit_code`` (2 for bad
-    input, 1 for a refused design); a file that cannot be opened exits with 2.
+    input, 1 for a refused design); a file that cannot be opened or written, or any
+    other operating-system error on a file, exits with 2.  With ``--json`` the error is
+    also a JSON object on stdout (:func:`print_error`).
     """
 
     @functools.wraps(func)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
+        as_json = bool(kwargs.get(JSON_PARAMETER))
         try:
             return func(*args, **kwargs)
         except ForcetuneError as exc:
-            print(f"forcetune: error: {exc}", file=sys.stderr)
+            print_error(f"forcetune: error: {exc}", exc.exit_code, as_json)
             raise typer.Exit(exc.exit_code) from None
-        except (FileNotFoundError, IsADirectoryError, NotADirectoryError, PermissionError) as exc:
-            print(f"forcetune: error: {exc.strerror}: {exc.filename}", file=sys.stderr)
+        except OSError as exc:
+            what = f"{exc.strerror or exc}" + (f": {exc.filename}" if exc.filename else "")
+            print_error(f"forcetune: error: {' '.join(what.split())}", 2, as_json)
+            raise typer.Exit(2) from None
+        except MemoryError:
+            print_error("forcetune: error: out of memory (the input is larger than this machine holds)",
+                        2, as_json)  # fmt: skip
             raise typer.Exit(2) from None
 
     return wrapper
@@ -91,8 +113,9 @@ def file_roles(reads: Sequence[str] = (), writes: Sequence[str] = ()) -> Callabl
         def wrapper(*args: Any, **kwargs: Any) -> Any:
             bound = inspect.signature(func).bind_partial(*args, **kwargs)
             read = [p for name in roles.reads for p in _paths(bound.arguments.get(name))]
-            from forcetune.fileio import command_inputs
+            from forcetune.fileio import check_inputs, command_inputs
 
+            check_inputs(read)  # a FIFO or a device is refused before anything is opened
             with command_inputs(read):
                 return func(*args, **kwargs)
 

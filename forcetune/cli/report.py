@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import typer
@@ -48,6 +49,8 @@ def report(
         force=force,
     )
     s = result.summary()
+    for w in s["warnings"]:  # on stderr, where a script or a terminal sees them
+        print(f"forcetune: warning: {w}", file=sys.stderr)
     if json_out:
         print_json(s)
         return
@@ -59,8 +62,6 @@ def report(
     )
     if s["verify_pass"] is not None:
         typer.echo(f"verify: {'PASS' if s['verify_pass'] else 'FAIL'}")
-    for w in s["warnings"]:
-        typer.echo(f"warning: {w}")
     typer.echo(f"wrote {result.path}")
     if result.pdf is not None:
         typer.echo(f"wrote {result.pdf}")

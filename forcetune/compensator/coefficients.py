@@ -37,6 +37,31 @@ LAW = "x_cmd[k] = G_r(z) f_des[k] + G_y(z) x_st[k]"
 DELAY_METHODS = ("thiran", "lagrange", "pade")
 
 
+#: Largest internal-model delay a design uses, s (the delay line grows with it).
+MAX_INTERNAL_DELAY_S = 0.25
+
+#: Highest order of ``G_r`` and ``G_y`` apart from the internal-model delay line: the
+#: structure and compliance model (2-4), the inner-loop model and its predictor (up to
+#: 8), the equaliser (up to 8) and the fractional delay (:data:`MAX_DELAY_ORDER`) stay
+#: far below it (the designs of the test suite reach 9).
+MAX_MODEL_ORDER = 64
+
+#: Highest order of the fractional-delay filter a coefficient file may name (designs
+#: use 3; a Thiran or Lagrange filter of higher order gains nothing at these delays).
+MAX_DELAY_ORDER = 16
+
+
+def max_order(sample_rate_hz: float) -> int:
+    """Highest filter order a coefficient file at ``sample_rate_hz`` may have.
+
+    :data:`MAX_MODEL_ORDER` plus the internal-model delay line of at most
+    :data:`MAX_INTERNAL_DELAY_S` (256 + 64 = 320 at 1024 Hz).  A file beyond it is not a
+    design of forcetune's, and running it would cost a polynomial root finding of that
+    order and as many multiply-adds per sample of every simulated run.
+    """
+    return MAX_MODEL_ORDER + math.ceil(MAX_INTERNAL_DELAY_S * sample_rate_hz)
+
+
 @dataclass(frozen=True, eq=False)
 class DiscreteTF:
     """A discrete transfer function in powers of ``z^-1``.
@@ -171,6 +196,7 @@ class Coefficients:
                 raise InputError(f"sample_rate_hz must be positive, got {d['sample_rate_hz']!r}")
             tfs = {}
             for key, unit in (("G_r", "m/N"), ("G_y", "m/m")):
+                _check_order(d[key], key, fs)
                 try:
                     tf = DiscreteTF(
                         json_array(d[key], "num"),
@@ -187,6 +213,11 @@ class Coefficients:
                 raise InputError(f"delay.method must be one of {', '.join(DELAY_METHODS)}")
             if "order" not in delay or json_count(delay, "order") < 0:
                 raise InputError("delay.order must be a non-negative integer")
+            if json_count(delay, "order") > MAX_DELAY_ORDER:
+                raise InputError(
+                    f"delay.order = {delay['order']} is above {MAX_DELAY_ORDER}, the highest"
+                    " fractional-delay order forcetune runs (its designs use 3)"
+                )
         except KeyError as exc:
             raise InputError(f"{source}: missing key {exc.args[0]!r}") from None
         except InputError as exc:
@@ -194,6 +225,19 @@ class Coefficients:
         except (TypeError, ValueError) as exc:
             raise InputError(f"{source}: invalid value ({exc})") from None
         return cls(fs, tfs["G_r"], tfs["G_y"], d.get("model") or {}, delay)
+
+
+def _check_order(tf: Any, key: str, sample_rate_hz: float) -> None:
+    """Refuse a ``num`` or ``den`` longer than :func:`max_order` allows, before use."""
+    limit = max_order(sample_rate_hz)
+    for part in ("num", "den"):
+        v = tf.get(part) if isinstance(tf, dict) else None
+        if isinstance(v, list) and len(v) - 1 > limit:
+            raise InputError(
+                f"{key}.{part} has order {len(v) - 1}; a coefficient file at"
+                f" {sample_rate_hz:g} Hz has at most order {limit} (a model of order"
+                f" {MAX_MODEL_ORDER} and an internal delay line of {MAX_INTERNAL_DELAY_S:g} s)"
+            )
 
 
 def c2_one(k_lc: float, sample_rate_hz: float, model: dict[str, Any] | None = None) -> Coefficients:

@@ -43,7 +43,7 @@ import numpy as np
 
 from forcetune.compensator.attainability import Attainability, prefix_meeting, widest_band
 from forcetune.compensator.band import band_lines, between_lines
-from forcetune.compensator.coefficients import Coefficients, c2_one
+from forcetune.compensator.coefficients import MAX_INTERNAL_DELAY_S, Coefficients, c2_one
 from forcetune.compensator.costs import costs as compensator_costs
 from forcetune.compensator.equaliser import Rolloff, relative_degree
 from forcetune.compensator.prediction import (
@@ -101,8 +101,6 @@ CONDITIONING_LIMIT = 1e-6
 #: over any sensible limit).
 ROLLOFF_MIN_FACTOR = 1.25
 ROLLOFF_MAX_FACTOR = 8.0
-#: Largest internal-model delay accepted, s (the delay line grows with it).
-MAX_INTERNAL_DELAY_S = 0.25
 #: Default rig variation: valve bandwidth and loop gain (fractions); the transport delay
 #: is one inner sample of the rig (or this, s, without a rig file).
 DEFAULT_VALVE_RANGE = 0.10

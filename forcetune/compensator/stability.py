@@ -31,9 +31,9 @@ from typing import Any
 
 import numpy as np
 
-from forcetune.compensator.coefficients import DiscreteTF
+from forcetune.compensator.coefficients import Coefficients, DiscreteTF
 from forcetune.compensator.zpoly import bilinear
-from forcetune.sysid.model import InnerLoopModel
+from forcetune.sysid.model import IdentifiedModel, InnerLoopModel
 
 
 @dataclass(frozen=True)
@@ -335,3 +335,43 @@ def loop_stability(
         stability_margin=float(sm[i_s]) if i_s >= 0 else math.inf,
         stability_margin_hz=float(wms[i_s]) * hz if i_s >= 0 else math.nan,
     )
+
+
+def instability(coefficients: Coefficients, model: IdentifiedModel | None = None) -> list[str]:
+    """What is unstable about a coefficient file, one sentence each (empty: nothing).
+
+    Each filter's poles, and, with a model, the closed loop the compensator makes with
+    the model's plant (:func:`rig_plant` of its structure, ``k_lc`` and inner loop, the
+    delay-rational one where fitted), so a file that is stable alone but not on the rig
+    it is meant for is named too.
+
+    Parameters
+    ----------
+    coefficients : Coefficients
+    model : IdentifiedModel, optional
+
+    Returns
+    -------
+    list of str
+    """
+    out = []
+    for name, tf in (("G_r", coefficients.g_r), ("G_y", coefficients.g_y)):
+        if not tf.is_stable():
+            r = _radius(tf.poles())
+            out.append(f"{name} is unstable: a pole at |z| = {r:.4g} (on or outside the unit circle)")
+    if model is None or out:
+        return out
+    s = model.structure
+    plant = rig_plant(
+        s.m_st, s.c_st, s.k_st, model.compliance.k_lc,
+        model.inner_loop_dynamic or model.inner_loop, coefficients.sample_rate_hz,
+    )  # fmt: skip
+    r = _radius(closed_loop_poles(coefficients.g_y, plant))
+    if not r < 1.0:
+        t = _time_constant(r, coefficients.sample_rate_hz)
+        grows = f", a mode growing e-fold in {-t:.3g} s" if math.isfinite(t) and t < 0 else ""
+        out.append(
+            f"the closed loop with the model is unstable: a pole at |z| = {r:.6g}{grows}"
+            " (do not run these coefficients on the rig)"
+        )
+    return out

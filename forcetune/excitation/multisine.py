@@ -32,6 +32,7 @@ from forcetune.excitation.crest import (
     schroeder_phases,
 )
 from forcetune.excitation.grid import line_bins
+from forcetune.excitation.size import OVERSAMPLE, check_size
 from forcetune.excitation.spectrum import relative_amplitudes
 from forcetune.fileio import json_array, json_count, json_number, read_json
 
@@ -42,9 +43,6 @@ KINDS = {"position": ("x_cmd", "m"), "force": ("f_des", "N")}
 
 #: Peak used when neither a peak nor an RMS target is given, per kind (m, N).
 DEFAULT_PEAK = {"position": 2e-3, "force": 200.0}
-
-#: Oversampling of the reconstruction on which inter-sample values are evaluated.
-OVERSAMPLE = 16
 
 PHASE_METHODS = ("optimised", "schroeder", "random")
 
@@ -350,11 +348,42 @@ class Multisine:
             if isinstance(exc, InputError):
                 raise InputError(f"{source}: {exc}") from None
             raise InputError(f"{source}: invalid value ({exc})") from None
+        _check_derived(d, ms, source)
         if "id" in d and d["id"] != ms.id:
             raise InputError(
                 f"{source}: id {d['id']} does not match its content ({ms.id}); the file was edited"
             )
         return ms
+
+
+def _check_derived(d: dict[str, Any], ms: Multisine, source: str) -> None:
+    """Refuse a file whose stated lengths disagree with its period and periods.
+
+    ``n_samples`` and ``measured_samples`` are derived (not part of :attr:`Multisine.id`),
+    so an edit of them alone would pass the id check; a tool that plays ``n_samples``
+    samples or cuts ``measured_samples`` would then play or analyse another signal.
+    """
+    derived = {
+        "n_samples": ms.n_samples,
+        "measured_samples": [ms.measured_start, ms.measured_stop],
+    }
+    for key, want in derived.items():
+        if key not in d:
+            continue
+        got = d[key]
+        try:
+            same = (json_count(d, key) == want) if key == "n_samples" else (
+                json_array(d, key, whole=True).tolist() == want
+            )
+        except (TypeError, ValueError):
+            same = False
+        if not same:
+            raise InputError(
+                f"{source}: {key} = {got!r} disagrees with its period and periods"
+                f" ({ms.transient_periods} transient + {ms.periods} measured of"
+                f" {ms.period_samples} samples, {ms.fade_out_samples} fade-out: {key} = {want});"
+                " the file was edited"
+            )
 
 
 def _validate(ms: Multisine) -> None:
@@ -382,6 +411,14 @@ def _validate(ms: Multisine) -> None:
         raise InputError("need at least one transient period to carry the fade-in")
     if ms.fade_in_samples < 2 or ms.fade_out_samples < 2:
         raise InputError("fades must last at least two samples")
+    check_size(ms.sample_rate_hz, n, ms.periods, ms.transient_periods, ms.fade_out_samples)
+    with np.errstate(over="ignore", invalid="ignore"):
+        sums = (np.sum(ms.amplitudes), np.sum(ms.amplitudes**2))
+    if not np.all(np.isfinite(sums)):
+        raise InputError(
+            f"amplitudes up to {np.max(ms.amplitudes):.3g} {ms.unit} overflow float64"
+            " arithmetic (the peak and RMS are not finite numbers); give a physical level"
+        )
     if ms.fade_in_samples > ms.transient_periods * n:
         raise InputError(
             f"fade-in of {ms.fade_in_samples / ms.sample_rate_hz:g} s is longer than the"
@@ -469,6 +506,10 @@ def design_multisine(
     if not (np.isfinite(fs) and fs > 0):
         raise InputError(f"sample rate must be positive, got {sample_rate_hz!r}")
     n = _period_samples(fs, period_s, period_samples)
+    if not (np.isfinite(fade_s) and fade_s > 0):
+        raise InputError(f"fade must be positive, got {fade_s!r} s")
+    fade = round(fade_s * fs)
+    check_size(fs, n, int(periods), int(transient_periods), fade)  # before any allocation
     rng = np.random.default_rng(seed)
     lines = line_bins(fs, n, band_hz, grid, ratio, rng)
     rel = relative_amplitudes(lines * fs / n, shape)
@@ -492,9 +533,6 @@ def design_multisine(
         scale = peak / np.max(np.abs(periodic_signal(lines, rel, phases, n)))
     else:
         scale = rms / np.sqrt(np.sum(rel**2) / 2)
-    if not (np.isfinite(fade_s) and fade_s > 0):
-        raise InputError(f"fade must be positive, got {fade_s!r} s")
-    fade = round(fade_s * fs)
     return Multisine(
         sample_rate_hz=fs,
         period_samples=n,

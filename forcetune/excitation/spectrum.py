@@ -93,9 +93,10 @@ def load_amplitudes(path) -> np.ndarray:
     InputError
         If the file is missing or a cell is not a number (the message names the line).
     """
-    from pathlib import Path
 
-    p = Path(path)
+    from forcetune.fileio import regular_file
+
+    p = regular_file(path, "amplitude file")
     try:
         text = p.read_text(encoding="utf-8")
     except FileNotFoundError:

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from forcetune.errors import InputError
+from forcetune.fileio import regular_file
 from forcetune.history.conditioning import BASELINES, Step, remove_baseline, resample, taper
 from forcetune.history.effective_force import effective_force
 from forcetune.history.force_history import ForceHistory
@@ -68,11 +69,7 @@ def read_record(
             g * STANDARD_GRAVITY, 1.0 / dt, "acceleration", BUNDLED_NAME, "bundled", 0.0,
             hashlib.sha256(text.encode("ascii")).hexdigest(), "g", header,
         )  # fmt: skip
-    p = Path(path)
-    if not p.exists():
-        raise InputError(f"history file {p} does not exist")
-    if not p.is_file():
-        raise InputError(f"history {p} is not a file")
+    p = regular_file(path, "history file")
     suffix = p.suffix.lower()
     if suffix == ".at2":
         if kind == "force":

@@ -62,10 +62,10 @@ import os
 import re
 import tomllib
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 from forcetune.errors import InputError
+from forcetune.fileio import regular_file
 from forcetune.logs.log import SIGNALS
 from forcetune.number_text import DECIMAL_MARKS
 
@@ -463,9 +463,7 @@ def load_channel_map(path: str | os.PathLike) -> ChannelMap:
     InputError
         Missing file, not TOML, or an invalid entry (one line naming file, key, value).
     """
-    p = Path(path)
-    if not p.is_file():
-        raise InputError(f"{p}: no such channel map file")
+    p = regular_file(path, "channel map file")
     try:
         data = tomllib.loads(p.read_text(encoding="utf-8"))
     except UnicodeDecodeError:

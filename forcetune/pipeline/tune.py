@@ -26,7 +26,7 @@ from forcetune.compensator.export import c_header
 from forcetune.compensator.matlab import mat_bytes
 from forcetune.excitation import load_excitation
 from forcetune.fileio import check_new, write_outputs
-from forcetune.sysid.model import load_model
+from forcetune.sysid.model import check_for_design, load_model
 
 __all__ = [
     "DEFAULT_MAX_COMMAND_GAIN",
@@ -101,6 +101,7 @@ def tune(
     read = [model_path, excitation_path, rig if isinstance(rig, (str, os.PathLike)) else None]
     check_new([out, baseline_out, header, matlab], replace, inputs=read)
     model = load_model(model_path)
+    check_for_design(model, str(model_path))
     excitation = load_excitation(excitation_path) if excitation_path is not None else None
     result = design(model, excitation=excitation, force=force, model_source=model_path, **options)
     text = result.coefficients.to_json().encode()

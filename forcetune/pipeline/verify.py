@@ -62,7 +62,7 @@ from forcetune.verify.check import (
 )
 from forcetune.verify.history import HistoryCheck, check_history
 from forcetune.verify.model_match import rig_model_mismatch
-from forcetune.verify.perturb import EnsembleCheck, parse_ranges, perturbed_rigs
+from forcetune.verify.perturb import EnsembleCheck, check_count, parse_ranges, perturbed_rigs
 from forcetune.verify.plan import LIMIT_FRACTION, ForcePlan, limit_uses, plan_force
 from forcetune.verify.signals import force_multisine, random_force, scaled
 
@@ -647,8 +647,7 @@ def _check_options(
     for name, v, lo in (("periods", periods, 2), ("transient periods", transient_periods, 1)):
         if int(v) != v or v < lo:
             raise InputError(f"{name} must be a whole number of at least {lo}, got {v!r}")
-    if int(perturb) != perturb or perturb < 0:
-        raise InputError(f"--perturb must be a non-negative whole number, got {perturb!r}")
+    check_count(perturb)
     if perturb_pass is not None and not (0.0 < perturb_pass <= 1.0):
         raise InputError(f"--perturb-pass must be a fraction in (0, 1], got {perturb_pass!r}")
     if perturb_pass is not None and perturb == 0:

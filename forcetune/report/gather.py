@@ -856,9 +856,9 @@ def _collect_warnings(data: ReportData) -> None:
                 )
     c = data.coefficients
     if c is not None:
-        for name, tf in (("G_r", c.g_r), ("G_y", c.g_y)):
-            if not tf.is_stable():
-                w.append(Note("coefficients", f"{name} has poles on or outside the unit circle"))
+        from forcetune.compensator.stability import instability
+
+        w += [Note("coefficients", m) for m in instability(c, data.model)]
         src = ((c.model or {}).get("source") or {}).get("sha256")
         if src and data.model_file and data.model_file.sha256 and src != data.model_file.sha256:
             w.append(

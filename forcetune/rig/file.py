@@ -384,7 +384,9 @@ def read_rig_file(path: str | os.PathLike) -> Rig:
     InputError
         If the file is missing, unreadable or invalid.
     """
-    path = Path(path)
+    from forcetune.fileio import regular_file  # deferred: fileio needs numpy, this module not
+
+    path = regular_file(path, "rig file")
     try:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:

@@ -568,6 +568,59 @@ class IdentifiedModel:
                 raise InputError(f"{source}: {key} = {value!r} is not {what}")
 
 
+#: The measured FRFs an identified model file holds (what ``identify`` writes).
+FRF_KEYS = ("inner_loop", "structure", "compliance")
+
+
+def check_for_design(model: IdentifiedModel, source: str = "model") -> None:
+    """Refuse a model file that lacks what a compensator design is based on.
+
+    :func:`forcetune.compensator.design.design` works with less (a model built in code
+    without a covariance gets no uncertainty band, without FRFs it designs against the
+    fitted inner loop, with a warning each); a model *file* is what ``identify``
+    wrote, which always holds both, so one without them has been damaged or edited and
+    a design from it would silently lose its uncertainty band or its measured inner loop.
+
+    Raises
+    ------
+    InputError
+        Naming the first covariance entry that is not a finite number (or a negative
+        variance, or an asymmetric pair), or the FRF that is missing or empty.
+    """
+    cov = np.asarray(model.covariance, dtype=float)
+    names = COVARIANCE_PARAMETERS
+    bad = np.argwhere(~np.isfinite(cov))
+    if bad.size:
+        i, j = (int(v) for v in bad[0])
+        raise InputError(
+            f"{source}: covariance.matrix[{i}][{j}] ({names[i]}, {names[j]}) is not a finite"
+            " number: tune needs the identified parameter covariance (its uncertainty band and"
+            " robust objective); identify the model again"
+        )
+    neg = np.flatnonzero(np.diag(cov) < 0)
+    if neg.size:
+        k = int(neg[0])
+        raise InputError(
+            f"{source}: covariance.matrix[{k}][{k}] = {cov[k, k]:g} is a negative variance"
+            f" of {names[k]}; identify the model again"
+        )
+    scale = np.sqrt(np.outer(np.diag(cov), np.diag(cov)))
+    asym = np.argwhere(np.abs(cov - cov.T) > 1e-6 * scale + 1e-300)
+    if asym.size:
+        i, j = (int(v) for v in asym[0])
+        raise InputError(
+            f"{source}: covariance.matrix[{i}][{j}] differs from [{j}][{i}]; a covariance is"
+            " symmetric (the file was edited)"
+        )
+    for key in FRF_KEYS:
+        frf = model.frf.get(key)
+        if frf is None or frf.f_hz.size == 0:
+            raise InputError(
+                f"{source}: no measured {key} FRF (frf.{key}): tune designs against the"
+                " measured FRFs identify writes into every model file; identify the model again"
+            )
+
+
 def load_model(path: str | os.PathLike) -> IdentifiedModel:
     """Read a ``forcetune.model/1`` file.
 

@@ -32,6 +32,11 @@ from forcetune.errors import InputError
 from forcetune.rig import Rig
 from forcetune.verify.check import ForceRun
 
+#: Most perturbed rigs one verification runs: a pass fraction to about +-1.6 % (the
+#: binomial standard error at 50 %), each rig one simulated run of the multisine, so
+#: the ensemble stays a matter of minutes; a larger count is refused before any run.
+MAX_PERTURBED_RIGS = 1000
+
 #: Default ranges (fractions of the nominal value).
 DEFAULT_RANGES = {"m_st": 0.03, "k_st": 0.03, "c_st": 0.5, "valve_bandwidth": 0.1, "k_lc": 0.0}
 
@@ -100,6 +105,25 @@ class PerturbedRig:
     factors: dict[str, float] = field(default_factory=dict)
 
 
+def check_count(n: int) -> None:
+    """Refuse a number of perturbed rigs that is negative, fractional or over the cap.
+
+    Raises
+    ------
+    InputError
+        Naming :data:`MAX_PERTURBED_RIGS` and why it is there.
+    """
+    if int(n) != n or n < 0:
+        raise InputError(
+            f"the number of perturbed rigs must be a non-negative whole number, got {n!r}"
+        )
+    if n > MAX_PERTURBED_RIGS:
+        raise InputError(
+            f"{n} perturbed rigs is more than {MAX_PERTURBED_RIGS}, the most one verification"
+            " runs (each is a simulated run; 1000 give the pass fraction to +-1.6 %)"
+        )
+
+
 def perturbed_rigs(
     rig: Rig, n: int, seed: int = 0, ranges: Mapping[str, float] | None = None
 ) -> list[PerturbedRig]:
@@ -121,8 +145,7 @@ def perturbed_rigs(
     list of PerturbedRig
         Named ``<rig>~<i>``.
     """
-    if n < 0:
-        raise InputError(f"the number of perturbed rigs must be non-negative, got {n}")
+    check_count(n)
     ranges = parse_ranges(ranges)
     names = list(DEFAULT_RANGES)  # fixed draw order: the same seed gives the same rigs
     rng = np.random.default_rng(seed)

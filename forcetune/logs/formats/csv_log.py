@@ -43,11 +43,11 @@ import csv
 import hashlib
 import os
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
 from forcetune.errors import InputError
+from forcetune.fileio import regular_file
 from forcetune.logs.channel_map import ChannelMap
 from forcetune.logs.log import Log, Signal
 from forcetune.logs.stamps import TimeBase, fit_time_base, place
@@ -174,10 +174,8 @@ def read_table(
     InputError
         Missing, empty or not a text file, no header, or one column only.
     """
-    p = Path(path)
+    p = regular_file(path, "log file")
     name = str(p)
-    if not p.is_file():
-        raise InputError(f"{name}: no such file")
     data = p.read_bytes()
     if b"\x00" in data:
         raise InputError(f"{name}: not a text file (it holds NUL bytes; a CSV log is UTF-8 text)")

@@ -32,7 +32,6 @@ import zlib
 from collections.abc import Iterator
 from concurrent.futures import Executor, Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 from mcap.opcode import Opcode
@@ -48,6 +47,7 @@ from mcap.records import (
 )
 
 from forcetune.errors import InputError
+from forcetune.fileio import regular_file
 from forcetune.logs.mcap import records
 from forcetune.logs.mcap.records import PREFIX, ChunkError, RecordError
 
@@ -595,12 +595,8 @@ def open_mcap(path: str | os.PathLike, *, check_crc: bool = True) -> Iterator[Co
     InputError
         Missing, empty or not an MCAP file (one line naming the file).
     """
-    path = Path(path)
+    path = regular_file(path, "log file")
     name = str(path)
-    if not path.exists():
-        raise InputError(f"{name}: no such file")
-    if path.is_dir():
-        raise InputError(f"{name}: is a directory, not a log file")
     size = path.stat().st_size
     if size == 0:
         raise InputError(f"{name}: empty file, not an MCAP log")
