@@ -514,21 +514,29 @@ def design_multisine(
     lines = line_bins(fs, n, band_hz, grid, ratio, rng)
     rel = relative_amplitudes(lines * fs / n, shape)
     lines, rel = lines[rel > 0], rel[rel > 0]
+    if peak is not None and rms is not None:
+        raise InputError("give a peak or an RMS target, not both")
+    if peak is None and rms is None:
+        peak = DEFAULT_PEAK[kind]
+    target = peak if peak is not None else rms
+    what = "peak" if peak is not None else "RMS"
+    if not (np.isfinite(target) and target > 0):
+        raise InputError(f"target {what} must be positive, got {target!r}")
+    # The signal's power is at most 2 target^2 (the RMS never exceeds the peak): refuse,
+    # before the search, a level whose power float64 cannot hold.
+    with np.errstate(over="ignore"):
+        power = 2.0 * np.float64(target) ** 2
+    if not np.isfinite(power):
+        raise InputError(
+            f"target {what} {target:g} {KINDS[kind][1]} overflows float64 arithmetic (its"
+            " square is not a finite number); give a physical level"
+        )
     if phase_method == "optimised":
         phases = minimise_crest_factor(lines, rel, seed=seed, starts=starts).phases
     elif phase_method == "schroeder":
         phases = schroeder_phases(rel)
     else:
         phases = random_phases(lines.size, rng)
-    if peak is not None and rms is not None:
-        raise InputError("give a peak or an RMS target, not both")
-    if peak is None and rms is None:
-        peak = DEFAULT_PEAK[kind]
-    target = peak if peak is not None else rms
-    if not (np.isfinite(target) and target > 0):
-        raise InputError(
-            f"target {'peak' if peak is not None else 'RMS'} must be positive, got {target!r}"
-        )
     if peak is not None:
         scale = peak / np.max(np.abs(periodic_signal(lines, rel, phases, n)))
     else:

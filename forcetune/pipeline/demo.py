@@ -58,6 +58,13 @@ HISTORY_ITERATIONS = 3
 
 #: Acceptance targets of the bundled rigs (issue 6): magnitude and phase tolerance.
 TARGETS = {"paper-case1": Spec(0.02, 3.0), "paper-case2": Spec(0.01, 2.0)}
+#: Periods of the demo's position multisine played before the measured ones.  The
+#: structure of paper-case1 (the default rig) rings down slowly: its first measured period
+#: differs from the later ones in x_st by 16 % after one transient period of 8 s, 3.7 %
+#: after two, 0.18 % after four (still 31x the noise) and 0.04 % (4.5x) after five, so
+#: identify warns of a start-up transient; after six it is below the noise (0.8x).
+TRANSIENT_PERIODS = 6
+
 #: Spec for any other rig.
 DEFAULT_SPEC = Spec(0.02, 3.0)
 
@@ -272,7 +279,17 @@ def demo(
         return out
 
     stem = files["excitation"].with_suffix("")
-    ex = step("excite", lambda: excite(stem, rig=rig, formats=("csv",), seed=seed, force=force))
+    ex = step(
+        "excite",
+        lambda: excite(
+            stem,
+            rig=rig,
+            formats=("csv",),
+            seed=seed,
+            force=force,
+            transient_periods=TRANSIENT_PERIODS,
+        ),
+    )
     run = step(
         "simulate",
         lambda: simulate_to_log(
@@ -336,7 +353,6 @@ def demo(
         )
     else:
         files.pop("report")
-    files.pop("excitation_csv")
     files.update(
         {f"verify_{Path(f).stem}": Path(f) for f in ver.files if Path(f).suffix == ".mcap"}
     )

@@ -85,7 +85,7 @@ class SimulationResult:
             "rig": self.rig.name,
             "model": self.log.metadata["model"],
             "excitation_id": self.log.metadata["excitation_id"],
-            "seed": self.log.metadata["seed"],
+            "seed": int(self.log.metadata["seed"]) if self.log.metadata["seed"] else None,
             "noise": self.log.metadata["noise"] == "true",
             "samples": self.log.signal("x_p").n,
             "sample_rate_hz": self.log.signal("x_p").sample_rate_hz,

@@ -467,7 +467,8 @@ class Container:
 
     def t(self, ns: int) -> str:
         """``t=<s> s`` from :attr:`origin_ns`, for messages."""
-        return f"t={(ns - self.origin_ns) * 1e-9:.3f} s"
+        # + 0.0: a time that rounds to zero from below prints 0.000, not -0.000
+        return f"t={round((ns - self.origin_ns) * 1e-9, 3) + 0.0:.3f} s"
 
     def message_offsets(self, offset: int) -> list[np.ndarray]:
         """Message offsets the MessageIndex records of the chunk at ``offset`` list
