@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 
 import pytest
 
@@ -43,6 +44,11 @@ def test_demo_identifies_the_rig_and_passes_the_case2_target(case2):
     assert read_log(files["verify_force-multisine"]).mode == "force"
     assert "report" not in files
     assert set(s["steps_s"]) == {"excite", "simulate", "identify", "tune", "verify"}
+    # Every artefact is listed (issue 15), and the demo's own excitation has settled the
+    # structure before its measured periods: identify does not warn of a transient.
+    assert files["excitation_csv"].endswith("excitation.csv") and os.path.isfile(files["excitation_csv"])
+    assert result.excitation.excitation.transient_periods == 1  # case 2 settles within one
+    assert not [w for w in s["warnings"] if "start-up transient" in w] and s["notes"] == []
 
 
 def test_demo_refuses_to_replace_artefacts_without_force(cli, case2):

@@ -175,7 +175,7 @@ def demo(
     for reason in summary["reasons"]:
         typer.echo(f"  fail: {reason}")
     for n in summary["notes"]:
-        typer.echo(f"  band: {n}")
+        typer.echo(f"  {n}")  # each names its step (tune: ..., identify: ...)
     for w in summary["warnings"]:
         typer.echo(f"  note: {w}")
     typer.echo("\nArtefacts:")

@@ -37,6 +37,7 @@ from forcetune.pipeline.tune import SpecNotMet, TuneResult, tune
 from forcetune.pipeline.verify import HISTORY_LOG_FILES, LOG_FILES, VerifyResult, verify
 from forcetune.rig import DEFAULT_RIG, Rig, load_rig
 from forcetune.simulator.response import true_parameters
+from forcetune.sysid.model import IdentifiedModel
 
 #: The steps, in order, with what each one does (for progress displays).
 STEPS = {
@@ -58,12 +59,32 @@ HISTORY_ITERATIONS = 3
 
 #: Acceptance targets of the bundled rigs (issue 6): magnitude and phase tolerance.
 TARGETS = {"paper-case1": Spec(0.02, 3.0), "paper-case2": Spec(0.01, 2.0)}
-#: Periods of the demo's position multisine played before the measured ones.  The
-#: structure of paper-case1 (the default rig) rings down slowly: its first measured period
-#: differs from the later ones in x_st by 16 % after one transient period of 8 s, 3.7 %
-#: after two, 0.18 % after four (still 31x the noise) and 0.04 % (4.5x) after five, so
-#: identify warns of a start-up transient; after six it is below the noise (0.8x).
-TRANSIENT_PERIODS = 6
+#: Transient periods of the demo's position multisine when its first run shows a
+#: start-up transient.  The structure of paper-case1 (the default rig) rings down slowly:
+#: its first measured period differs from the later ones in x_st by 16 % after one
+#: transient period of 8 s, 3.7 % after two, 0.18 % after four (still 31x the noise),
+#: 0.04 % (4.5x) after five and below the noise (0.8x) after six.  The other bundled
+#: rigs settle within one, and keep the excitation of ``forcetune excite``'s defaults.
+SETTLED_TRANSIENT_PERIODS = 6
+
+
+def start_up_transient(model: IdentifiedModel) -> str | None:
+    """What identify found of a start-up transient in the measured periods, or None.
+
+    Parameters
+    ----------
+    model : IdentifiedModel
+        Its ``quality["transient"]`` entries (one per log and channel).
+    """
+    sig = [t for t in model.quality.get("transient", []) if t.get("significant")]
+    if not sig:
+        return None
+    worst = max(sig, key=lambda t: t["level"])
+    return (
+        f"the first measured period differed from the others by {100 * worst['level']:.3g} %"
+        f" in {worst['channel']} ({worst['ratio']:.3g}x noise): the structure had not settled"
+    )
+
 
 #: Spec for any other rig.
 DEFAULT_SPEC = Spec(0.02, 3.0)
@@ -273,34 +294,47 @@ def demo(
             progress(name, "start")
         t0 = time.perf_counter()
         out = fn()
-        step_s[name] = time.perf_counter() - t0
+        step_s[name] = step_s.get(name, 0.0) + time.perf_counter() - t0
         if progress:
             progress(name, "done")
         return out
 
     stem = files["excitation"].with_suffix("")
-    ex = step(
-        "excite",
-        lambda: excite(
-            stem,
-            rig=rig,
-            formats=("csv",),
-            seed=seed,
-            force=force,
-            transient_periods=TRANSIENT_PERIODS,
-        ),
-    )
-    run = step(
-        "simulate",
-        lambda: simulate_to_log(
-            files["position_log"], rig=rig, excitation=ex.excitation, seed=seed + 1, force=force
-        ),
-    )
-    ident = step(
-        "identify",
-        lambda: identify(read_logs([run.path]), out=files["model"], force=force),
-    )
     notes: list[str] = []
+
+    def position_run(
+        transient_periods: int, replace: bool
+    ) -> tuple[ExciteResult, SimulateRun, IdentifyResult]:
+        ex = step(
+            "excite",
+            lambda: excite(
+                stem, rig=rig, formats=("csv",), seed=seed, force=replace,
+                transient_periods=transient_periods,
+            ),
+        )  # fmt: skip
+        run = step(
+            "simulate",
+            lambda: simulate_to_log(
+                files["position_log"], rig=rig, excitation=ex.excitation, seed=seed + 1,
+                force=replace,
+            ),
+        )  # fmt: skip
+        ident = step(
+            "identify",
+            lambda: identify(read_logs([run.path]), out=files["model"], force=replace),
+        )
+        return ex, run, ident
+
+    ex, run, ident = position_run(1, force)
+    transient = start_up_transient(ident.model)
+    if transient is not None:
+        # What identify's warning asks for: more transient periods (these files are the
+        # demo's own, written a moment ago).
+        notes.append(
+            f"identify: {transient}; excited again with {SETTLED_TRANSIENT_PERIODS} transient"
+            " periods"
+        )
+        ex, run, ident = position_run(SETTLED_TRANSIENT_PERIODS, True)
 
     def run_tune() -> TuneResult:
         kwargs = dict(
