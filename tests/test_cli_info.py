@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 from logsynth import T0_NS, synthetic_log
 
@@ -73,8 +75,9 @@ def test_info_bad_input(cli, tmp_path):
     ]:
         r = cli("info", path, "--json")
         assert r.code == 2
-        assert r.out == ""
         assert r.err.count("\n") == 1 and text in r.err
+        # --json: the error is a JSON object on stdout as well (issue 15)
+        assert json.loads(r.out) == {"error": r.err.strip(), "exit_status": 2}
 
 
 def test_describe_without_file():

@@ -133,7 +133,8 @@ def test_over_limit_excitation_is_refused_and_the_interlock_still_stops_a_run(cl
     write_excitation(big, tmp_path / "big", formats=())
     out = tmp_path / "trip.mcap"
     r = cli("simulate", "-e", tmp_path / "big.json", "--out", out, "--json")
-    assert r.code == 2 and r.out == "" and r.err.count("\n") == 1
+    assert r.code == 2 and r.err.count("\n") == 1
+    assert json.loads(r.out) == {"error": r.err.strip(), "exit_status": 2}
     assert "exceeds the rig's limits" in r.err and "stroke" in r.err
     assert not out.exists()
     # What gets past the check (here the library call, which does not check) meets the

@@ -288,7 +288,10 @@ def test_usage_errors_are_one_line_exit_2(cli, models, tmp_path):
         ("excite", "--band", "a", "b", "--json"),
     ):
         r = cli(*args)
-        assert r.code == 2 and r.err.count("\n") == 1 and r.out == "", (args, r.err)
+        assert r.code == 2 and r.err.count("\n") == 1, (args, r.err)
+        # with --json the error is a JSON object on stdout too (issue 15); otherwise nothing
+        want = {"error": r.err.strip(), "exit_status": 2} if "--json" in args else None
+        assert (json.loads(r.out) if r.out else None) == want, (args, r.out)
         assert r.err.startswith(f"forcetune {args[0]}: ")
     r = cli("tune", models[2], "--out", tmp_path / "c.json", "--internal-delay", "100")
     assert r.code == 2 and "internal delay must be between 0 and 0.25 s" in r.err

@@ -463,6 +463,8 @@ def load_channel_map(path: str | os.PathLike) -> ChannelMap:
     InputError
         Missing file, not TOML, or an invalid entry (one line naming file, key, value).
     """
+    if not os.path.exists(path):
+        raise InputError(f"{path}: no such channel map file")
     p = regular_file(path, "channel map file")
     try:
         data = tomllib.loads(p.read_text(encoding="utf-8"))

@@ -174,8 +174,10 @@ def read_table(
     InputError
         Missing, empty or not a text file, no header, or one column only.
     """
-    p = regular_file(path, "log file")
-    name = str(p)
+    name = str(path)
+    if not os.path.exists(path):
+        raise InputError(f"{name}: no such file")
+    p = regular_file(path, "log file")  # a FIFO or a device: refused before it is opened
     data = p.read_bytes()
     if b"\x00" in data:
         raise InputError(f"{name}: not a text file (it holds NUL bytes; a CSV log is UTF-8 text)")

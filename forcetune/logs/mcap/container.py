@@ -596,8 +596,12 @@ def open_mcap(path: str | os.PathLike, *, check_crc: bool = True) -> Iterator[Co
     InputError
         Missing, empty or not an MCAP file (one line naming the file).
     """
-    path = regular_file(path, "log file")
     name = str(path)
+    if not os.path.exists(path):
+        raise InputError(f"{name}: no such file")
+    if os.path.isdir(path):
+        raise InputError(f"{name}: is a directory, not a log file")
+    path = regular_file(path, "log file")  # a FIFO or a device: refused before it is opened
     size = path.stat().st_size
     if size == 0:
         raise InputError(f"{name}: empty file, not an MCAP log")
