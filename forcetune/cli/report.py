@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import typer
@@ -57,6 +58,8 @@ def report(
             progress=progress,
         )
     s = result.summary()
+    for w in s["warnings"]:  # on stderr, where a script or a terminal sees them
+        print(f"forcetune: warning: {w}", file=sys.stderr)
     if json_out:
         print_json(s)
         return
@@ -68,8 +71,6 @@ def report(
     )
     if s["verify_pass"] is not None:
         typer.echo(f"verify: {'PASS' if s['verify_pass'] else 'FAIL'}")
-    for w in s["warnings"]:
-        typer.echo(f"warning: {w}")
     typer.echo(f"wrote {result.path}")
     if result.pdf is not None:
         typer.echo(f"wrote {result.pdf}")

@@ -73,10 +73,10 @@ import os
 import re
 import tomllib
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 from forcetune.errors import InputError
+from forcetune.fileio import regular_file
 from forcetune.logs.log import SIGNALS
 from forcetune.number_text import DECIMAL_MARKS
 
@@ -506,9 +506,9 @@ def load_channel_map(path: str | os.PathLike) -> ChannelMap:
     InputError
         Missing file, not TOML, or an invalid entry (one line naming file, key, value).
     """
-    p = Path(path)
-    if not p.is_file():
-        raise InputError(f"{p}: no such channel map file")
+    if not os.path.exists(path):
+        raise InputError(f"{path}: no such channel map file")
+    p = regular_file(path, "channel map file")
     try:
         data = tomllib.loads(p.read_text(encoding="utf-8"))
     except UnicodeDecodeError:

@@ -26,6 +26,7 @@ from forcetune.verify.check import (
     measure_random,
     run_force_test,
 )
+from forcetune.verify.perturb import check_count
 
 
 def check_options(
@@ -38,8 +39,7 @@ def check_options(
     for name, v, lo in (("periods", periods, 2), ("transient periods", transient_periods, 1)):
         if int(v) != v or v < lo:
             raise InputError(f"{name} must be a whole number of at least {lo}, got {v!r}")
-    if int(perturb) != perturb or perturb < 0:
-        raise InputError(f"--perturb must be a non-negative whole number, got {perturb!r}")
+    check_count(perturb)
     if perturb_pass is not None and not (0.0 < perturb_pass <= 1.0):
         raise InputError(f"--perturb-pass must be a fraction in (0, 1], got {perturb_pass!r}")
     if perturb_pass is not None and perturb == 0:

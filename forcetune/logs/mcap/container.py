@@ -32,7 +32,6 @@ import zlib
 from collections.abc import Iterator
 from concurrent.futures import Executor, Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 from mcap.opcode import Opcode
@@ -48,6 +47,7 @@ from mcap.records import (
 )
 
 from forcetune.errors import InputError
+from forcetune.fileio import regular_file
 from forcetune.logs.mcap import records
 from forcetune.logs.mcap.records import PREFIX, ChunkError, RecordError
 
@@ -467,7 +467,8 @@ class Container:
 
     def t(self, ns: int) -> str:
         """``t=<s> s`` from :attr:`origin_ns`, for messages."""
-        return f"t={(ns - self.origin_ns) * 1e-9:.3f} s"
+        # + 0.0: a time that rounds to zero from below prints 0.000, not -0.000
+        return f"t={round((ns - self.origin_ns) * 1e-9, 3) + 0.0:.3f} s"
 
     def message_offsets(self, offset: int) -> list[np.ndarray]:
         """Message offsets the MessageIndex records of the chunk at ``offset`` list
@@ -595,12 +596,12 @@ def open_mcap(path: str | os.PathLike, *, check_crc: bool = True) -> Iterator[Co
     InputError
         Missing, empty or not an MCAP file (one line naming the file).
     """
-    path = Path(path)
     name = str(path)
-    if not path.exists():
+    if not os.path.exists(path):
         raise InputError(f"{name}: no such file")
-    if path.is_dir():
+    if os.path.isdir(path):
         raise InputError(f"{name}: is a directory, not a log file")
+    path = regular_file(path, "log file")  # a FIFO or a device: refused before it is opened
     size = path.stat().st_size
     if size == 0:
         raise InputError(f"{name}: empty file, not an MCAP log")
