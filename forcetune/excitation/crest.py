@@ -79,7 +79,10 @@ class _Grid:
     """Evaluation grid of ``m`` points per period with the Lp objective and its gradient.
 
     The objective works on a batch of phase vectors at once (one row per candidate): the
-    FFTs and the elementwise work of many small problems are then one call each.
+    FFTs and the elementwise work of many small problems are then one call each.  Its
+    arrays are kept between calls (:meth:`_work`): allocating a fresh megabyte-sized array
+    for every step costs its page faults each time, which made a first design in a new
+    process take twice as long as the next one.
     """
 
     def __init__(self, lines: np.ndarray, amplitudes: np.ndarray, m: int):
@@ -87,6 +90,20 @@ class _Grid:
         self.amplitudes = amplitudes
         self.m = m
         self._scale = amplitudes * (m / 2)
+        self._buffers: dict[str, np.ndarray] = {}
+        self._rows = 0
+
+    def _work(self, rows: int) -> dict[str, np.ndarray]:
+        """Work arrays for ``rows`` candidates (views of arrays kept for the largest batch)."""
+        if rows > self._rows:
+            h = self.m // 2 + 1
+            self._buffers = {
+                "spec": np.zeros((rows, h), dtype=complex),
+                "spec_g": np.empty((rows, h), dtype=complex),
+                **{k: np.empty((rows, self.m)) for k in ("x", "a", "y")},
+            }
+            self._rows = rows
+        return {k: v[:rows] for k, v in self._buffers.items()}
 
     def signals(self, phases: np.ndarray) -> np.ndarray:
         """One period of each row's multisine, shape ``(B, m)``, from phases ``(B, K)``."""
@@ -106,16 +123,19 @@ class _Grid:
         Samples are floored at ``peak * 1e-14**(1/p)``: below that they contribute nothing
         at double precision, and the floor keeps ``y**(p-1)`` out of the subnormal range.
         """
+        w = self._work(phases.shape[0])
         e = np.exp(1j * phases)
-        spec = np.zeros((phases.shape[0], self.m // 2 + 1), dtype=complex)
-        spec[:, self.lines] = self._scale * e
-        x = irfft(spec, self.m, axis=-1)
-        a = np.abs(x)
+        w["spec"][:, self.lines] = self._scale * e  # the other bins stay zero
+        x = np.fft.irfft(w["spec"], self.m, axis=-1, out=w["x"])
+        a = np.abs(x, out=w["a"])
         peak = a.max(axis=-1, keepdims=True)
-        y = np.maximum(a / peak, 10.0 ** (-14.0 / p))
-        yp = y ** (p - 1)
-        s = (yp * y).sum(axis=-1, keepdims=True)
-        spec_g = rfft(np.copysign(yp, x) / (s * peak), axis=-1)
+        y = np.divide(a, peak, out=w["y"])
+        np.maximum(y, 10.0 ** (-14.0 / p), out=y)
+        yp = np.power(y, p - 1, out=w["a"])
+        s = np.einsum("ij,ij->i", yp, y)[:, None]
+        g = np.copysign(yp, x, out=w["y"])
+        g /= s * peak
+        spec_g = np.fft.rfft(g, axis=-1, out=w["spec_g"])
         grad = -self.amplitudes * np.imag(e * np.conj(spec_g[:, self.lines]))
         return np.log(s[:, 0]) / p + np.log(peak[:, 0]), grad
 
