@@ -240,3 +240,28 @@ def test_definition_numbers_are_json_numbers(key, value, message):
     d[key] = value
     with pytest.raises(InputError, match=re.escape(message)):
         Multisine.from_dict(d)
+
+
+def test_polish_linearises_a_bounded_number_of_peaks(monkeypatch):
+    """A long period has hundreds of near-peak maxima; the polish's LP takes the largest
+    POLISH_PEAKS of them (its cost grows with its rows: 20 s on a 625-line grid before).
+    Here the cap is set below the 12 maxima a Schroeder signal has above 95 % of its peak."""
+    import forcetune.excitation.crest as crest
+
+    rows = []
+
+    def recording(c, A_ub, b_ub, bounds, method):
+        rows.append(A_ub.shape[0])
+        return linprog(c, A_ub=A_ub, b_ub=b_ub, bounds=bounds, method=method)
+
+    from scipy.optimize import linprog
+
+    monkeypatch.setattr(crest, "linprog", recording)
+    monkeypatch.setattr(crest, "POLISH_PEAKS", 5)
+    lines = np.arange(4, 1254)
+    phases = crest.schroeder_phases(np.ones(lines.size))
+    grid = crest._Grid(lines, np.ones(lines.size), crest._grid_size(lines, 16))
+    exact = crest._Grid(lines, np.ones(lines.size), crest._grid_size(lines, 64))
+    _, cf = crest._polish(grid, exact, phases, 1)
+    assert rows == [5]
+    assert cf <= crest_factor(exact.signal(phases))

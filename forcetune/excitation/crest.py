@@ -39,6 +39,10 @@ P_BLOCKS = (
     tuple(2 ** (i / 2) for i in range(12, 16)),
     tuple(2 ** (i / 2) for i in range(16, 21)),
 )
+#: Peaks the minimax polish linearises at most (the largest; 172 above 95 % of the peak on
+#: the 157-line reference grid).  Its LP grows with them: on a 625-line grid (32 s period)
+#: the ~600 peaks made the polish take 20 s.
+POLISH_PEAKS = 256
 #: Evaluation grid of the Lp objective, points per cycle of the highest line, by the
 #: largest ``p`` it serves: ``|x|^p`` has ``p`` times the bandwidth of ``x``, but its sum
 #: is dominated by the few samples near the peaks, which a coarse grid already resolves
@@ -331,6 +335,8 @@ def _polish(
     for _ in range(iterations):
         a = np.abs(x)
         peaks = np.flatnonzero((a >= np.roll(a, 1)) & (a >= np.roll(a, -1)) & (a > 0.95 * a.max()))
+        if peaks.size > POLISH_PEAKS:  # the largest ones: the LP's cost grows with its rows
+            peaks = np.sort(peaks[np.argsort(-a[peaks], kind="stable")[:POLISH_PEAKS]])
         jac = -grid.amplitudes * np.sin(np.outer(peaks, w) + phases)
         sign = np.sign(x[peaks])[:, None]
         a_ub = np.hstack([sign * jac, -np.ones((peaks.size, 1))])
