@@ -247,7 +247,9 @@ def cases(full: Path | None) -> list[Case]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--timeout", type=float, default=60.0)
-    ap.add_argument("--forcetune", default=shutil.which("forcetune") or "forcetune")
+    beside = Path(sys.executable).with_name("forcetune")  # the interpreter's own install
+    default = str(beside) if beside.exists() else shutil.which("forcetune") or "forcetune"
+    ap.add_argument("--forcetune", default=default, help="the command to test")
     opts = ap.parse_args()
     exe = [os.path.abspath(opts.forcetune) if os.sep in opts.forcetune else opts.forcetune]
     with tempfile.TemporaryDirectory(prefix="bad-inputs-") as tmp:
