@@ -8,6 +8,7 @@ import os
 import pytest
 
 from forcetune.logs import read_log
+from forcetune.pipeline.demo import SETTLED_TRANSIENT_PERIODS, start_up_transient
 from forcetune.sysid.model import load_model
 
 
@@ -47,8 +48,13 @@ def test_demo_identifies_the_rig_and_passes_the_case2_target(case2):
     # Every artefact is listed (issue 15), and the demo's own excitation has settled the
     # structure before its measured periods: identify does not warn of a transient.
     assert files["excitation_csv"].endswith("excitation.csv") and os.path.isfile(files["excitation_csv"])
-    assert result.excitation.excitation.transient_periods == 1  # case 2 settles within one
-    assert not [w for w in s["warnings"] if "start-up transient" in w] and s["notes"] == []
+    # A first run whose identification shows a start-up transient is excited again with
+    # more transient periods (and the notes say so); the model kept shows none.
+    periods = result.excitation.excitation.transient_periods
+    assert periods in (1, SETTLED_TRANSIENT_PERIODS)
+    assert len(s["notes"]) == (periods != 1) and all("excited again" in n for n in s["notes"])
+    assert start_up_transient(load_model(files["model"])) is None
+    assert not [w for w in s["warnings"] if "start-up transient" in w]
 
 
 def test_demo_refuses_to_replace_artefacts_without_force(cli, case2):
