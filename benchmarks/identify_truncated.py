@@ -24,11 +24,16 @@ from __future__ import annotations
 import argparse
 import collections
 import re
+import sys
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+
+import damage
 
 from forcetune.errors import InputError
 from forcetune.excitation import design_multisine
@@ -36,42 +41,6 @@ from forcetune.logs import open_log, write_log
 from forcetune.pipeline.identify import identify
 from forcetune.rig import load_rig
 from forcetune.simulator import simulate
-
-CSV_MAP = """format = "forcetune.channel_map/1"
-[time]
-source = "time_s"
-unit = "s"
-rate_hz = 1024.0
-[csv]
-delimiter = ";"
-[signals.x_cmd]
-column = "cmd_mm"
-scale = 0.001
-[signals.x_p]
-column = "piston_mm"
-scale = 0.001
-[signals.x_st]
-column = "struct_mm"
-scale = 0.001
-[signals.f]
-column = "force_kN"
-scale = 1000.0
-"""
-
-
-def parameters(model) -> tuple[np.ndarray, np.ndarray]:
-    st, co = model.structure, model.compliance
-    p = np.array([model.inner_loop.tau_s, st.m_st, st.c_st, st.k_st, co.k_lc])
-    return p, np.sqrt(np.diag(model.covariance))
-
-
-def controller_csv(log) -> bytes:
-    fs, _, v = log.aligned(["x_cmd", "x_p", "x_st", "f"])
-    t = np.arange(v.shape[1]) / fs
-    rows = np.column_stack([t, 1e3 * v[0], 1e3 * v[1], 1e3 * v[2], 1e-3 * v[3]])
-    lines = ["time_s;cmd_mm;piston_mm;struct_mm;force_kN"]
-    lines += [f"{a:.7f};{b:.6f};{c:.6f};{d:.6f};{e:.7f}" for a, b, c, d, e in rows]
-    return ("\n".join(lines) + "\n").encode()
 
 
 def reason(message: str) -> str:
@@ -91,7 +60,7 @@ def main() -> None:
     rng = np.random.default_rng(0)
     with tempfile.TemporaryDirectory() as tmp:
         d = Path(tmp)
-        (d / "map.toml").write_text(CSV_MAP)
+        (d / "map.toml").write_text(damage.CONTROLLER_MAP)
         for rig_name in ("paper-case1", "paper-case2"):
             rig = load_rig(rig_name)
             for cut in ("mcap", "csv-lines", "csv-bytes"):
@@ -105,11 +74,11 @@ def main() -> None:
                         blob = write_log(log, d / "intact.mcap", chunk_size=1 << 16, force=True)
                         blob = blob.read_bytes()
                     else:
-                        blob = controller_csv(log)
+                        blob = damage.controller_csv(log)
                     cmap = d / "map.toml" if fmt == "csv" else None
                     path = d / f"cut.{fmt}"
                     path.write_bytes(blob)
-                    p0, s0 = parameters(
+                    p0, s0 = damage.parameter_arrays(
                         identify([open_log(path, cmap)], excitation=ms, dynamic=False).model
                     )
                     for keep in rng.integers(0, len(blob) + 1, size=args.cuts):
@@ -125,7 +94,7 @@ def main() -> None:
                         finally:
                             t_id += time.perf_counter() - t0
                             n_cuts += 1
-                        p, s = parameters(m)
+                        p, s = damage.parameter_arrays(m)
                         z_own.append(np.max(np.abs(p - p0) / s))
                         z_intact.append(np.max(np.abs(p - p0) / s0))
                         # Nested (a subset of the intact data): where the std is the

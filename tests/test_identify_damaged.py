@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import os
 
+import damage
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, example, given, settings
@@ -33,48 +34,6 @@ EXAMPLES = int(os.environ.get("FORCETUNE_DAMAGE_EXAMPLES", "4"))
 N_SIGMA = 3.0
 PARAMETERS = ("tau_s", "m_st", "c_st", "k_st", "k_lc")
 
-CSV_MAP = """format = "forcetune.channel_map/1"
-[time]
-source = "time_s"
-unit = "s"
-rate_hz = 1024.0
-[csv]
-delimiter = ";"
-[signals.x_cmd]
-column = "cmd_mm"
-scale = 0.001
-unit = "m"
-[signals.x_p]
-column = "piston_mm"
-scale = 0.001
-unit = "m"
-[signals.x_st]
-column = "struct_mm"
-scale = 0.001
-unit = "m"
-[signals.f]
-column = "force_kN"
-scale = 1000.0
-unit = "N"
-"""
-
-
-def parameters(model) -> tuple[np.ndarray, np.ndarray]:
-    """``(tau_s, m_st, c_st, k_st, k_lc)`` and their standard deviations."""
-    st_, co = model.structure, model.compliance
-    values = [model.inner_loop.tau_s, st_.m_st, st_.c_st, st_.k_st, co.k_lc]
-    return np.array(values), np.sqrt(np.diag(model.covariance))
-
-
-def controller_csv(log) -> bytes:
-    """The log as a rig controller exports it: ';'-separated, mm and kN, 1024 Hz."""
-    fs, _, v = log.aligned(["x_cmd", "x_p", "x_st", "f"])
-    t = np.arange(v.shape[1]) / fs
-    rows = np.column_stack([t, 1e3 * v[0], 1e3 * v[1], 1e3 * v[2], 1e-3 * v[3]])
-    lines = ["time_s;cmd_mm;piston_mm;struct_mm;force_kN"]
-    lines += [f"{a:.7f};{b:.6f};{c:.6f};{d:.6f};{e:.7f}" for a, b, c, d, e in rows]
-    return ("\n".join(lines) + "\n").encode()
-
 
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
@@ -85,13 +44,15 @@ def run(tmp_path_factory):
     )
     log = simulate(load_rig("paper-case1"), ms, seed=3).log
     native = write_log(log, d / "run.mcap", chunk_size=1 << 16).read_bytes()
-    (d / "map.toml").write_text(CSV_MAP)
-    data = {"mcap": native, "csv": controller_csv(log)}
+    (d / "map.toml").write_text(damage.CONTROLLER_MAP)
+    data = {"mcap": native, "csv": damage.controller_csv(log)}
     intact = {}
     for fmt, blob in data.items():
         path = d / f"intact.{fmt}"
         path.write_bytes(blob)
-        intact[fmt] = parameters(identify(_read(path, d), excitation=ms, dynamic=False).model)
+        intact[fmt] = damage.parameter_arrays(
+            identify(_read(path, d), excitation=ms, dynamic=False).model
+        )
     return {"dir": d, "excitation": ms, "data": data, "intact": intact}
 
 
@@ -109,7 +70,7 @@ def _check_cut(run, tmp_path, fmt: str, keep: int) -> str:
         text = str(exc)
         assert "\n" not in text and text, text
         return "refused"
-    p, s = parameters(model.model)
+    p, s = damage.parameter_arrays(model.model)
     p0, _ = run["intact"][fmt]
     z = (p - p0) / s
     worst = int(np.argmax(np.abs(z)))
