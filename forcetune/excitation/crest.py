@@ -95,18 +95,16 @@ class _Grid:
         self.m = m
         self._scale = amplitudes * (m / 2)
         self._buffers: dict[str, np.ndarray] = {}
-        self._rows = 0
 
     def _work(self, rows: int) -> dict[str, np.ndarray]:
         """Work arrays for ``rows`` candidates (views of arrays kept for the largest batch)."""
-        if rows > self._rows:
+        if not self._buffers or rows > self._buffers["x"].shape[0]:
             h = self.m // 2 + 1
             self._buffers = {
                 "spec": np.zeros((rows, h), dtype=complex),
                 "spec_g": np.empty((rows, h), dtype=complex),
                 **{k: np.empty((rows, self.m)) for k in ("x", "a", "y")},
             }
-            self._rows = rows
         return {k: v[:rows] for k, v in self._buffers.items()}
 
     def signals(self, phases: np.ndarray) -> np.ndarray:
