@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import sys
 
-import forcetune as ft
 from forcetune.cli.progress import progress_display
 from forcetune.pipeline import excite, identify, simulate, tune
 from forcetune.progress import Steps
@@ -53,7 +52,6 @@ def test_the_chain_reports_its_steps(tmp_path):
         assert rec[3].events == [("tune", "start"), ("tune", "done")]
     else:
         assert rec[3].steps() == list(tune.STEPS)
-    assert ft  # the package imports the stages lazily
 
 
 def test_display_only_on_a_terminal_and_never_with_json(capsys, monkeypatch):
