@@ -451,6 +451,7 @@ def test_force_excitation_stroke_check(cli, models, tmp_path):
         *PREDICTIVE,
         "--mc",
         "0",
+        "--force",  # today's form on case 2 is worse than C2 = 1 near 10 Hz: not the point
         "--json",
     )
     assert r.code == 0, r.err

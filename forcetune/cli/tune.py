@@ -279,7 +279,8 @@ def tune(
     ),
     json_out: bool = typer.Option(False, "--json", help="Print a machine-readable summary."),
 ) -> None:
-    """Design the outer-loop compensator (G_r, G_y, and G_f with force feedback) and write it.
+    """Design the outer-loop compensator (G_r, G_y, and G_f with force feedback) for an
+    identified rig and write it.
 
     Exit status: 0 written; 1 refused (unstable within twice the drift ranges, fewer than
     95 % of the drifted rigs within the robust spec, the spec not met over the band, worse

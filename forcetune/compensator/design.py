@@ -163,6 +163,9 @@ def resolve_setting(
     if fs is None:
         fs = float(model_fs) if model_fs else DEFAULT_SAMPLE_RATE_HZ
     fs = float(fs)
+    prewarp = options.classic.prewarp_hz
+    if prewarp is not None and prewarp >= fs / 2:
+        raise InputError(f"prewarp frequency {prewarp:g} Hz is not below Nyquist ({fs / 2:g} Hz)")
     if model_fs and abs(float(model_fs) - fs) > 1e-9 * fs:
         warnings.append(
             f"the model's FRFs were measured at {float(model_fs):g} Hz but the compensator"
@@ -592,18 +595,60 @@ def spring_lever(
     return tried
 
 
-def band_lever(attain: Attainability) -> Lever | None:
-    """A narrower band as a lever."""
+#: Redesigns a band lever may make: each narrows the band to what the last one met.
+BAND_LEVER_TRIES = 3
+
+
+def band_lever(
+    model: IdentifiedModel,
+    attain: Attainability,
+    options: TuneOptions,
+    setting: Setting,
+    excitation: Multisine | None,
+) -> Lever | None:
+    """A narrower band as a lever, checked by designing for it.
+
+    The attainable band is where the design made for the whole band meets both specs; a
+    design made for the narrower band is a different design (its filters, its choice), so
+    it is made and judged as ``tune --band`` would (with its Monte Carlo and checks).  If it
+    misses, the band it does meet is tried in turn, up to :data:`BAND_LEVER_TRIES` designs;
+    the lever says ``meets`` only of a design that was made and met both specs.
+    """
     if attain.met or attain.attainable_band_hz is None:
         return None
-    lo, hi = attain.attainable_band_hz
-    return Lever(
-        "narrower band",
-        f"track over {lo:g}-{hi:g} Hz (--band {lo:g} {hi:g}), where both specs are met",
-        f"--band {lo:g} {hi:g}",
-        True,
-        {"band_hz": [lo, hi]},
-    )
+    band = attain.attainable_band_hz
+    tried = None
+    for _ in range(BAND_LEVER_TRIES):
+        lo, hi = (float(v) for v in band)
+        try:
+            r = design(model, replace(options, band_hz=(lo, hi)), rig=setting.rig,
+                       excitation=excitation, force=True, find_levers=False)  # fmt: skip
+        except InputError:  # too few lines left in the band
+            break
+        a = r.chosen.assessment
+        ok = r.control_met and (r.stroke is None or r.stroke.ok is not False)
+        tried = Lever(
+            "narrower band",
+            f"track over {lo:g}-{hi:g} Hz (--band {lo:g} {hi:g}): designed for that band,"
+            f" predicted {a.nominal_fraction:.2g} of the spec and {a.robust_fraction:.2g} of"
+            " the robust spec" + ("" if ok else " (still short: " + _short_of(r) + ")"),
+            f"--band {lo:g} {hi:g}",
+            ok,
+            {"band_hz": [lo, hi]},
+            {"nominal_fraction": a.nominal_fraction, "robust_fraction": a.robust_fraction},
+        )
+        nxt = r.attainability.attainable_band_hz
+        if ok or nxt is None or tuple(nxt) == (lo, hi) or nxt[1] >= hi:
+            break
+        band = nxt
+    return tried
+
+
+def _short_of(result: TuneResult) -> str:
+    """Why a lever's design does not meet both specs, in a few words."""
+    overridden = [w[len("written despite: "):] for w in result.warnings
+                  if w.startswith("written despite: ")]  # fmt: skip
+    return "; ".join(overridden) or result.attainability.message()
 
 
 def _levers(
@@ -626,7 +671,7 @@ def _levers(
         lever = spring_lever(model, options, setting, excitation)
         if lever is not None:
             out.append(lever)
-    lever = band_lever(attain)
+    lever = band_lever(model, attain, options, setting, excitation)
     if lever is not None:
         out.append(lever)
     return out
@@ -661,7 +706,12 @@ def refusals(chosen: Candidate, checks: Checks) -> list[str]:
     out = []
     s = checks.stability
     if not s.stable:
-        out.append("unstable design: " + s.reason())
+        remedy = (
+            "; the predictive form (--form predictive) is stable for any structure"
+            if chosen.name == "smith" and not s.filters_stable
+            else ""
+        )
+        out.append("unstable design: " + s.reason() + remedy)
     if checks.stroke is not None and checks.stroke.ok is False:
         out.append("over-stroke: " + checks.stroke.describe())
     if checks.worse_than_c2_one is not None:

@@ -241,8 +241,8 @@ class TuneResult:
                 "worst_drifted_hz": a.worst_hz,
                 "sensitivity": {} if mc is None else dict(mc.sensitivity),
             },
-            "design": self.chosen.coefficients.model.get("design", {})
-            if isinstance(self.chosen.coefficients.model, dict)
+            "design": self.coefficients.model.get("design", {})
+            if isinstance(self.coefficients.model, dict)
             else {},
             "synthesis": None if syn is None else syn.to_dict(),
             "choice": {
