@@ -68,11 +68,7 @@ LEAVES = {name: build for name, _, build in leaf_commands()}
 
 
 #: Commands whose listed help is known to differ from their own (product bugs).
-LISTED_HELP_BUGS = {
-    "tune": "product bug: forcetune/cli/app.py COMMANDS['tune'] still lists 'Design the"
-    " outer-loop compensator (G_r, G_y) for an identified rig and write it.' while the"
-    " command's own help says '(G_r, G_y, and G_f with force feedback) and write it.'",
-}
+LISTED_HELP_BUGS: dict[str, str] = {}
 
 
 @pytest.mark.parametrize(

@@ -124,12 +124,6 @@ def test_default_run_writes_four_files_and_the_json_contract(case1_run):
     assert any(w.startswith("written despite: ") for w in s["warnings"])
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="product bug: compensator.tune_result.TuneResult.summary reads 'design' from"
-    " self.chosen.coefficients.model (the candidate's, which holds no record) instead of"
-    " self.coefficients.model: tune --json's 'design' is always {}",
-)
 def test_json_design_is_the_files_design_record(case1_run):
     out, s = case1_run
     assert s["design"] == json.loads(out.read_text())["model"]["design"]
@@ -407,12 +401,6 @@ def test_unstable_design_exits_1_and_writes_nothing(cli, models, tmp_path):
     assert out.exists()
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="regression of issue 23's remedies: compensator.design.refusals no longer adds"
-    " '; the predictive form (--form predictive) is stable for any structure' when the"
-    " Smith form's own filters are unstable",
-)
 def test_unstable_smith_form_names_its_remedy(cli, models, tmp_path):
     r = cli("tune", models[1], "--out", tmp_path / "s.json", "--form", "smith", "--mc", "0")
     assert r.code == 1 and "--form predictive" in r.err
@@ -523,7 +511,8 @@ def r_json_delay(r) -> float:
 
 
 def test_human_readable_output(cli, models, tmp_path):
-    r = cli("tune", models[2], "--out", tmp_path / "c.json", *PREDICTIVE, "--mc", "20")
+    # Forced: today's form on case 2 is 0.6 % worse than C2 = 1 near 10.5 Hz (refused).
+    r = cli("tune", models[2], "--out", tmp_path / "c.json", *PREDICTIVE, "--mc", "20", "--force")
     assert r.code == 0, r.err
     first = r.out.splitlines()[0]
     assert first.startswith(
@@ -573,6 +562,7 @@ def test_objective_and_spec_options(cli, models, tmp_path):
         *PREDICTIVE,
         "--mc",
         "0",
+        "--force",  # today's form on case 2 is worse than C2 = 1 near 10.5 Hz (refused)
         "--json",
     )
     assert r.code == 0, r.err

@@ -260,21 +260,27 @@ def test_lagging_rig_needs_more_command_gain_for_the_whole_band():
     assert wide.chosen.classic.design.equaliser is not None
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="product bug: compensator.design.attainability names the widest prefix of the"
-    " band where the design made for the whole band meets both specs (0.5-2.75 Hz on"
-    " lagging-loop), but a rerun with that --band redesigns (predictor corner, internal"
-    " model) and is refused again (SpecNotMet, robust fraction 1.24; with the Monte Carlo,"
-    " unstable at a corner of twice the drift): the lever's 'meets' is not what it delivers",
-)
-def test_lagging_rig_is_tracked_over_the_band_tune_names():
+def test_the_band_lever_is_what_a_design_for_that_band_delivers():
+    """The band tune names on lagging-loop (below the structure's 3.08 Hz, where the
+    design made for 0.5-20 Hz meets both specs) is designed for before it is offered: the
+    lever's numbers and its ``meets`` are that design's.  Over that band today's form
+    tracks the simulator's rig to 0.02 % (the predictor's corner held above the coupled
+    resonance, classic.PREDICTOR_RESONANCE_FACTOR) but keeps only 0.18 from -1 (0.3
+    asked): the lever says so instead of promising the band."""
     with pytest.raises(SpecNotMet) as err:
         design(model("lagging-loop"), classic(), rig="lagging-loop")
-    lo, hi = err.value.attainability.attainable_band_hz
+    (lever,) = [lv for lv in err.value.levers if lv.kind == "narrower band"]
+    lo, hi = lever.values["band_hz"]
+    assert lo == 0.5 and hi < 3.08
     again = design(model("lagging-loop"), classic().replace(band_hz=(lo, hi)),
-                   rig="lagging-loop")  # fmt: skip
-    assert again.spec_met
+                   rig="lagging-loop", force=True, find_levers=False)  # fmt: skip
+    assert lever.meets == again.control_met
+    a = again.chosen.assessment
+    assert lever.predicted == {
+        "nominal_fraction": a.nominal_fraction, "robust_fraction": a.robust_fraction
+    }  # fmt: skip
+    assert again.spec_met and not again.chosen.margins_met(again.requirements)
+    assert not lever.meets and "least distance to -1" in lever.text
     f = F[F <= hi]
     h = force_frf(load_rig("lagging-loop"), again.coefficients, f)["f"]
     t = tracking_error(f, h, again.designed_delay_s)

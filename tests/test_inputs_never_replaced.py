@@ -52,6 +52,7 @@ NOT_FILES = {
     "excite": {"grid", "shape", "kind", "phases", "formats"},
     "iterate": HISTORY_COLUMNS,
     "tune": {"form", "force_feedback", "delay_method", "inner_loop", "equalise", "objective"},
+    "spring": {"force_feedback"},
     "simulate": {"mode", "fmt"},
     "verify": {"perturb_range", "scheduler"},
     "campaign add": {"kind", "time", "label", "name"},
@@ -102,6 +103,11 @@ INPUTS = {
         "rig": ("--rig", "rig"),
         "excitation": ("--excitation", "excitation"),
         "coeffs": ("--coeffs", "coeffs"),
+    },
+    "spring": {
+        "model": (None, "model"),
+        "excitation": ("--excitation", "excitation"),
+        "rig": ("--rig", "rig"),
     },
     "tune": {
         "model": (None, "model"),
@@ -170,6 +176,8 @@ def _outputs(
         ("report", "out"): [([], ["--out", f], f), ([], ["--out", f, "--pdf"], pdf_path(f))],
         ("simulate", "out"): [([], ["--out", f], f)],
         ("export", "out"): [([], ["--out", f], f)],
+        ("spring", "out"): [([], ["--out", f], f)],
+        ("spring", "plot"): [([], ["--plot", f], f)],
         ("tune", "out"): [([], ["--out", f], p) for p in default_outputs(f)],
         ("tune", "baseline_out"): [([], ["--baseline-out", f], f)],
         ("tune", "header"): [([], ["--header", f], f)],

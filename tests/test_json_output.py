@@ -78,6 +78,10 @@ CASES = {
         (("simulate", "-e", "{d}/missing.json", "--out", "{t}/r.mcap"), 2),
         (("simulate", "-e", "{d}/exc.json", "--mode", "sideways", "--out", "{t}/r.mcap"), 2),
     ],
+    "spring": [
+        # a spring that is not a stiffness; a model identified without its actuator model
+        (("spring", "{d}/model.json", "--k-lc", "-5", "--out", "{t}/s.json"), 2),
+    ],
     "tune": [
         # (refused because the spec cannot be met: test_a_refused_tune_... below)
         # refused: the paper's Smith form is unstable on case 1 (exit 1)

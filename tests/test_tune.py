@@ -12,6 +12,7 @@ case 1 misses the robust spec (physics.md section 6), so those designs are made 
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import designs
 import linear_rig as lr
@@ -30,7 +31,7 @@ from forcetune.compensator.uncertainty import draw_parameters, rig_ensemble
 from forcetune.errors import InputError, Refused
 from forcetune.excitation import design_multisine, periodic_signal
 from forcetune.excitation.multisine import OVERSAMPLE
-from forcetune.pipeline.tune import SpecNotMet, design
+from forcetune.pipeline.tune import design
 from forcetune.sysid.model import InnerLoopModel
 
 #: No rig drift (the structure ranges still cover the fit's own uncertainty).
@@ -252,17 +253,7 @@ def test_bad_options(options, match):
         ({"band_hz": (0.1, 20.0)}, "outside the model's band"),
         ({"band_hz": (0.5, 25.0)}, "outside the model's band"),
         ({"classic": ClassicOptions(inner_loop="delay-rational")}, "no delay-rational"),
-        pytest.param(
-            {"classic": ClassicOptions(prewarp_hz=600.0)},
-            "prewarp",
-            marks=pytest.mark.xfail(
-                raises=ValueError,
-                strict=True,
-                reason="product bug: a prewarp frequency above Nyquist is no longer checked"
-                " before the design; zpoly.bilinear_constant's ValueError escapes (a"
-                " traceback from `forcetune tune --prewarp 600`)",
-            ),
-        ),
+        ({"classic": ClassicOptions(prewarp_hz=600.0)}, "prewarp frequency 600 Hz is not below"),
     ],
 )
 def test_options_the_model_cannot_take(changes, match):
@@ -273,7 +264,13 @@ def test_options_the_model_cannot_take(changes, match):
 def test_narrower_band_uses_fewer_lines():
     r = design(lr.identified_model(2), classic().replace(band_hz=(1.0, 10.0)), force=True)
     assert r.f_hz[0] == 1.0 and r.f_hz[-1] == 10.0 and r.lines == 73
-    assert r.chosen.classic.design.predictor_corner_hz == 20.0
+    # The predictor's corner: twice the higher of the band's top and three times the
+    # structure's resonance on its spring (3.92 Hz on case 2).
+    st, k_lc = r.coefficients.model["structure"], lr.K_LC
+    coupled = math.sqrt((st["k_st"] + k_lc) / st["m_st"]) / (2 * math.pi)
+    assert r.chosen.classic.design.predictor_corner_hz == pytest.approx(2 * 3 * coupled)
+    wide = design(lr.identified_model(2), classic(), force=True)
+    assert wide.chosen.classic.design.predictor_corner_hz == 40.0
 
 
 def test_delay_rational_candidate_is_searched_and_the_better_one_kept():
@@ -359,10 +356,14 @@ def test_complex_objective_and_spec_options():
     tight = design(model, tight_spec, force=True)
     assert tight.predictions["chosen"].tracking.spec_ratio > 1  # the inner loop's own phase shape
     assert not tight.spec_met and tight.attainability.limiting is not None
-    # The equaliser removes that shape: the same spec is met on the noise-free model.
+    # The equaliser could remove that shape only with an inner-loop model that has it: the
+    # refit with the load zeros does not fit this model's measured loop (chi2 far over
+    # LOADED_FIT_CHI2), so it is not used and the equalised candidates lose the choice.
+    from forcetune.compensator.design import LOADED_FIT_CHI2, resolve_setting
+
+    assert resolve_setting(model, TuneOptions(), None).loaded.chi2 > LOADED_FIT_CHI2
     eq = design(model, classic().replace(spec=Spec(0.001, 0.1)), force=True)
-    assert eq.chosen.classic.design.equaliser is not None
-    assert eq.chosen.assessment.nominal_met
+    assert eq.chosen.classic.design.equaliser is None and not eq.chosen.assessment.nominal_met
     with pytest.raises(InputError, match="spec magnitude"):
         Spec(0.0, 1.0)
 
@@ -382,11 +383,15 @@ def test_prediction_covers_the_resonances_between_the_lines():
 
 
 def test_the_spec_not_met_refusal_names_its_levers():
-    """A classic design on case 1 misses the robust spec on the drifted rigs: refused as
-    SpecNotMet, which carries the attainability and the levers (a narrower band)."""
-    with pytest.raises(SpecNotMet) as err:
-        design(lr.identified_model(1), classic())
-    a = err.value.attainability
+    """A classic design on case 1 misses the robust spec on the drifted rigs: the
+    attainability says so and the levers name a narrower band, designed for (forced: on
+    this model today's form is also 0.5 % worse than C2 = 1 at 5.5 Hz, a refusal no lever
+    lifts, which tune raises first)."""
+    r = design(lr.identified_model(1), classic(), force=True)
+    a = r.attainability
     assert not a.met and a.limiting == "robustness"
-    assert [lv.kind for lv in err.value.levers] == ["narrower band"]
-    assert err.value.details["levers"][0]["option"].startswith("--band 0.5 ")
+    assert any("worse than no compensation" in w for w in r.warnings)
+    (band,) = r.levers
+    assert band.kind == "narrower band" and band.option.startswith("--band 0.5 ")
+    assert set(band.predicted) == {"nominal_fraction", "robust_fraction"}
+    assert r.summary()["levers"][0]["option"] == band.option

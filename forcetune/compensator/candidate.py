@@ -82,6 +82,28 @@ class Candidate:
             and a.robust_met
         )
 
+    def shortfalls(self, requirements: Requirements) -> list[str]:
+        """What keeps it from :meth:`meets`, one phrase each (empty: nothing)."""
+        a = self.assessment
+        out = [] if self.stable else ["unstable with the identified rig"]
+        for role, use in a.margin_use.items():
+            if use > 1 + MARGIN_TOLERANCE:
+                out.append(
+                    f"least distance to -1 {a.margins[role]:.2g} on the {role} rigs, under"
+                    f" the {requirements.margins.of(role):.2g} asked"
+                )
+        if not self.limits_met(requirements):
+            out.append(
+                f"command gain {a.command_gain:.3g} / noise gain"
+                f" {max(a.x_st_noise_gain, a.f_noise_gain):.3g} over the limits"
+                f" ({requirements.max_command_gain:g} / {requirements.max_noise_gain:g})"
+            )
+        if not a.nominal_met:
+            out.append(f"{a.nominal_fraction:.2g} of the spec")
+        if not a.robust_met:
+            out.append(f"{a.robust_fraction:.2g} of the robust spec")
+        return out
+
     def to_dict(self, requirements: Requirements) -> dict[str, Any]:
         """JSON-ready summary."""
         return {

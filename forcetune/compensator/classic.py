@@ -80,10 +80,29 @@ def candidates(
     return out
 
 
-def design_options(options: ClassicOptions, form: str, band_top_hz: float, fs: float) -> dict:
-    """Keyword arguments of :func:`~forcetune.compensator.predictor.design_compensator`."""
+#: The predictor's default corner: this many times the higher of the band's top and
+#: :data:`PREDICTOR_RESONANCE_FACTOR` times the structure's resonance on its spring.
+PREDICTOR_CORNER_FACTOR = 2.0
+#: The force is most sensitive to the ``x_st`` prediction at and above the coupled
+#: resonance ``sqrt((k_st + k_lc) / m_st)``: a band that stops below it still needs the
+#: predictor to hold there (on lagging-loop over 0.5-2.75 Hz a corner at twice the band's
+#: top, 5.5 Hz, predicts 0.70-1.20; at 23 Hz 0.9998-1.0000).
+PREDICTOR_RESONANCE_FACTOR = 3.0
+
+
+def design_options(
+    options: ClassicOptions, form: str, band_top_hz: float, fs: float, coupled_hz: float = 0.0
+) -> dict:
+    """Keyword arguments of :func:`~forcetune.compensator.predictor.design_compensator`.
+
+    ``coupled_hz`` is the structure's resonance on its spring, Hz (see
+    :data:`PREDICTOR_RESONANCE_FACTOR`).
+    """
+    top = max(band_top_hz, PREDICTOR_RESONANCE_FACTOR * coupled_hz)
     corner = (
-        2.0 * band_top_hz if options.predictor_corner_hz is None else options.predictor_corner_hz
+        PREDICTOR_CORNER_FACTOR * top
+        if options.predictor_corner_hz is None
+        else options.predictor_corner_hz
     )
     return {
         "form": form,
@@ -147,8 +166,9 @@ def classic_design(
         The inner loop refitted with its load zeros (the equaliser's model).
     """
     fs = float(sample_rate_hz)
-    opts = design_options(options, form, float(f_hz[-1]), fs)
     structure, k_lc = model.structure, model.compliance.k_lc
+    coupled_hz = math.sqrt((structure.k_st + k_lc) / structure.m_st) / (2 * math.pi)
+    opts = design_options(options, form, float(f_hz[-1]), fs, coupled_hz)
     if options.internal_delay_s is not None:
         if not 0 <= options.internal_delay_s <= MAX_INTERNAL_DELAY_S:
             raise InputError(

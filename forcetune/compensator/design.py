@@ -648,7 +648,7 @@ def _short_of(result: TuneResult) -> str:
     """Why a lever's design does not meet both specs, in a few words."""
     overridden = [w[len("written despite: "):] for w in result.warnings
                   if w.startswith("written despite: ")]  # fmt: skip
-    return "; ".join(overridden) or result.attainability.message()
+    return "; ".join(overridden + result.chosen.shortfalls(result.requirements))
 
 
 def _levers(
@@ -959,6 +959,10 @@ def _with_record(
             design_record["internal_model"] = d.inner_loop.to_dict()
     elif grid.reference is not None:
         design_record["internal_model"] = grid.reference.to_dict()
+    if grid.reference is not None:
+        # The identified inner-loop model that fits the measured FRF best: what the
+        # design was judged on (verify compares a rig with it).
+        design_record["reference_inner_loop"] = grid.reference.to_dict()
     record["design"] = design_record
     delay = dict(chosen.coefficients.delay)
     delay["designed_delay_s"] = a.designed_delay_s

@@ -44,13 +44,21 @@ def _differs(true: float, value: float, std: float | None) -> bool:
 
 
 def _inner_loop_response(model: dict[str, Any], f_hz: np.ndarray) -> tuple[np.ndarray, float] | None:
-    """The recorded inner-loop model's response and its residual (the best one recorded)."""
+    """The response and residual of the recorded inner-loop model that fits best.
+
+    The identified models (the dynamic one and the delay-rational one), the model the
+    design was judged on (the best fit to the measured FRF) and the design's internal model
+    are candidates; the one with the least residual is the model's view of the inner loop
+    (the internal model is a design choice, e.g. a pure delay).
+    """
     from forcetune.errors import InputError
     from forcetune.sysid.model import InnerLoopModel
 
     design = model.get("design") if isinstance(model.get("design"), dict) else {}
     il = model.get("inner_loop") if isinstance(model.get("inner_loop"), dict) else {}
-    for cand in (design.get("internal_model"), il.get("dynamic"), il):
+    best = None
+    recorded = ("reference_inner_loop", "internal_model")
+    for cand in (il.get("dynamic"), il, *(design.get(k) for k in recorded)):
         if not isinstance(cand, dict) or "kind" not in cand:
             continue
         try:
@@ -58,9 +66,13 @@ def _inner_loop_response(model: dict[str, Any], f_hz: np.ndarray) -> tuple[np.nd
             m.validate()
         except (InputError, KeyError, TypeError, ValueError):
             continue
-        res = m.residual if math.isfinite(m.residual) else 0.0
-        return m.response(f_hz), res
-    return None
+        res = m.residual if math.isfinite(m.residual) else math.inf
+        if best is None or res < best[1]:
+            best = (m, res)
+    if best is None:
+        return None
+    m, res = best
+    return m.response(f_hz), (res if math.isfinite(res) else 0.0)
 
 
 def rig_model_mismatch(
