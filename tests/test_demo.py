@@ -89,31 +89,3 @@ def test_demo_cli_json_and_bad_rig(cli, tmp_path):
     r = cli("demo", "--rig", "no-such-rig", "--out", tmp_path / "d", "--json")
     assert r.code == 2 and "no-such-rig" in r.err
     assert not (tmp_path / "d").exists()
-
-
-@pytest.mark.xfail(
-    run=False,
-    reason="product bug, not run (111 s at load 2): on lagging-loop tune is refused over"
-    " 0.5-20 Hz (robustness at the structure's 3.08 Hz) and names --band 0.5 3, and the"
-    " demo's rerun over that band is refused again ('only 94 % of the rigs drawn within the"
-    " drift ranges stay within the robust spec; the design tracks worse than no compensation"
-    " (C2 = 1) at 0.5 Hz (by 1.2 % of the force)'): pipeline/demo.py raises Refused. The"
-    " named band's rerun is tests/test_equaliser.py::test_lagging_rig_is_tracked_over_the_"
-    "band_tune_names (cheap, strict xfail)",
-)
-def test_demo_on_a_lag_dominated_rig_tunes_the_band_it_can_track(tmp_path):
-    """lagging-loop: x_p/x_cmd 0.31 at 20 Hz, a 3.1 Hz structure.  tune says the specs
-    cannot both be met up to 20 Hz and names the band that can; the demo tunes and verifies
-    over that band, says so, and passes.  (Without the effective-force step: case 2's run
-    above plays it; here it would only add its drive and iterations.)"""
-    from forcetune.pipeline.demo import demo
-
-    result = demo("lagging-loop", tmp_path / "lag", write_report=False, history=None)
-    s = result.summary()
-    assert len(s["notes"]) == 1 and "limited by " in s["notes"][0]
-    lo, hi = s["band_hz"]
-    assert lo == 0.5 and hi < 20.0 and f"tuned over 0.5-{hi:g} Hz" in s["notes"][0]
-    assert result.tuned.spec_met
-    assert s["pass"], s["reasons"]
-    ft = s["force_tracking"]["compensated"]
-    assert 0.98 <= ft["magnitude_min"] and ft["magnitude_max"] <= 1.02
