@@ -11,7 +11,7 @@ import inspect
 import pytest
 
 from forcetune import ranges
-from forcetune.cli.app import COMMANDS, command_function
+from forcetune.cli.app import leaf_commands
 from forcetune.cli.strict import in_ranges, number, number_option
 
 #: Placeholders for what a command needs before its options are converted.
@@ -22,6 +22,8 @@ REQUIRED = {
     "iterate": ("d",),
     "tune": ("m.json",),
     "verify": ("c.json", "--rig", "paper-case1"),
+    "campaign run": ("campaign-dir",),
+    "campaign report": ("campaign-dir",),
 }
 
 
@@ -29,8 +31,8 @@ def float_options():
     """(command, option flag, number of values, the option's info) of every option
     annotated with float (or a tuple holding floats)."""
     out = []
-    for name in COMMANDS:
-        for p in inspect.signature(command_function(name)).parameters.values():
+    for name, function, _ in leaf_commands():
+        for p in inspect.signature(function).parameters.values():
             if "float" in str(p.annotation):
                 info = p.default
                 n = str(p.annotation).count("float") + str(p.annotation).count("int")
@@ -58,7 +60,7 @@ def test_every_float_option_states_and_checks_its_range(command, option, n, info
 
 
 def _run(cli, command, option, values):
-    return cli(command, *REQUIRED.get(command, ()), option, *values)
+    return cli(*command.split(), *REQUIRED.get(command, ()), option, *values)
 
 
 #: One option of each command that has any, and the mixed tuple, run through the

@@ -23,7 +23,7 @@ import numpy as np
 import pytest
 import typer.main
 
-from forcetune.cli.app import COMMANDS, app, command_function
+from forcetune.cli.app import app, leaf_commands
 from forcetune.cli.common import FileRoles
 from forcetune.compensator import c2_one
 from forcetune.drive.file import drive_paths
@@ -54,10 +54,18 @@ NOT_FILES = {
     "excite": {"grid", "shape", "kind", "phases", "formats"},
     "hybrid": {"compensation"},
     "iterate": HISTORY_COLUMNS,
-    "tune": {"form", "delay_method", "inner_loop", "equalise", "objective"},
+    "tune": {"form", "force_feedback", "delay_method", "inner_loop", "equalise", "objective"},
+    "spring": {"force_feedback"},
     "simulate": {"mode", "fmt"},
-    "verify": {"perturb_range"},
+    "verify": {"perturb_range", "scheduler"},
+    "campaign add": {"kind", "time", "label", "name"},
+    "campaign run": {"scheduler"},
+    "campaign report": {"scheduler"},
+    "campaign remove": {"runs"},
 }
+
+#: Commands whose output (a directory) is their first positional argument, before inputs.
+OUTPUT_FIRST = {"campaign add"}
 
 #: How each declared input is given: (option, or None for a positional; fixture file or,
 #: for "drive", directory).
@@ -108,6 +116,11 @@ INPUTS = {
         "excitation": ("--excitation", "excitation"),
         "coeffs": ("--coeffs", "coeffs"),
     },
+    "spring": {
+        "model": (None, "model"),
+        "excitation": ("--excitation", "excitation"),
+        "rig": ("--rig", "rig"),
+    },
     "tune": {
         "model": (None, "model"),
         "excitation": ("--excitation", "excitation"),
@@ -119,6 +132,13 @@ INPUTS = {
         "history": ("--history", "history"),
         "model": ("--model", "model"),
     },
+    "campaign add": {
+        "logs": (None, "log"),
+        "channel_map": ("--map", "map"),
+        "excitation": ("--excitation", "excitation"),
+        "coeffs": ("--coeffs", "coeffs"),
+    },
+    "campaign status": {"directory": (None, "campaign")},
 }
 
 
@@ -185,10 +205,17 @@ def _outputs(
             if mode == "logged"
             else [([], ["--out", d], p) for p in hybrid_paths(d).values()]
         ),
+        ("spring", "out"): [([], ["--out", f], f)],
+        ("spring", "plot"): [([], ["--plot", f], f)],
         ("tune", "out"): [([], ["--out", f], p) for p in default_outputs(f)],
         ("tune", "baseline_out"): [([], ["--baseline-out", f], f)],
         ("tune", "header"): [([], ["--header", f], f)],
         ("verify", "out"): [([], ["--out", d], d / n) for n in [RESULT_FILE, *LOG_FILES.values()]],
+        ("campaign add", "directory"): [([d], [], d / n) for n in ("campaign.toml", "runs.json")],
+        ("campaign run", "directory"): [([d], [], d / "results.csv")],
+        ("campaign report", "directory"): [([d], [], d / "report.html")],
+        ("campaign report", "out"): [([d], ["--out", f], f)],
+        ("campaign remove", "directory"): [([d], [], d / "runs.json")],
     }[command, param]
 
 
@@ -198,8 +225,11 @@ GROUP = typer.main.get_command(app)
 
 
 def _commands():
-    for name in COMMANDS:
-        yield name, command_function(name), GROUP.commands[name].params
+    """Every command (a group's as ``"campaign add"``), its function and its parameters."""
+    for name, callback, _ in leaf_commands():
+        group, _, sub = name.partition(" ")
+        command = GROUP.commands[group]
+        yield name, callback, (command.commands[sub] if sub else command).params
 
 
 def _run(capsys, argv: list) -> tuple[int, str]:
@@ -364,8 +394,10 @@ def test_no_output_replaces_an_input(capsys, files, tmp_path, command, read, wri
                     value = name if other == read else files[k]
                     positional += [value] if opt is None else []
                     options += [] if opt is None else [opt, value]
-            argv = [command, *positional, *out_positional, *options, *extra, *out_options]
-            argv.append("--force")
+            ins, outs = (out_positional, positional) if command in OUTPUT_FIRST else (positional, out_positional)
+            argv = [*command.split(), *ins, *outs, *options, *extra, *out_options]
+            if "force" in params:
+                argv.append("--force")
             before = _snapshot(where)
             code, err = _run(capsys, argv)
             what = f"{' '.join(map(str, argv))} ({variant})"

@@ -29,6 +29,15 @@ def one_document(r) -> dict:
 #: Invocations per command: (arguments, expected exit status).  ``{d}`` is the small run's
 #: directory, ``{t}`` a fresh directory for outputs.
 CASES = {
+    "campaign": [
+        (("campaign", "add", "{t}/c", "{d}/run.mcap"), 0),
+        (("campaign", "add", "{t}/c", "{d}/run.mcap", "{d}/missing.mcap"), 2),
+        (("campaign", "status", "{t}/not-a-campaign"), 2),
+        (("campaign", "run", "{t}/not-a-campaign", "--serial"), 2),
+        (("campaign", "run", "{t}/c", "--serial", "--workers", "2"), 2),
+        (("campaign", "report", "{t}/not-a-campaign", "--serial"), 2),
+        (("campaign", "remove", "{t}/not-a-campaign", "r0001"), 2),
+    ],
     "demo": [
         (("demo", "--rig", "no-such-rig", "--out", "{t}/d"), 2),
         (("demo", "--magnitude-tol", "nan", "--out", "{t}/d"), 2),
@@ -76,6 +85,10 @@ CASES = {
         (("simulate", "-e", "{d}/missing.json", "--out", "{t}/r.mcap"), 2),
         (("simulate", "-e", "{d}/exc.json", "--mode", "sideways", "--out", "{t}/r.mcap"), 2),
     ],
+    "spring": [
+        # a spring that is not a stiffness; a model identified without its actuator model
+        (("spring", "{d}/model.json", "--k-lc", "-5", "--out", "{t}/s.json"), 2),
+    ],
     "tune": [
         # (refused because the spec cannot be met: test_a_refused_tune_... below)
         # refused: the paper's Smith form is unstable on case 1 (exit 1)
@@ -108,11 +121,14 @@ def test_stdout_is_one_json_document(cli, small_run, tmp_path, args, code):
 
 
 def test_a_refused_tune_carries_its_attainability_in_the_one_object(cli, small_run, tmp_path):
-    # A spec no rig meets on its drifted corners: +-0.01 % and 0.01 deg there too.
+    # A spec no rig meets on its drifted corners: +-0.01 % and 0.01 deg there too.  Today's
+    # predictive form alone (the robust synthesis takes 206 s to give up on this spec).
     r = cli("tune", small_run / "model.json", "--spec-magnitude", "0.0001", "--spec-phase", "0.01",
-            "--robust-spec", "0.0001", "0.01", "--mc", "0", "--out", tmp_path / "c.json",
-            "--json")  # fmt: skip
+            "--robust-spec", "0.0001", "0.01", "--form", "predictive", "--mc", "0",
+            "--out", tmp_path / "c.json", "--json")  # fmt: skip
     doc = one_document(r)
     assert r.code == 1 and doc["met"] is False and doc["requested_band_hz"] == [1.0, 20.0]
     assert "limiting_factor" in doc and "not met" in doc["error"]
+    # The levers and the attainability travel in the same object.
+    assert isinstance(doc["levers"], list) and doc["attainability"]["met"] is False
     assert list(tmp_path.iterdir()) == []

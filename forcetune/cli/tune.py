@@ -7,7 +7,14 @@ from pathlib import Path
 import typer
 
 from forcetune import ranges
-from forcetune.cli.common import file_roles, handle_errors, print_json, print_table
+from forcetune.cli.common import (
+    connect_timeout_option,
+    executor_options,
+    file_roles,
+    handle_errors,
+    print_json,
+    print_table,
+)
 from forcetune.cli.progress import progress_display
 from forcetune.cli.strict import number_option
 from forcetune.compensator.drift import (
@@ -147,12 +154,13 @@ def tune(
         within=ranges.FREQUENCY,
         help="Valve bandwidth the drift applies to, Hz (default the rig's, else inferred).",
     ),
-    margins: tuple[float, float, float] = number_option(
-        (Margins().nominal, Margins().stated, Margins().twice),
+    margins: tuple[float, float, float, float] = number_option(
+        (Margins().nominal, Margins().stated, Margins().twice, Margins().band),
         "--margins",
         within=ranges.MODULUS_MARGIN,
-        help="Least distance of the loop to -1 (modulus margin) NOMINAL STATED TWICE: on the"
-        " identified rig, the drifted rigs and the rigs at the stability factor.",
+        help="Least distance of the loop to -1 (modulus margin) NOMINAL STATED TWICE BAND: on"
+        " the identified rig, the drifted rigs and the rigs at the stability factor, and"
+        " inside the band (where cancelling a lightly damped resonance has c_st w_n / k_LC).",
     ),
     max_command_gain: float = number_option(
         DEFAULT_MAX_COMMAND_GAIN,
@@ -199,6 +207,21 @@ def tune(
         help="Rigs drawn from the model covariance and the drift ranges for the check (0: none).",
     ),
     seed: int = typer.Option(0, "--seed", min=0, help="Seed of the draws."),
+    scheduler: str = typer.Option(
+        None,
+        "--scheduler",
+        metavar="ADDRESS",
+        help="Run the Monte Carlo's stability checks on the Dask cluster at ADDRESS"
+        " (tcp://host:8786; pip install 'forcetune\\[cluster]'). Default: this process.",
+    ),
+    workers: int = typer.Option(
+        None,
+        "--workers",
+        min=1,
+        help="Run the Monte Carlo's stability checks on this many local worker processes"
+        " (for a large --mc). Default: this process.",
+    ),
+    connect_timeout: float = connect_timeout_option(),
     inner_loop: str = typer.Option(
         "auto",
         "--inner-loop",
@@ -256,7 +279,8 @@ def tune(
     ),
     json_out: bool = typer.Option(False, "--json", help="Print a machine-readable summary."),
 ) -> None:
-    """Design the outer-loop compensator (G_r, G_y, and G_f with force feedback) and write it.
+    """Design the outer-loop compensator (G_r, G_y, and G_f with force feedback) for an
+    identified rig and write it.
 
     Exit status: 0 written; 1 refused (unstable within twice the drift ranges, fewer than
     95 % of the drifted rigs within the robust spec, the spec not met over the band, worse
@@ -302,6 +326,11 @@ def tune(
             delay_order=delay_order,
         ),
     )
+    # The draws run here unless a pool or a cluster is asked for (200 checks take a few
+    # seconds, less than starting worker processes).
+    executor = None
+    if scheduler is not None or workers is not None:
+        executor = executor_options(scheduler, workers, False, connect_timeout)
     with progress_display(STEPS, json_out=json_out) as progress:
         result = run_tune(
             model,
@@ -314,6 +343,7 @@ def tune(
             matlab=matlab,
             force=force,
             progress=progress,
+            executor=executor,
         )
     if json_out:
         print_json(result.summary())
@@ -385,6 +415,12 @@ def _print(result: TuneResult) -> None:
             f" {100 * mc.within_fraction:.0f} % within the robust spec, {100 * mc.stable_fraction:.0f} %"
             f" stable; every corner of {result.drift.stability_factor:g}x the ranges"
             f" {'stable' if mc.corners_stable else 'NOT stable'}"
+            + (
+                f" (of those the rig's own position loop runs: {mc.rig_unstable_count} draws and"
+                f" {len(mc.rig_unstable_corners)} inner-loop corners left out, see the warning)"
+                if mc.rig_unstable_count or mc.rig_unstable_corners
+                else ""
+            )
         )
         rows = []
         for name, v in mc.sensitivity.items():
@@ -392,7 +428,8 @@ def _print(result: TuneResult) -> None:
             amount = 1e3 * v["range"] if name == "transport_delay" else 100 * v["range"]
             rows.append(
                 [
-                    name.replace("_", " ") + (" (probe)" if v.get("probe") else ""),
+                    (name if name.endswith(("_st", "_lc")) else name.replace("_", " "))
+                    + (" (probe)" if v.get("probe") else ""),
                     f"+-{amount:.3g} {unit}",
                     f"{100 * v['magnitude_error_max']:.3g} %",
                     f"{v['phase_error_max_deg']:.3g}",

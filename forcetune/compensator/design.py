@@ -32,10 +32,12 @@ as :class:`SpecNotMet`, carrying the attainable band and the levers) unless ``fo
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import math
 import os
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -54,11 +56,18 @@ from forcetune.compensator.options import (
     DEFAULT_MC_DRAWS,
     TuneOptions,
 )
-from forcetune.compensator.plant_set import DesignGrid, PlantSet, design_grid, plant_set
+from forcetune.compensator.plant_set import (
+    DesignGrid,
+    PlantSet,
+    actuator_load_path,
+    design_grid,
+    plant_set,
+)
 from forcetune.compensator.robust_design import low_frequency_delay, search_designed_delay
 from forcetune.compensator.robustness import MonteCarlo, monte_carlo
 from forcetune.compensator.stability import (
     LoopStability,
+    inner_loop_stays_stable,
     loop_is_stable,
     loop_stability,
     rig_plants,
@@ -154,6 +163,9 @@ def resolve_setting(
     if fs is None:
         fs = float(model_fs) if model_fs else DEFAULT_SAMPLE_RATE_HZ
     fs = float(fs)
+    prewarp = options.classic.prewarp_hz
+    if prewarp is not None and prewarp >= fs / 2:
+        raise InputError(f"prewarp frequency {prewarp:g} Hz is not below Nyquist ({fs / 2:g} Hz)")
     if model_fs and abs(float(model_fs) - fs) > 1e-9 * fs:
         warnings.append(
             f"the model's FRFs were measured at {float(model_fs):g} Hz but the compensator"
@@ -194,6 +206,18 @@ def reference_inner_loop(model: IdentifiedModel, loaded: LoadedFit | None) -> In
         return float(np.mean(r**2)) if np.all(np.isfinite(r)) else math.inf
 
     return min(cands, key=chi2)
+
+
+#: The refit with the load zeros is the equaliser's model when its chi2 is below this
+#: (it fits the measured inner loop about as well as the free fit; on a rig whose load
+#: pair the actuator factor cannot hold it is millions).
+LOADED_FIT_CHI2 = 10.0
+
+
+def equaliser_model(setting: Setting) -> InnerLoopModel | None:
+    """The inner loop refitted with its load zeros, where it fits (today's equaliser)."""
+    loaded = setting.loaded
+    return loaded.model if loaded is not None and loaded.chi2 <= LOADED_FIT_CHI2 else None
 
 
 def requirements_of(options: TuneOptions) -> Requirements:
@@ -240,7 +264,10 @@ def _candidate(
     synthesis: Synthesis | None = None,
     classic=None,
 ) -> Candidate:
-    a = assess(coefficients, plants, options.spec, options.robust_spec, designed_delay_s)
+    a = assess(
+        coefficients, plants, options.spec, options.robust_spec, designed_delay_s,
+        options.margins,
+    )  # fmt: skip
     x_plant, f_plant = plant_pair
     stable = loop_is_stable(coefficients.g_r, coefficients.g_y, x_plant, coefficients.g_f, f_plant)
     return Candidate(name, description, coefficients, a, stable, synthesis, classic)
@@ -316,8 +343,7 @@ def candidates(
         c = classic_design(
             model, f_band, il_band, form, classic_options, setting.sample_rate_hz, options.spec,
             ensemble, options.max_command_gain, pair[0],
-            setting.reference if setting.loaded and setting.reference is setting.loaded.model
-            else None,
+            equaliser_model(setting),
         )  # fmt: skip
         d = c.design
         eq = ", equalised" if d.equaliser is not None else ""
@@ -365,6 +391,7 @@ class Checks:
     conditioning: dict[str, float]
     worse_than_c2_one: tuple[float, float] | None
     c2_one: Assessment
+    drift: DriftRanges
 
 
 def conditioning(coefficients: Coefficients, f_hz: np.ndarray) -> dict[str, float]:
@@ -393,6 +420,7 @@ def check(
     setting: Setting,
     ensemble: RigEnsemble | None,
     excitation: Multisine | None,
+    executor: Any = None,
 ) -> Checks:
     """Stability, Monte Carlo, stroke, precision and the comparison with ``C2 = 1``."""
     c = chosen.coefficients
@@ -405,7 +433,7 @@ def check(
         mc = monte_carlo(
             c, setting.reference, ensemble, chosen.assessment.designed_delay_s, options.spec,
             plants.drift, options.robust_spec, il_band, options.classic.delay_method,
-            options.classic.delay_order,
+            options.classic.delay_order, actuator_load_path(model, f_band), executor,
         )  # fmt: skip
     st = stroke_check(
         c, model, f_band, il_band, excitation=excitation, peak_force=options.peak_force,
@@ -417,7 +445,7 @@ def check(
         options.robust_spec,
     )  # fmt: skip
     worse = worse_than(chosen.assessment, base, plants, NO_WORSE_TOLERANCE)
-    return Checks(stab, mc, st, conditioning(c, f_band), worse, base)
+    return Checks(stab, mc, st, conditioning(c, f_band), worse, base, plants.drift)
 
 
 def attainability(
@@ -464,82 +492,226 @@ def attainability(
     )
 
 
-def force_feedback_lever(cands: list[Candidate], req: Requirements) -> Lever | None:
-    """Force feedback as a lever, when a force-feedback design was made and meets more."""
-    ff = [c for c in cands if c.force_feedback]
-    if not ff:
-        return None
-    c = ff[0]
+def _lever_of(
+    kind: str, text: str, option: str, c: Candidate, req: Requirements, **values: Any
+) -> Lever:
     a = c.assessment
-    fs = c.coefficients.sample_rate_hz
-    f = np.geomspace(0.1, 0.45 * fs, 400)
-    peak = float(np.max(np.abs(c.coefficients.g_f.frequency_response(f, fs))))
     return Lever(
-        "force feedback",
-        f"feed back the measured force (--force-feedback on): predicted {a.nominal_fraction:.2g}"
-        f" of the spec and {a.robust_fraction:.2g} of the robust spec on the drifted rigs",
-        "--force-feedback on",
-        c.meets(req),
-        {"peak_g_f_m_per_n": peak},
+        kind, text, option, c.meets(req), values,
         {"nominal_fraction": a.nominal_fraction, "robust_fraction": a.robust_fraction},
+    )  # fmt: skip
+
+
+def force_feedback_lever(
+    model: IdentifiedModel,
+    cands: list[Candidate],
+    plants: PlantSet,
+    options: TuneOptions,
+    setting: Setting,
+) -> Lever | None:
+    """Force feedback as a lever: the force-feedback design (made now if it was not)."""
+    req = requirements_of(options)
+    ff = next((c for c in cands if c.force_feedback), None)
+    if ff is None:
+        if options.form not in ("auto", "robust"):
+            return None
+        pair = _state_space(model, setting, options)
+        ff = _synthesised(model, plants, options, setting, pair, True, quick=False)
+    fs = ff.coefficients.sample_rate_hz
+    f = np.geomspace(0.1, 0.45 * fs, 400)
+    peak = float(np.max(np.abs(ff.coefficients.g_f.frequency_response(f, fs))))
+    k_lc = float(plants.k_lc[0])
+    a = ff.assessment
+    return _lever_of(
+        "force feedback",
+        f"feed back the measured force (--force-feedback on; peak |k_LC G_f| {peak * k_lc:.3g}):"
+        f" predicted {a.nominal_fraction:.2g} of the spec and {a.robust_fraction:.2g} of the"
+        " robust spec on the drifted rigs",
+        "--force-feedback on",
+        ff,
+        req,
+        peak_g_f_m_per_n=peak,
     )
 
 
-def band_lever(attain: Attainability) -> Lever | None:
-    """A narrower band as a lever."""
+#: A spring lever's first try is this fraction of the spring whose sensitivity
+#: ``k_lc / (c_st w_n)`` is one over the band's modulus margin; the second is softer still
+#: by :data:`SPRING_LEVER_STEP`.
+SPRING_LEVER_MARGIN = 0.9
+SPRING_LEVER_STEP = 0.6
+
+
+def spring_factors(model: IdentifiedModel, options: TuneOptions) -> list[float]:
+    """The springs (factors on the identified ``k_lc``) a spring lever tries.
+
+    A design that cancels the inner loop at the structure's resonance keeps
+    ``|1 + L| = c_st w_n / k_lc`` there (``physics.md`` section 6): the spring whose
+    sensitivity is one over the band's modulus margin is the stiffest such a design may
+    use; it is tried a little softer, then softer again.
+    """
+    from forcetune.compensator.spring import sensitivity
+
+    first = SPRING_LEVER_MARGIN / (options.margins.band * sensitivity(model, model.compliance.k_lc))
+    first = min(first, 0.5)
+    return [first, first * SPRING_LEVER_STEP]
+
+
+def spring_lever(
+    model: IdentifiedModel,
+    options: TuneOptions,
+    setting: Setting,
+    excitation: Multisine | None,
+) -> Lever | None:
+    """A softer spring as a lever: the stiffer of :func:`spring_factors` whose design meets
+    both specs (the inner loop carried to it by the actuator model), else the softest
+    tried."""
+    from forcetune.compensator.spring import respring, sensitivity
+
+    if getattr(model, "actuator", None) is None or "inner_loop" not in model.frf:
+        return None
+    k0 = model.compliance.k_lc
+    tried = None
+    for factor in spring_factors(model, options):
+        k = factor * k0
+        r = design(respring(model, k), options, rig=setting.rig, excitation=excitation,
+                   force=True, find_levers=False)  # fmt: skip
+        ok = r.control_met and (r.stroke is None or r.stroke.ok is not False)
+        a = r.chosen.assessment
+        stroke = "" if r.stroke is None else f"; the force test then needs {r.stroke.describe()}"
+        tried = Lever(
+            "softer spring",
+            f"fit a softer spring, k_LC = {k:.4g} N/m ({factor:.2g} of {k0:.4g}; sensitivity"
+            f" k_LC/(c_st w_n) {sensitivity(model, k):.3g} instead of"
+            f" {sensitivity(model, k0):.3g}): predicted {a.nominal_fraction:.2g} of the spec and"
+            f" {a.robust_fraction:.2g} of the robust spec{stroke} (forcetune spring for the"
+            " table)",
+            "",
+            ok,
+            {"k_lc_n_per_m": k, "factor": factor},
+            {"nominal_fraction": a.nominal_fraction, "robust_fraction": a.robust_fraction},
+        )
+        if ok:
+            return tried
+    return tried
+
+
+#: Redesigns a band lever may make: each narrows the band to what the last one met.
+BAND_LEVER_TRIES = 3
+
+
+def band_lever(
+    model: IdentifiedModel,
+    attain: Attainability,
+    options: TuneOptions,
+    setting: Setting,
+    excitation: Multisine | None,
+) -> Lever | None:
+    """A narrower band as a lever, checked by designing for it.
+
+    The attainable band is where the design made for the whole band meets both specs; a
+    design made for the narrower band is a different design (its filters, its choice), so
+    it is made and judged as ``tune --band`` would (with its Monte Carlo and checks).  If it
+    misses, the band it does meet is tried in turn, up to :data:`BAND_LEVER_TRIES` designs;
+    the lever says ``meets`` only of a design that was made and met both specs.
+    """
     if attain.met or attain.attainable_band_hz is None:
         return None
-    lo, hi = attain.attainable_band_hz
-    return Lever(
-        "narrower band",
-        f"track over {lo:g}-{hi:g} Hz (--band {lo:g} {hi:g}), where both specs are met",
-        f"--band {lo:g} {hi:g}",
-        True,
-        {"band_hz": [lo, hi]},
-    )
+    band = attain.attainable_band_hz
+    tried = None
+    for _ in range(BAND_LEVER_TRIES):
+        lo, hi = (float(v) for v in band)
+        try:
+            r = design(model, replace(options, band_hz=(lo, hi)), rig=setting.rig,
+                       excitation=excitation, force=True, find_levers=False)  # fmt: skip
+        except InputError:  # too few lines left in the band
+            break
+        a = r.chosen.assessment
+        ok = r.control_met and (r.stroke is None or r.stroke.ok is not False)
+        tried = Lever(
+            "narrower band",
+            f"track over {lo:g}-{hi:g} Hz (--band {lo:g} {hi:g}): designed for that band,"
+            f" predicted {a.nominal_fraction:.2g} of the spec and {a.robust_fraction:.2g} of"
+            " the robust spec" + ("" if ok else " (still short: " + _short_of(r) + ")"),
+            f"--band {lo:g} {hi:g}",
+            ok,
+            {"band_hz": [lo, hi]},
+            {"nominal_fraction": a.nominal_fraction, "robust_fraction": a.robust_fraction},
+        )
+        nxt = r.attainability.attainable_band_hz
+        if ok or nxt is None or tuple(nxt) == (lo, hi) or nxt[1] >= hi:
+            break
+        band = nxt
+    return tried
+
+
+def _short_of(result: TuneResult) -> str:
+    """Why a lever's design does not meet both specs, in a few words."""
+    overridden = [w[len("written despite: "):] for w in result.warnings
+                  if w.startswith("written despite: ")]  # fmt: skip
+    return "; ".join(overridden + result.chosen.shortfalls(result.requirements))
 
 
 def _levers(
+    model: IdentifiedModel,
     cands: list[Candidate],
     chosen: Candidate,
     attain: Attainability,
+    plants: PlantSet,
     options: TuneOptions,
-    req: Requirements,
+    setting: Setting,
+    excitation: Multisine | None,
 ) -> list[Lever]:
-    """The levers that would meet the specs (none when they are met)."""
-    if attain.met:
-        return []
+    """What would meet the specs: force feedback, a softer spring, a narrower band."""
     out = []
     if not chosen.force_feedback:
-        lever = force_feedback_lever(cands, req)
+        lever = force_feedback_lever(model, cands, plants, options, setting)
         if lever is not None:
             out.append(lever)
-    lever = band_lever(attain)
+    if options.force_feedback == "off" or not any(lv.meets for lv in out):
+        lever = spring_lever(model, options, setting, excitation)
+        if lever is not None:
+            out.append(lever)
+    lever = band_lever(model, attain, options, setting, excitation)
     if lever is not None:
         out.append(lever)
     return out
 
 
-def refusals(
-    chosen: Candidate, checks: Checks, attain: Attainability, options: TuneOptions
-) -> list[str]:
-    """Why the design must not be written without ``force`` (empty: it may)."""
+def robustness_shortfalls(checks: Checks) -> list[str]:
+    """Where the design is not robust enough (empty: it is): unstable on a corner of the
+    stability ranges, or fewer than :data:`ROBUST_DRAWS_REQUIRED` of the drawn rigs
+    within the robust spec."""
     out = []
-    s = checks.stability
-    if not s.stable:
-        out.append("unstable design: " + s.reason())
     mc = checks.monte_carlo
-    if mc is not None and s.stable and mc.corners_stable is False:
+    if mc is None or not checks.stability.stable:
+        return out
+    if mc.corners_stable is False:
         out.append(
             f"unstable within {mc.drift.stability_factor:g} times the drift ranges"
             f" ({_corner_text(mc)})"
         )
-    if mc is not None and s.stable and mc.within_fraction < ROBUST_DRAWS_REQUIRED:
+    if mc.within_fraction < ROBUST_DRAWS_REQUIRED:
         out.append(
             f"only {100 * mc.within_fraction:.0f} % of the rigs drawn within the drift ranges"
             f" stay within the robust spec (+-{100 * mc.robust_spec.magnitude:g} % /"
             f" +-{mc.robust_spec.phase_deg:g} deg; {100 * ROBUST_DRAWS_REQUIRED:.0f} % needed)"
         )
+    return out
+
+
+def refusals(chosen: Candidate, checks: Checks) -> list[str]:
+    """What keeps the design from being written without ``force`` whatever lever is
+    pulled (empty: nothing): unstable, over-stroke, worse than ``C2 = 1``, a negative
+    designed delay."""
+    out = []
+    s = checks.stability
+    if not s.stable:
+        remedy = (
+            "; the predictive form (--form predictive) is stable for any structure"
+            if chosen.name == "smith" and not s.filters_stable
+            else ""
+        )
+        out.append("unstable design: " + s.reason() + remedy)
     if checks.stroke is not None and checks.stroke.ok is False:
         out.append("over-stroke: " + checks.stroke.describe())
     if checks.worse_than_c2_one is not None:
@@ -576,6 +748,8 @@ def design(
     excitation: Multisine | None = None,
     force: bool = False,
     model_source: str | os.PathLike | None = None,
+    executor: Any = None,
+    find_levers: bool = True,
 ) -> TuneResult:
     """Design and check a compensator for an identified rig.
 
@@ -593,6 +767,12 @@ def design(
         Return a design that fails a check (with warnings) instead of refusing it.
     model_source : path-like, optional
         Model file, recorded (name and SHA-256) in the coefficient file.
+    executor : forcetune.parallel.ExecutorOptions, optional
+        Where the Monte Carlo's stability checks run (default this process).
+    find_levers : bool
+        Where the specs are not met, design with force feedback, on softer springs and
+        over the attainable band to name what would meet them (False: do not, e.g. when
+        designing for a lever).
 
     Returns
     -------
@@ -617,7 +797,7 @@ def design(
     grid, notes = design_grid(model, options.band_hz, fs, setting.reference, source)
     warnings = setting.warnings + notes
     drift = drift_of(options, setting, grid.band_hz[1])
-    plants = plant_set(model, grid, drift)
+    plants = plant_set(model, grid, drift, inner_loop_check(setting, drift, options))
     req = requirements_of(options)
     band = grid.in_band
     ensemble = None
@@ -628,11 +808,16 @@ def design(
             warnings.append("no usable parameter covariance in the model: no Monte Carlo check")
     cands = candidates(model, grid, plants, options, setting, ensemble)
     chosen, reason = choose(cands, req)
-    checks = check(chosen, model, grid, plants, options, setting, ensemble, excitation)
+    checks = check(chosen, model, grid, plants, options, setting, ensemble, excitation, executor)
     attain = attainability(chosen, plants, options, searched=options.attainable)
-    levers = _levers(cands, chosen, attain, options, req)
+    shortfalls = robustness_shortfalls(checks)
+    if shortfalls and attain.met:
+        attain = replace(attain, met=False, limiting="robustness", reason="; ".join(shortfalls))
+    levers = []
+    if not attain.met and find_levers:
+        levers = _levers(model, cands, chosen, attain, plants, options, setting, excitation)
     warnings += _warnings(chosen, checks)
-    refused = refusals(chosen, checks, attain, options)
+    refused = refusals(chosen, checks)
     if refused:
         if not force:
             raise Refused("; ".join(refused) + " (use --force to write it anyway)")
@@ -695,6 +880,8 @@ def _warnings(chosen: Candidate, checks: Checks) -> list[str]:
             f"{100 * (1 - mc.stable_fraction):.1f} % of the rigs drawn from the model's"
             " uncertainty and the drift ranges are unstable with this compensator"
         )
+    if mc is not None and (mc.rig_unstable_count or mc.rig_unstable_corners):
+        out.append(rig_instability_text(mc))
     if chosen.force_feedback:
         out.append(
             "this compensator feeds back the measured force (forcetune.coefficients/2): the"
@@ -702,6 +889,40 @@ def _warnings(chosen: Candidate, checks: Checks) -> list[str]:
             " (--force-feedback off) the drifted rigs would not stay within the robust spec"
         )
     return out
+
+
+def inner_loop_check(
+    setting: Setting, drift: DriftRanges, options: TuneOptions
+) -> Callable[[np.ndarray], np.ndarray]:
+    """Whether the rig's own position loop (the reference inner-loop model) stays stable
+    after each inner-loop drift (:func:`~forcetune.compensator.stability.inner_loop_stays_stable`)."""
+    return functools.partial(
+        inner_loop_stays_stable, setting.reference, setting.sample_rate_hz, drift.valve_hz,
+        delay_method=options.classic.delay_method, delay_order=max(options.classic.delay_order, 1),
+    )  # fmt: skip
+
+
+def rig_instability_text(mc: MonteCarlo) -> str:
+    """What the drifts that make the rig's own position loop unstable mean, for people."""
+    parts = []
+    if mc.rig_unstable_count:
+        parts.append(f"{mc.rig_unstable_count} of the {mc.draws} rigs drawn within the drift ranges")
+    if mc.rig_unstable_corners:
+        u = mc.rig_unstable_corners[0]
+        parts.append(
+            f"{len(mc.rig_unstable_corners)} of the inner-loop corners within"
+            f" {mc.drift.stability_factor:g} times the ranges (e.g. valve bandwidth"
+            f" {100 * u['valve_bandwidth_change']:+.0f} %, transport delay"
+            f" {1e3 * u['transport_delay_change_s']:+.3g} ms, loop gain"
+            f" {100 * u['loop_gain_change']:+.0f} %: a pole at {u['at_hz']:.3g} Hz)"
+        )
+    return (
+        "the rig's own position loop (no outer loop) is unstable on " + " and on ".join(parts)
+        + ": the inner loop is lightly damped there and tolerates less drift than the ranges;"
+        " no compensator is at fault, and those rigs are left out of the robustness figures"
+        " and the design's plant set; retune the position controller, or narrow the ranges"
+        " (--delay-range, --valve-range, --gain-range) to the drift the rig really sees"
+    )
 
 
 def _with_record(
@@ -723,6 +944,7 @@ def _with_record(
         "predicted": a.tracking.to_dict(),
         "robust_fraction": a.robust_fraction,
         "margins": dict(a.margins),
+        "drift": checks.drift.to_dict(),
         "costs": {
             "command_gain": a.command_gain,
             "x_st_noise_gain": a.x_st_noise_gain,
@@ -737,6 +959,10 @@ def _with_record(
             design_record["internal_model"] = d.inner_loop.to_dict()
     elif grid.reference is not None:
         design_record["internal_model"] = grid.reference.to_dict()
+    if grid.reference is not None:
+        # The identified inner-loop model that fits the measured FRF best: what the
+        # design was judged on (verify compares a rig with it).
+        design_record["reference_inner_loop"] = grid.reference.to_dict()
     record["design"] = design_record
     delay = dict(chosen.coefficients.delay)
     delay["designed_delay_s"] = a.designed_delay_s

@@ -28,12 +28,18 @@ from __future__ import annotations
 
 import functools
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
 from forcetune.compensator.band import band_lines, between_lines
-from forcetune.compensator.drift import DriftRanges, vary_inner_loop, vary_structure
+from forcetune.compensator.drift import (
+    DriftRanges,
+    load_pair_change,
+    vary_inner_loop,
+    vary_structure,
+)
 from forcetune.compensator.uncertainty import delay_std
 from forcetune.sysid.model import IdentifiedModel, InnerLoopModel
 
@@ -147,6 +153,8 @@ class PlantSet:
         What each rig is, for people.
     drift : DriftRanges
         The ranges actually used (structure ranges widened to the fit's uncertainty).
+    left_out : tuple of str
+        Inner-loop corners left out because the rig's own position loop is unstable there.
     """
 
     grid: DesignGrid
@@ -156,6 +164,7 @@ class PlantSet:
     roles: tuple[str, ...]
     labels: tuple[str, ...]
     drift: DriftRanges
+    left_out: tuple[str, ...] = ()
 
     @property
     def size(self) -> int:
@@ -209,13 +218,45 @@ def covered_drift(model: IdentifiedModel, drift: DriftRanges) -> DriftRanges:
     )
 
 
-def plant_set(model: IdentifiedModel, grid: DesignGrid, drift: DriftRanges) -> PlantSet:
-    """The nominal rig, the stated-range corners and the stability-range corners."""
+def actuator_load_path(model: IdentifiedModel, f_hz: np.ndarray) -> np.ndarray | None:
+    """``H_l`` of the model's actuator where it fits the data (None otherwise)."""
+    act = getattr(model, "actuator", None)
+    if act is None or (act.quality is not None and act.quality.fits_data is False):
+        return None
+    return act.load_path(f_hz)
+
+
+def plant_set(
+    model: IdentifiedModel,
+    grid: DesignGrid,
+    drift: DriftRanges,
+    inner_loop_runs: Callable[[np.ndarray], np.ndarray] | None = None,
+) -> PlantSet:
+    """The nominal rig, the stated-range corners and the stability-range corners.
+
+    Where the model has an actuator model that fits, a corner's structure moves the inner
+    loop's load pair as the physics says (:func:`~forcetune.compensator.drift.load_pair_change`);
+    without one the measured inner loop is kept for every structure.
+
+    Parameters
+    ----------
+    model : IdentifiedModel
+    grid : DesignGrid
+    drift : DriftRanges
+    inner_loop_runs : callable, optional
+        ``inner_loop_runs(changes)`` with ``changes`` of shape (C, 3) returns, per change,
+        whether the rig's own position loop stays stable
+        (:func:`~forcetune.compensator.stability.inner_loop_stays_stable`); the corners
+        where it does not are left out (no compensator can be asked to run them) and named
+        in :attr:`PlantSet.left_out`.
+    """
     st, k_lc = model.structure, model.compliance.k_lc
     drift = covered_drift(model, drift)
     f = grid.f_hz
+    h_l = actuator_load_path(model, f)
     nominal_s = vary_structure(st.m_st, st.c_st, st.k_st, f, np.zeros((1, 3)))[0]
     il, comp, kk, roles, labels = [grid.inner_loop], [nominal_s], [k_lc], ["nominal"], ["nominal"]
+    left_out: list[str] = []
 
     def add(role: str, factor: float) -> None:
         il_corners = drift.inner_loop_corners(factor)
@@ -226,21 +267,40 @@ def plant_set(model: IdentifiedModel, grid: DesignGrid, drift: DriftRanges) -> P
             st_corners = np.zeros((1, 3))
         if not (np.any(il_corners) or np.any(st_corners)):
             return
+        if inner_loop_runs is not None and np.any(il_corners):
+            runs = np.asarray(inner_loop_runs(il_corners), dtype=bool)
+            left_out.extend(_label(c, np.zeros(3)) for c in il_corners[~runs])
+            il_corners = il_corners[runs]
+            if not len(il_corners):
+                return
         # Every inner-loop corner with every structure corner: the drifts come together.
-        il_c = vary_inner_loop(grid.inner_loop, f, drift.valve_hz, il_corners)
         st_c = vary_structure(st.m_st, st.c_st, st.k_st, f, st_corners)
-        for i, ilc in enumerate(il_corners):
+        mck = np.column_stack(
+            [st.m_st * (1 + st_corners[:, 0]), st.c_st * (1 + st_corners[:, 2]),
+             st.k_st * (1 + st_corners[:, 1]), np.full(len(st_corners), k_lc)]
+        )  # fmt: skip
+        carried = grid.inner_loop[None, :] * load_pair_change(
+            h_l, f, (st.m_st, st.c_st, st.k_st, k_lc), mck
+        )
+        for ilc in il_corners:
             for j, stc in enumerate(st_corners):
-                il.append(il_c[i])
+                il.append(vary_inner_loop(carried[j], f, drift.valve_hz, ilc[None, :])[0])
                 comp.append(st_c[j])
                 kk.append(k_lc)
                 roles.append(role)
                 labels.append(_label(ilc, stc))
         if drift.k_lc:
             for sign in (-1.0, 1.0):
-                il.append(grid.inner_loop)
+                k_new = k_lc * (1 + sign * factor * drift.k_lc)
+                il.append(
+                    grid.inner_loop
+                    * load_pair_change(
+                        h_l, f, (st.m_st, st.c_st, st.k_st, k_lc),
+                        [(st.m_st, st.c_st, st.k_st, k_new)],
+                    )[0]
+                )  # fmt: skip
                 comp.append(nominal_s)
-                kk.append(k_lc * (1 + sign * factor * drift.k_lc))
+                kk.append(k_new)
                 roles.append(role)
                 labels.append(f"k_LC {100 * sign * factor * drift.k_lc:+.3g} %")
 
@@ -254,6 +314,7 @@ def plant_set(model: IdentifiedModel, grid: DesignGrid, drift: DriftRanges) -> P
         roles=tuple(roles),
         labels=tuple(labels),
         drift=drift,
+        left_out=tuple(left_out),
     )
 
 

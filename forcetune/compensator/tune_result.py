@@ -168,6 +168,17 @@ class TuneResult:
         """The written design meets the nominal and the robust spec over the band."""
         return self.attainability.met
 
+    @property
+    def control_met(self) -> bool:
+        """The design meets both specs and the chosen candidate's requirements, and no
+        check of the control (stability, robustness, C2 = 1, the designed delay) had to be
+        overridden to write it; the stroke and velocity are judged apart (``stroke``)."""
+        overridden = [
+            w for w in self.warnings
+            if w.startswith("written despite") and not w.startswith("written despite: over-stroke")
+        ]  # fmt: skip
+        return self.chosen.meets(self.requirements) and self.spec_met and not overridden
+
     def summary(self) -> dict[str, Any]:
         """JSON-ready summary (the keys of ``forcetune tune --json``)."""
         chosen = self.predictions["chosen"]
@@ -219,8 +230,10 @@ class TuneResult:
                 "drift": self.drift.to_dict(),
                 "margins": dict(a.margins),
                 "margins_required": {
-                    r: self.requirements.margins.of(r) for r in ("nominal", "stated", "twice")
+                    **{r: self.requirements.margins.of(r) for r in ("nominal", "stated", "twice")},
+                    "band": self.requirements.margins.band,
                 },
+                "margin_use": dict(a.margin_use),
                 "least_distance_to_minus_one": a.margins.get("nominal"),
                 "least_distance_hz": a.margin_hz,
                 "meaning": margin_meaning(a.margins.get("nominal", float("nan"))),
@@ -228,8 +241,8 @@ class TuneResult:
                 "worst_drifted_hz": a.worst_hz,
                 "sensitivity": {} if mc is None else dict(mc.sensitivity),
             },
-            "design": self.chosen.coefficients.model.get("design", {})
-            if isinstance(self.chosen.coefficients.model, dict)
+            "design": self.coefficients.model.get("design", {})
+            if isinstance(self.coefficients.model, dict)
             else {},
             "synthesis": None if syn is None else syn.to_dict(),
             "choice": {

@@ -15,6 +15,12 @@ model                      and zeros carry the rest of the lag; ``inner_loop.dyn
 low-frequency delay        the inner loop's group delay at 0 Hz: the delay-rational model's
                            transport delay plus the lag of its poles and zeros;
                            ``inner_loop.dynamic.params.low_frequency_delay_s``
+actuator loop delay        the transport delay inside the rig's position loop in the
+                           actuator model (controller, converters, valve command);
+                           ``actuator.params.loop_delay_s``
+command-path delay         the delay of the command before the rig's position loop in the
+                           actuator model (the hold of the outer rate's command);
+                           ``actuator.params.command_delay_s``
 internal delay             the delay in the compensator's own model of the inner loop (how
                            far ahead its ``x_st`` predictor looks); coefficient file
                            ``delay.internal_delay_s``
@@ -70,6 +76,18 @@ LOW_FREQUENCY = DelayName(
     "the inner loop's group delay at 0 Hz: the model's transport delay plus its poles' and"
     " zeros' lag",
 )
+ACTUATOR_LOOP = DelayName(
+    "actuator_loop",
+    "actuator loop delay",
+    "the transport delay inside the rig's position loop in the actuator model (controller,"
+    " converters, valve command)",
+)
+COMMAND_PATH = DelayName(
+    "command_path",
+    "command-path delay",
+    "the delay of the command before the rig's position loop in the actuator model (the"
+    " hold of the outer rate's command)",
+)
 INTERNAL = DelayName(
     "internal",
     "internal delay",
@@ -82,7 +100,9 @@ DESIGNED = DelayName(
 )
 
 #: Every delay name, in the order the README's table lists them.
-DELAY_NAMES = (PHASE_SLOPE_FIT, TRANSPORT, LOW_FREQUENCY, INTERNAL, DESIGNED)
+DELAY_NAMES = (
+    PHASE_SLOPE_FIT, TRANSPORT, LOW_FREQUENCY, ACTUATOR_LOOP, COMMAND_PATH, INTERNAL, DESIGNED,
+)  # fmt: skip
 
 
 def entry(delay: DelayName, value_s: float, std_s: float | None = None) -> dict[str, Any]:

@@ -16,6 +16,13 @@ Model forms (``s = j 2 pi f``):
   ``num(0) = den(0) = 1``;
 * structure: ``x_st / f = S(s) = 1 / (m_st s^2 + c_st s + k_st)`` (m/N);
 * compliance: ``f / (x_p - x_st) = k_lc`` (N/m).
+
+Each inner-loop model records how well it explains the measured FRF
+(:class:`FitQuality`: ``chi2`` against the measurement's noise, the line where it misfits
+most and by how much, and ``fits_data``), and the file may hold the physical model of the
+actuator under position control (``actuator``, :mod:`forcetune.sysid.actuator`), which
+predicts the inner loop on another spring.  Both were added to version 1: files without
+them still load (their fit quality is then unknown, ``fits_data`` is null).
 """
 
 from __future__ import annotations
@@ -23,9 +30,10 @@ from __future__ import annotations
 import json
 import math
 import os
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -34,10 +42,31 @@ from forcetune.errors import InputError
 from forcetune.fileio import json_array, json_count, json_number, jsonable, read_json, write_text
 from forcetune.sysid import delay_names as dn
 
+if TYPE_CHECKING:
+    from forcetune.sysid.actuator import ActuatorModel
+
 FORMAT = "forcetune.model/1"
 INNER_LOOP_KINDS = ("delay", "delay-rational")
 #: Order of the parameters in :attr:`IdentifiedModel.covariance`.
 COVARIANCE_PARAMETERS = ("tau_s", "m_st", "c_st", "k_st", "k_lc")
+#: Normalised cost (``chi2``) up to which a model is said to explain its FRF to within
+#: the measurement's noise (``fits_data``); above it identify warns.
+CHI2_LIMIT = 2.0
+
+
+@contextmanager
+def reading(source: str):
+    """Turn what reading a decoded file can raise into one-line input errors: a missing
+    key (``KeyError``) or a value of the wrong type or shape (``TypeError``,
+    ``ValueError``), naming ``source``."""
+    try:
+        yield
+    except InputError:
+        raise  # already one line naming its place
+    except KeyError as exc:
+        raise InputError(f"{source}: missing key {exc.args[0]!r}") from None
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"{source}: invalid value ({exc})") from None
 
 
 def _finite(x: float) -> float | None:
@@ -183,6 +212,99 @@ class FRF:
 
 
 @dataclass(frozen=True)
+class FitQuality:
+    """How well a model explains a measured FRF, against the measurement's own noise.
+
+    Attributes
+    ----------
+    chi2 : float
+        Normalised cost: the weighted residual power over what the noise alone explains
+        (about 1 when the model fits to within the noise).
+    f_hz : float
+        The line with the largest residual in standard deviations of the measurement, Hz.
+    error : float
+        ``|H_measured / H_model - 1|`` at that line (fraction).
+    sigma : float
+        ``|H_measured - H_model|`` at that line over the measurement's standard deviation.
+    chi2_limit : float
+        ``fits_data`` is ``chi2 <= chi2_limit``.
+    """
+
+    chi2: float
+    f_hz: float
+    error: float
+    sigma: float
+    chi2_limit: float = CHI2_LIMIT
+
+    @property
+    def fits_data(self) -> bool:
+        """The model explains the measured FRF to within its noise."""
+        return bool(math.isfinite(self.chi2) and self.chi2 <= self.chi2_limit)
+
+    @classmethod
+    def from_residuals(
+        cls,
+        f_hz: np.ndarray,
+        relative_error: np.ndarray,
+        normalised: np.ndarray,
+        chi2: float,
+        chi2_limit: float = CHI2_LIMIT,
+    ) -> FitQuality:
+        """From the per-line residuals of a fit.
+
+        Parameters
+        ----------
+        f_hz : ndarray, shape (L,)
+        relative_error : ndarray of complex, shape (L,)
+            ``H_measured / H_model - 1``.
+        normalised : ndarray, shape (L,)
+            ``|H_measured - H_model| / std`` (or the residual over its noise).
+        chi2 : float
+        """
+        normalised = np.abs(np.asarray(normalised, dtype=float))
+        i = int(np.nanargmax(normalised))
+        return cls(
+            float(chi2),
+            float(f_hz[i]),
+            float(abs(relative_error[i])),
+            float(normalised[i]),
+            float(chi2_limit),
+        )
+
+    def describe(self) -> str:
+        """``misses the measured FRF by 1.45 % at 4.625 Hz (155x its standard deviation)``."""
+        return (
+            f"misses the measured FRF by {100 * self.error:.3g} % at {self.f_hz:g} Hz"
+            f" ({self.sigma:.3g}x its standard deviation there; chi2 = {self.chi2:.3g})"
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        """The keys a model file holds (``chi2``, ``chi2_limit``, ``fits_data``, ``misfit``)."""
+        return {
+            "chi2": _finite(self.chi2),
+            "chi2_limit": self.chi2_limit,
+            "fits_data": self.fits_data,
+            "misfit": {"f_hz": self.f_hz, "error": self.error, "sigma": _finite(self.sigma)},
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> FitQuality | None:
+        """Inverse of :meth:`to_dict`; None for a file without the keys (written before
+        fit quality was recorded)."""
+        if d.get("chi2") is None or not isinstance(d.get("misfit"), dict):
+            return None
+        m = d["misfit"]
+        nan = float("nan")
+        return cls(
+            json_number(d, "chi2"),
+            json_number(m, "f_hz", nan),
+            json_number(m, "error", nan),
+            json_number(m, "sigma", nan),
+            json_number(d, "chi2_limit", CHI2_LIMIT),
+        )
+
+
+@dataclass(frozen=True)
 class InnerLoopModel:
     """Model of the inner loop ``x_p / x_cmd`` (see the module docstring for the forms).
 
@@ -206,6 +328,12 @@ class InnerLoopModel:
         Largest ``| |H_meas| / |H_model| - 1 |`` over the band (fraction).
     max_phase_error_deg : float
         Largest ``|angle(H_meas / H_model)|`` over the band, degrees.
+    factors : tuple of str
+        The factors of ``num/den`` in order (e.g. ``("lag", "pair", "pair")``; see
+        :mod:`forcetune.sysid.inner_loop`); empty for ``delay`` and for files written
+        before they were recorded.
+    quality : FitQuality, optional
+        How well the model explains the measured FRF (None: not recorded).
     """
 
     kind: str
@@ -221,6 +349,13 @@ class InnerLoopModel:
     params_std: dict[str, float] = field(default_factory=dict)
     max_magnitude_error: float = float("nan")
     max_phase_error_deg: float = float("nan")
+    factors: tuple[str, ...] = ()
+    quality: FitQuality | None = None
+
+    @property
+    def fits_data(self) -> bool | None:
+        """The model explains the measured FRF to within its noise (None: not recorded)."""
+        return None if self.quality is None else self.quality.fits_data
 
     def validate(self, source: str = "inner_loop") -> None:
         """Check that the model is finite, physical and (for ``delay-rational``) a proper,
@@ -322,6 +457,10 @@ class InnerLoopModel:
         if self.kind == "delay-rational":
             d.update(num=list(self.num), den=list(self.den))
         d.update(params=dict(self.params), params_std=dict(self.params_std))
+        if self.factors:
+            d["factors"] = list(self.factors)
+        if self.quality is not None:
+            d.update(self.quality.to_dict())
         return d
 
     @classmethod
@@ -342,6 +481,8 @@ class InnerLoopModel:
             params_std={k: json_number(d["params_std"], k) for k in d.get("params_std") or {}},
             max_magnitude_error=json_number(d, "max_magnitude_error", nan),
             max_phase_error_deg=json_number(d, "max_phase_error_deg", nan),
+            factors=tuple(str(v) for v in d.get("factors") or ()),
+            quality=FitQuality.from_dict(d),
         )
 
 
@@ -400,6 +541,19 @@ class StructureModel:
             "f_n_hz": self._std(np.array([-fn / (2 * m), 0.0, fn / (2 * k)])),
             "zeta": self._std(np.array([-z / (2 * m), z / c if c else 0.0, -z / (2 * k)])),
         }
+
+    def coupled_resonance(self, k_lc: float) -> tuple[float, float]:
+        """The structure on its spring with the piston held: ``m s^2 + c s + k_st + k_lc``.
+
+        Returns
+        -------
+        (float, float)
+            Undamped frequency ``sqrt((k_st + k_lc) / m_st) / 2 pi`` (Hz) and damping
+            ratio ``c_st / (2 sqrt(m_st (k_st + k_lc)))``: where the structure puts its
+            pole-zero pair into the inner loop.
+        """
+        k = self.k_st + k_lc
+        return math.sqrt(k / self.m_st) / (2 * math.pi), self.c_st / (2 * math.sqrt(self.m_st * k))
 
     def compliance(self, f_hz: np.ndarray) -> np.ndarray:
         """``S(j 2 pi f) = x_st / f``, m/N."""
@@ -498,6 +652,9 @@ class IdentifiedModel:
     provenance : dict
         ``logs`` (list of ``{"name", "sha256"}``), ``channels``, ``band_hz``, ``periods``,
         ``sample_rate_hz``, ``rig``, ``toolkit_version``, ``created``.
+    actuator : ActuatorModel, optional
+        The actuator under position control (:mod:`forcetune.sysid.actuator`): predicts
+        the inner loop with another spring.
     """
 
     inner_loop: InnerLoopModel
@@ -509,6 +666,7 @@ class IdentifiedModel:
     frf: dict[str, FRF] = field(default_factory=dict)
     quality: dict[str, Any] = field(default_factory=lambda: {"warnings": []})
     provenance: dict[str, Any] = field(default_factory=dict)
+    actuator: ActuatorModel | None = None
 
     @property
     def warnings(self) -> list[str]:
@@ -528,7 +686,8 @@ class IdentifiedModel:
     def delays(self) -> dict[str, dict[str, Any]]:
         """The inner loop's delays by their one name (:mod:`forcetune.sysid.delay_names`):
         the phase-slope fit delay and, with a delay-rational model, its transport delay
-        and the low-frequency delay; each ``{"name", "value_s", "std_s", "meaning"}``."""
+        and the low-frequency delay, and with an actuator model its loop and command-path
+        delays; each ``{"name", "value_s", "std_s", "meaning"}``."""
         il, dyn = self.inner_loop, self.inner_loop_dynamic
         out = {dn.PHASE_SLOPE_FIT.key: dn.entry(dn.PHASE_SLOPE_FIT, il.tau_s, il.tau_std_s)}
         if dyn is not None:
@@ -538,6 +697,11 @@ class IdentifiedModel:
                 out[dn.LOW_FREQUENCY.key] = dn.entry(
                     dn.LOW_FREQUENCY, lf, dyn.params_std.get("low_frequency_delay_s")
                 )
+        act = self.actuator
+        if act is not None:
+            for delay, key in ((dn.ACTUATOR_LOOP, "loop_delay_s"),
+                               (dn.COMMAND_PATH, "command_delay_s")):  # fmt: skip
+                out[delay.key] = dn.entry(delay, act.params[key], act.params_std.get(key))
         return out
 
     def summary(self) -> dict[str, Any]:
@@ -564,6 +728,7 @@ class IdentifiedModel:
                 "parameters": list(COVARIANCE_PARAMETERS),
                 "matrix": [[_finite(v) for v in row] for row in cov.tolist()],
             },
+            "actuator": None if self.actuator is None else self.actuator.to_dict(),
             "frf": {k: v.to_dict() for k, v in self.frf.items()},
             "quality": self.quality,
             "provenance": self.provenance,
@@ -590,7 +755,12 @@ class IdentifiedModel:
         if not isinstance(d, dict) or d.get("format") != FORMAT:
             got = d.get("format") if isinstance(d, dict) else type(d).__name__
             raise InputError(f"{source}: not a {FORMAT} file (format is {got!r})")
-        try:
+        from forcetune.sysid.actuator import ActuatorModel
+
+        actuator = d.get("actuator")
+        if actuator is not None and not isinstance(actuator, dict):
+            raise InputError(f"{source}: actuator is not an object")
+        with reading(source):
             il_d = d["inner_loop"]
             model = cls(
                 inner_loop=InnerLoopModel.from_dict(il_d),
@@ -604,11 +774,12 @@ class IdentifiedModel:
                 frf={k: FRF.from_dict(v) for k, v in (d.get("frf") or {}).items()},
                 quality=d.get("quality") or {"warnings": []},
                 provenance=d.get("provenance") or {},
+                actuator=(
+                    None
+                    if actuator is None
+                    else ActuatorModel.from_dict(actuator, f"{source}: actuator")
+                ),
             )
-        except KeyError as exc:
-            raise InputError(f"{source}: missing key {exc.args[0]!r}") from None
-        except (TypeError, ValueError) as exc:
-            raise InputError(f"{source}: invalid value ({exc})") from None
         model.validate(source)
         return model
 
@@ -628,6 +799,8 @@ class IdentifiedModel:
         ):
             if il is not None:
                 il.validate(f"{source}: {key}")
+        if self.actuator is not None:
+            self.actuator.validate(f"{source}: actuator")
         fs = self.provenance.get("sample_rate_hz")
         if fs is not None:
             if isinstance(fs, bool) or not isinstance(fs, (int, float)):
