@@ -54,7 +54,7 @@ NOT_FILES = {
     "excite": {"grid", "shape", "kind", "phases", "formats"},
     "hybrid": {"compensation"},
     "iterate": HISTORY_COLUMNS,
-    "tune": {"form", "force_feedback", "delay_method", "inner_loop", "equalise", "objective"},
+    "tune": {"form", "force_feedback", "delay_method", "inner_loop", "equalise", "objective", "scheduler"},
     "spring": {"force_feedback"},
     "simulate": {"mode", "fmt"},
     "verify": {"perturb_range", "scheduler"},
@@ -109,6 +109,7 @@ INPUTS = {
         "coeffs": ("--coeffs", "coeffs"),
         "verify": ("--verify", "verify"),
         "channel_map": ("--map", "map"),
+        "hybrid": ("--hybrid", "hybrid"),
     },
     "rigs": {"show": ("--show", "rig")},
     "simulate": {
@@ -300,6 +301,8 @@ def files(tmp_path_factory):
     paths["substructure"].write_text(load_substructure("three-storey-frame").text)
     paths["integrator"] = d / "integrator.json"
     paths["integrator"].write_text(json.dumps({"format": "forcetune.hybrid_step/1"}))
+    paths["hybrid"] = d / "hybrid.json"
+    paths["hybrid"].write_text(json.dumps({"format": "forcetune.hybrid/1"}))
     paths["history"] = d / "history.csv"
     paths["history"].write_text(
         "time_s,f_des_N\n" + "".join(f"{a:.6f},{50 * np.sin(6 * a):.6f}\n" for a in t)

@@ -328,10 +328,11 @@ def test_json_summary(cli, chain, tmp_path):
     s = res.json()
     assert list(s) == [
         "out", "pdf", "size_bytes", "sections", "figures", "logs", "verify_logs", "model",
-        "model_origin", "coefficients", "verify", "verify_pass", "events", "warnings", "wall_s",
+        "model_origin", "coefficients", "verify", "verify_pass", "hybrid", "events", "warnings",
+        "wall_s",
     ]  # fmt: skip
     assert s["out"] == str(out) and s["size_bytes"] == out.stat().st_size and s["pdf"] is None
-    assert s["model_origin"] == "logs" and s["verify_pass"] is None
+    assert s["model_origin"] == "logs" and s["verify_pass"] is None and s["hybrid"] is None
     # A designed compensator and a model: its predicted tracking is shown.
     assert "compensator" in s["sections"] and "force-tracking" in s["sections"]
     assert "scores" not in s["sections"]  # no force run, no J1-J3
