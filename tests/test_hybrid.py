@@ -379,3 +379,38 @@ def test_the_cli_runs_and_prints_one_json_document(cli, run, tmp_path):
     scored = cli("hybrid", "--log", tmp_path / "h" / "hybrid.mcap", "--model", d / "model.json")
     assert scored.code == 0, scored.err
     assert "J4 physical, RMS (%)" in scored.out
+
+
+def test_corners_where_the_rig_itself_is_unstable_are_left_out(frame, tuned):
+    """A transport delay drift of 8 ms makes paper-case1's own position loop unstable (no
+    outer loop): those corners are reported and left out, as tune leaves them out, and the
+    verdict is the other corners'."""
+    from forcetune.compensator.drift import DriftRanges
+
+    model, coeffs = tuned
+    drift = DriftRanges(transport_delay_s=0.008, stability_factor=1.0)
+    plan = plan_hybrid(frame, model, coeffs, load_rig(RIG), HybridOptions(**SHORT, drift=drift))
+    st = plan.stability
+    left = st.rig_unstable_corners
+    assert left and all(c.change["transport_delay_s"] > 0 for c in left)
+    assert all(c.rig_stable for c in st.corners if c.change["transport_delay_s"] < 0)
+    assert not any(c.stable for c in left)  # the coupled loop too, of course
+    assert st.stable_within_ranges and not st.refused
+    assert any("own position loop (no outer loop) is unstable at" in w for w in plan.warnings)
+    assert st.to_dict()["corners"][0]["rig_stable"] in (True, False)
+
+
+def test_the_report_shows_the_hybrid_test(cli, run, tmp_path):
+    """report --hybrid: the setup, the coupled loop, J1-J9 against both references, and
+    the storeys and forces against them as charts."""
+    _d, result = run
+    out = tmp_path / "r.html"
+    r = cli("report", "--hybrid", result.files["result"], "--out", out, "--json")
+    assert r.code == 0, r.err
+    doc = json.loads(r.out)
+    assert doc["hybrid"] == str(result.files["result"]) and out.stat().st_size == doc["size_bytes"]
+    html = out.read_text()
+    assert "coupled loop (identified models)" in html and "stable at every corner" in html
+    for words in ("J4", "J9", "vs identified", "vs truth", "storey 3"):
+        assert words in html, words
+    assert doc["figures"] >= 2

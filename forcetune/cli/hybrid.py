@@ -64,10 +64,12 @@ def _stability(s: dict[str, Any]) -> None:
     )
     typer.echo(f"modes, damping of the structure -> of the coupled loop: {modes}")
     if s["corners"]:
-        bad = sum(1 for c in s["corners"] if not c["stable"])
+        bad = sum(1 for c in s["corners"] if not c["stable"] and c["rig_stable"])
+        left = sum(1 for c in s["corners"] if not c["rig_stable"])
         typer.echo(
             f"drift ranges ({len(s['corners'])} corners, stated and x{s['drift']['stability_factor']:g}):"
             f" {'stable at every corner' if not bad else f'{bad} unstable corners'}"
+            + (f" ({left} left out: the rig's own position loop is unstable there)" if left else "")
         )
 
 

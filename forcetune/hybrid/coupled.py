@@ -27,7 +27,10 @@ What is reported (:class:`CoupledStability`):
 - stability at the corners of the rig drift ranges ``tune`` uses
   (:class:`forcetune.compensator.drift.DriftRanges`: valve bandwidth, transport delay
   and loop gain inside the inner loop; the structure's mass, stiffness and damping), at
-  the stated ranges and at the stability factor times them.
+  the stated ranges and at the stability factor times them.  A corner where the rig's own
+  position loop is unstable with no outer loop at all (a lightly damped oil column close
+  to the inner loop's crossover) is reported and left out of the verdicts, as ``tune``
+  leaves it out of its plant set: no compensator and no hybrid step is at fault there.
 
 A test predicted unstable, nominally or at a corner of the stated ranges, is refused
 (exit 1) unless forced.
@@ -35,6 +38,7 @@ A test predicted unstable, nominally or at a corner of the stated ranges, is ref
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import asdict, dataclass, field
 from typing import Any
@@ -44,7 +48,12 @@ import numpy as np
 from forcetune.compensator import Coefficients
 from forcetune.compensator.drift import DriftRanges
 from forcetune.compensator.fractional_delay import fractional_delay
-from forcetune.compensator.stability import StateSpace, loop_margins, rig_plants
+from forcetune.compensator.stability import (
+    StateSpace,
+    inner_loop_stays_stable,
+    loop_margins,
+    rig_plants,
+)
 from forcetune.hybrid.controller import Compensation, HybridStep
 from forcetune.sysid.model import IdentifiedModel
 
@@ -68,12 +77,18 @@ class Corner:
         1 for the stated ranges, the stability factor beyond.
     max_pole_radius : float
     stable : bool
+    rig_stable : bool
+        The rig's own position loop (no outer loop) is stable at this corner
+        (:func:`~forcetune.compensator.stability.inner_loop_stays_stable`).  Where it is
+        not, no compensator or hybrid step is at fault: the corner is left out of the
+        verdicts, as ``tune`` leaves it out of its plant set.
     """
 
     change: dict[str, float]
     factor: float
     max_pole_radius: float
     stable: bool
+    rig_stable: bool = True
 
 
 @dataclass(frozen=True)
@@ -104,9 +119,10 @@ class CoupledStability:
     drift : dict
         The ranges used.
     stable_within_ranges : bool
-        Stable at every corner of the stated ranges.
+        Stable at every corner of the stated ranges where the rig's own position loop is.
     stable_within_factor : bool
-        Stable at every corner of the stability factor times them.
+        Stable at every corner of the stability factor times them where the rig's own
+        position loop is.
     """
 
     stable: bool
@@ -145,13 +161,39 @@ class CoupledStability:
                 f" {self.max_pole_radius:.6f}{grows})"
             )
         if not self.stable_within_ranges:
-            worst = max(self.corners, key=lambda c: c.max_pole_radius)
+            worst = max(
+                (c for c in self.corners if c.factor == 1.0 and c.rig_stable),
+                key=lambda c: c.max_pole_radius,
+            )
             what = ", ".join(f"{k} {v:+.3g}" for k, v in worst.change.items() if v)
             return (
-                f"the coupled loop is unstable at a corner of the drift ranges ({what}:"
+                f"the coupled loop is unstable at a corner of the stated drift ranges ({what}:"
                 f" |z| = {worst.max_pole_radius:.6f})"
             )
         return ""
+
+    @property
+    def rig_unstable_corners(self) -> list[Corner]:
+        """The corners where the rig's own position loop is unstable (left out)."""
+        return [c for c in self.corners if not c.rig_stable]
+
+    def rig_unstable_text(self) -> str:
+        """What the corners left out mean, for people (empty when there are none)."""
+        left = self.rig_unstable_corners
+        if not left:
+            return ""
+        stated = sum(1 for c in left if c.factor == 1.0)
+        u = min(left, key=lambda c: c.factor)
+        what = ", ".join(
+            f"{k} {v:+.3g}" for k, v in u.change.items() if v and k not in ("m_st", "k_st", "c_st")
+        )
+        return (
+            f"the rig's own position loop (no outer loop) is unstable at {len(left)} of the"
+            f" {len(self.corners)} drift corners ({stated} within the stated ranges; e.g. {what}):"
+            " no compensator and no hybrid step is at fault there, and those corners are left"
+            " out of the stability verdict; retune the position controller, or narrow the"
+            " drift ranges to what the rig really sees"
+        )
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready form."""
@@ -328,6 +370,11 @@ def analyse(
     fs = coefficients.sample_rate_hz
     x_path, f_path = rig_loop(model, coefficients)
     hybrid = step_system(step)
+    delay = coefficients.delay
+    own_loop_stable = functools.partial(
+        inner_loop_stays_stable, model.inner_loop_dynamic or model.inner_loop, fs,
+        delay_method=delay.get("method", "thiran"), delay_order=max(int(delay.get("order", 3)), 3),
+    )  # fmt: skip
     poles = loop_poles(x_path, hybrid, fs=fs)
     r = _radius(poles)
     s = model.structure
@@ -355,6 +402,9 @@ def analyse(
             for il in (
                 drift.inner_loop_corners(factor) if np.any(drift.inner_loop_scale) else [None]
             ):
+                rig_stable = il is None or bool(
+                    own_loop_stable(drift.valve_hz, np.reshape(np.asarray(il, float), (1, 3)))[0]
+                )
                 for stc in (
                     drift.structure_corners(factor) if np.any(drift.structure_scale) else [None]
                 ):
@@ -366,8 +416,8 @@ def analyse(
                     change.update(zip(("m_st", "k_st", "c_st"),
                                       [0.0, 0.0, 0.0] if stc is None else [float(v) for v in stc],
                                       strict=True))  # fmt: skip
-                    corners.append(Corner(change, factor, rc, rc < 1.0))
-                    if rc >= 1.0:
+                    corners.append(Corner(change, factor, rc, rc < 1.0, rig_stable))
+                    if rc >= 1.0 and rig_stable:
                         within_factor = False
                         if factor == 1.0:
                             within = False

@@ -312,11 +312,13 @@ def plan_hybrid(
         (model.inner_loop_dynamic.params if model.inner_loop_dynamic else {}), band[1],
     )  # fmt: skip
     stability = analyse(step, model, coefficients, drift)
-    if stability.stable and not stability.stable_within_factor:
+    if stability.stable and stability.stable_within_ranges and not stability.stable_within_factor:
         warnings.append(
             f"the coupled loop is unstable at a corner of {drift.stability_factor:g} times the"
             " drift ranges (stable within them)"
         )
+    if stability.rig_unstable_corners:
+        warnings.append(stability.rig_unstable_text())
     return HybridPlan(
         substructure=substructure,
         model=model,

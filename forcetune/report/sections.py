@@ -1070,12 +1070,18 @@ def _hybrid(d: ReportData, fig: Figures, u: PageUnits) -> str:
     st = s.get("stability")
     if st:
         crit = st.get("critical_added_delay_s")
+        corners = st.get("corners") or []
+        bad = sum(1 for c in corners if not c["stable"] and c.get("rig_stable", True))
+        left = sum(1 for c in corners if not c.get("rig_stable", True))
+        drift = "stable at every corner" if not bad else f"UNSTABLE at {bad} of {len(corners)} corners"
+        if left:
+            drift += f" ({left} left out: the rig's own position loop is unstable there)"
         rows.append(("coupled loop (identified models)", esc(
             f"{'stable' if st['stable'] else 'UNSTABLE'}, largest pole |z| ="
             f" {st['max_pole_radius']:.6f}; critical added delay"
             f" {'-' if crit is None else f'{1e3 * crit:.3g} ms'}; least distance to -1"
             f" {st['stability_margin']:.3g} at {st['stability_margin_hz']:.3g} Hz; drift ranges:"
-            f" {'stable' if st['stable_within_ranges'] else 'UNSTABLE'} at every corner")))  # fmt: skip
+            f" {drift}")))  # fmt: skip
         modes = ", ".join(
             f"{f:.3g} Hz: {100 * a:.2f} % -> {100 * b:.2f} %"
             for f, a, b in zip(st["modes_hz"], st["structure_damping"], st["coupled_damping"],
