@@ -112,9 +112,14 @@ def test_modal_damping_gives_the_ratios_asked():
     assert abs(c[0, 1]) < 1e-9 * c[0, 0]
 
 
+MODAL = MATRICES.split("[damping]")[0] + '[damping]\nkind = "modal"\nratios = 0.02\n'
+
 BAD = {
     "singular mass": (MATRICES.replace("[0.0, 45.0]]", "[0.0, 0.0]]"), "mass matrix is singular"),
     "negative mass": (MATRICES.replace("[0.0, 45.0]]", "[0.0, -45.0]]"), "mass matrix is singular or not positive definite"),
+    "singular mass, modal damping": (MODAL.replace("[0.0, 45.0]]", "[0.0, 0.0]]"), "mass matrix is singular"),
+    "negative mass, modal damping": (MODAL.replace("[0.0, 45.0]]", "[0.0, -45.0]]"), "mass matrix is singular or not positive definite"),
+    "mechanism, modal damping": (MODAL.replace("[[16000.0, -16000.0], [-16000.0, 16000.0]]", "[[0.0, 0.0], [0.0, 0.0]]"), "a mechanism"),
     "interface dof": (MATRICES.replace("dof = 1", "dof = 3"), "interface.dof = 3: the substructure has DOFs 1 to 2"),
     "mechanism": (MATRICES.replace("dof = 1\n", "dof = 1\n").replace("[[16000.0, -16000.0], [-16000.0, 16000.0]]", "[[0.0, 0.0], [0.0, 0.0]]"), "a mechanism"),
     "unknown key": (MATRICES.replace("labels =", "lables ="), "unknown key 'lables'"),

@@ -64,7 +64,12 @@ import numpy as np
 
 from forcetune import ranges
 from forcetune.errors import InputError
-from forcetune.hybrid.substructure import GroundMotion, NumericalSubstructure, undamped_modes
+from forcetune.hybrid.substructure import (
+    GroundMotion,
+    NumericalSubstructure,
+    check_matrices,
+    undamped_modes,
+)
 
 FORMAT = "forcetune.substructure/1"
 DAMPING_KINDS = ("rayleigh", "modal", "none")
@@ -318,6 +323,8 @@ def parse_substructure(text: str, source: str = "substructure") -> NumericalSubs
             raise InputError(f"{src}: matrices.labels must be {n} non-empty strings")
         labels = tuple(labels)
         storeys = False
+    # Mass and stiffness first: modal damping needs their modes.
+    check_matrices(mass, np.zeros_like(mass), stiffness, src)
     if given_c is not None and "damping" in doc:
         raise InputError(
             f"{src}: damping given twice (storey dashpots or a damping matrix, and [damping]);"
