@@ -332,6 +332,10 @@ def run_on(rig, frame, model, coeffs, out, opts, seed) -> tuple[str, str]:
     j = r.summary()["scores"]["identified"]["J"]
     stop = f"STOPPED at {r.evaluation.stopped_at_s:.1f} s by the interlock, " if r.stopped else "ran, "
     text = prefix + stop + ", ".join(f"{k} {100 * j[k]:.2f} %" for k in ("J4", "J5", "J6", "J8"))
+    left = r.plan.stability.rig_unstable_corners
+    if left:
+        text += (f" ({len(left)} of {len(r.plan.stability.corners)} drift corners left out:"
+                 " the rig's own position loop is unstable there)")  # fmt: skip
     return text, ", ".join(f"{v:.2g}" for v in r.plan.stability.modes_hz)
 
 
