@@ -111,6 +111,10 @@ SCALE = PhysicalRange("scale factor", "1", -1e3, 1e3)
 LEVEL = PhysicalRange("signal level", "m or N", 0.0, 1e9, lo_open=True)
 #: A controller gain in V per unit of its input (kp V/m, ki V/(m s), kd V s/m, K_v 1/V).
 CONTROLLER_GAIN = PhysicalRange("controller gain", "V per input unit", 0.0, 1e9)
+#: A modulus margin: the least distance of a loop to -1 asked of a design.
+MODULUS_MARGIN = PhysicalRange("modulus margin", "1", 0.0, 1.0, lo_open=True)
+#: How many times its drift ranges a design must stay stable on.
+STABILITY_FACTOR = PhysicalRange("stability factor", "1", 1.0, 5.0)
 #: A rate: an actuator's velocity-loop gain, a leakage rate (the actuator model's).
 RATE = PhysicalRange("rate", "1/s", 0.0, 1e7)
 

@@ -19,6 +19,7 @@ rate and the limits); the structure, k_LC and the inner loop are identified from
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import time
 from collections.abc import Callable
@@ -26,20 +27,23 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from forcetune.compensator.levers import LEVER_KINDS, Lever
 from forcetune.compensator.prediction import Spec
 from forcetune.errors import InputError
 from forcetune.fileio import check_new
+from forcetune.history import load_history
 from forcetune.pipeline.excite import ExciteResult, excite
 from forcetune.pipeline.identify import IdentifyResult, identify, read_logs
 from forcetune.pipeline.report import ReportResult, report
 from forcetune.pipeline.simulate import SimulateRun, simulate_to_log
-from forcetune.pipeline.tune import SpecNotMet, TuneResult, tune
+from forcetune.pipeline.tune import SpecNotMet, TuneOptions, TuneResult, tune
 from forcetune.pipeline.verify import verify
 from forcetune.progress import Progress
 from forcetune.progress import step as progress_step
 from forcetune.rig import DEFAULT_RIG, Rig, load_rig
 from forcetune.simulator.response import true_parameters
 from forcetune.sysid.model import IdentifiedModel
+from forcetune.verify.history import DRIVE_LIMIT_FRACTION, history_scale_within_limits
 from forcetune.verify.result import HISTORY_LOG_FILES, LOG_FILES, VerifyResult
 
 #: The steps, in order, with what each one does (for progress displays).
@@ -214,10 +218,14 @@ class DemoResult:
             },
             "tune": {
                 "form": t["form"],
-                "inner_loop_kind": t["inner_loop_kind"],
-                "internal_delay_s": t["internal_delay_s"],
-                "ls_delay_s": t["ls_delay_s"],
+                "format": t["format"],
+                "force_feedback": t["force_feedback"],
                 "designed_delay_s": t["designed_delay_s"],
+                "robust_fraction": t["robust_fraction"],
+                "least_distance_to_minus_one": t["robustness"]["least_distance_to_minus_one"],
+                "within_robust_spec_fraction": None
+                if t["monte_carlo"] is None
+                else t["monte_carlo"]["within_robust_spec_fraction"],
             },
             "reasons": v["reasons"],
             "force_history": v.get("history"),
@@ -228,6 +236,26 @@ class DemoResult:
             "wall_s": self.wall_s,
             "files": {k: str(p) for k, p in self.files.items()},
         }
+
+
+def demo_record_scale(rig: Rig, history: str | os.PathLike, model: IdentifiedModel) -> float:
+    """The factor the demo plays its force history by: 1, or less where the zero-delay
+    drive of the record would exceed the rig's limits
+    (:func:`~forcetune.verify.history.history_scale_within_limits`)."""
+    hist = load_history(
+        history, rig.controller.outer_rate_hz, default_mass_kg=model.structure.m_st
+    )
+    return history_scale_within_limits(rig, hist, model)
+
+
+def lever_to_pull(levers: list[Lever]) -> Lever | None:
+    """The lever the demo pulls when tune names some: the first that meets both specs of
+    force feedback, a softer spring (the full band kept) and a narrower band."""
+    for kind in LEVER_KINDS:
+        for lever in levers:
+            if lever.kind == kind and lever.meets:
+                return lever
+    return None
 
 
 def demo(
@@ -323,7 +351,8 @@ def demo(
         )
         return ex, run, ident
 
-    ex, run, ident = position_run(1, force)
+    periods = 1
+    ex, run, ident = position_run(periods, force)
     transient = start_up_transient(ident.model)
     if transient is not None:
         # What identify's warning asks for: more transient periods (these files are the
@@ -332,30 +361,50 @@ def demo(
             f"identify: {transient}; excited again with {SETTLED_TRANSIENT_PERIODS} transient"
             " periods"
         )
-        ex, run, ident = position_run(SETTLED_TRANSIENT_PERIODS, True)
+        periods = SETTLED_TRANSIENT_PERIODS
+        ex, run, ident = position_run(periods, True)
+
+    def tune_on(options: TuneOptions, replace: bool) -> TuneResult:
+        return tune(
+            files["model"], files["coefficients"], options=options,
+            baseline_out=files["baseline_coefficients"], header=files["c_header"],
+            matlab=files["matlab"], rig=rig, replace=replace,
+        )  # fmt: skip
 
     def run_tune() -> TuneResult:
-        kwargs = dict(
-            baseline_out=files["baseline_coefficients"],
-            header=files["c_header"],
-            matlab=files["matlab"],
-            rig=rig,
-            spec=spec,
-            seed=seed,
-            replace=force,
-        )
+        nonlocal rig, ex, run, ident
+        options = TuneOptions(spec=spec, seed=seed)
         try:
-            return tune(files["model"], files["coefficients"], **kwargs)
+            return tune_on(options, force)
         except SpecNotMet as exc:
-            band = exc.attainability.attainable_band_hz
-            if band is None:
+            lever = lever_to_pull(exc.levers)
+            if lever is None:
                 raise
-            # What a test engineer does next: tune for the band the rig can track.
-            lo, hi = band
-            notes.append(f"tune: {exc.attainability.message()}; tuned over {lo:g}-{hi:g} Hz")
-            return tune(files["model"], files["coefficients"], band_hz=band, **kwargs)
+            # What a test engineer does next: pull the lever tune names, and say so.
+            notes.append(f"tune: {exc.attainability.message()}; pulled the lever: {lever.text}")
+            if lever.kind == "softer spring":
+                # The spring is changed on the rig and the chain run again from the
+                # position test: the new spring's inner loop is identified, not assumed.
+                k = float(lever.values["k_lc_n_per_m"])
+                rig = dataclasses.replace(rig, compliance=dataclasses.replace(rig.compliance,
+                                                                              k_lc=k))  # fmt: skip
+                ex, run, ident = position_run(periods, True)
+                return tune_on(options, True)
+            if lever.kind == "force feedback":
+                return tune_on(options.replace(force_feedback="on"), True)
+            lo, hi = lever.values["band_hz"]
+            return tune_on(options.replace(band_hz=(lo, hi)), True)
 
     tuned = step("tune", run_tune)
+    record_scale = 1.0
+    if history is not None:
+        record_scale = demo_record_scale(rig, history, ident.model)
+        if record_scale < 1.0:
+            notes.append(
+                f"verify: the record's zero-delay drive would exceed this rig's limits at full"
+                f" scale; it is played scaled by {record_scale:.3g}"
+                f" ({100 * DRIVE_LIMIT_FRACTION:.0f} % of the largest scale within them)"
+            )
     ver = step(
         "verify",
         lambda: verify(
@@ -364,6 +413,7 @@ def demo(
             spec=spec,
             seed=seed + 2,
             history=history,
+            history_scale=record_scale,
             model=files["model"] if history is not None else None,
             iterations=HISTORY_ITERATIONS if history is not None else 0,
             out_dir=files["verify"].parent,

@@ -125,10 +125,11 @@ def run_force(
     compensator: CompensatorFilter,
     noise: SensorNoise,
 ) -> Trajectory:
-    """Linear force-mode run: ``x_cmd[k] = G_r f_des[k] + G_y x_st_measured[k]``.
+    """Linear force-mode run: ``x_cmd[k] = G_r f_des[k] + G_y x_st_measured[k]`` (``+ G_f
+    f_measured[k]`` with force feedback).
 
-    The compensator sees ``x_st`` as logged (noise and ADC included) at the same outer
-    sample; the command it computes is applied from that sample on.
+    The compensator sees ``x_st`` (and ``f``) as logged (noise and ADC included) at the
+    same outer sample; the command it computes is applied from that sample on.
     """
     (traj,) = force_pieces(rig, lifted, [(f_des, noise)], compensator)
     return traj
@@ -144,7 +145,10 @@ def force_pieces(
     b_r = lifted.b_r
     row_xp = lifted.output("meas_x_p")
     row_xst = lifted.output("meas_x_st")
+    row_f = lifted.output("meas_f")
     adc_xp, adc_xst = ScalarAdc(rig.sensors.x_p), ScalarAdc(rig.sensors.x_st)
+    adc_f = ScalarAdc(rig.sensors.f)
+    feedback = compensator.force_feedback
     stroke = rig.limits.stroke
     step = compensator.step
     z = np.zeros(nz)
@@ -158,13 +162,18 @@ def force_pieces(
         )
         w_xp = noise.x_p[:, 0].tolist()
         w_xst = noise.x_st.tolist()
+        w_f = noise.f.tolist()
         fd = f_des.tolist()
         stopped = None
         with np.errstate(over="ignore", invalid="ignore"):
             for k in range(n):
                 z_all[k] = z
                 xp = adc_xp(float(row_xp @ z) + w_xp[k])
-                x = step(fd[k], adc_xst(float(row_xst @ z) + w_xst[k]))
+                xst = adc_xst(float(row_xst @ z) + w_xst[k])
+                if feedback:
+                    x = step(fd[k], xst, adc_f(float(row_f @ z) + w_f[k]))
+                else:
+                    x = step(fd[k], xst)
                 x_cmd[k] = x
                 if not abs(xp) <= stroke:
                     stopped = k

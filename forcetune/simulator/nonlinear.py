@@ -264,6 +264,7 @@ class NonlinearRun:
         rows = np.vstack([plant.outputs[name] if name != "u" else np.zeros(ns) for name in OUTPUTS])
         i_meas = int(np.argmax(plant.outputs["meas_x_p"]))
         row_xst = plant.outputs["meas_x_st"]
+        row_f = plant.outputs["meas_f"]
 
         kp, ki = ctl.kp, ctl.ki
         a_d, b_d, t = pid_coefficients(rig)
@@ -291,7 +292,9 @@ class NonlinearRun:
         ratio = ctl.ratio
         stroke = rig.limits.stroke
         adc_xp, adc_xst = ScalarAdc(rig.sensors.x_p), ScalarAdc(rig.sensors.x_st)
+        adc_f = ScalarAdc(rig.sensors.f)
         force = mode == "force"
+        feedback = compensator is not None and compensator.force_feedback
         step = compensator.step if compensator is not None else None
         tanh, ceil = math.tanh, math.ceil
 
@@ -311,6 +314,7 @@ class NonlinearRun:
             x_cmd = np.zeros(n)
             w_xp = noise.x_p.tolist()
             w_xst = noise.x_st.tolist()
+            w_f = noise.f.tolist()
             drive_l = drive.tolist()
             stopped = None
             with np.errstate(over="ignore", invalid="ignore"):
@@ -319,7 +323,13 @@ class NonlinearRun:
                     y_all[k] = rows @ sv
                     w_k = w_xp[k]
                     xp_meas = adc_xp(s[i_meas] + w_k[0])
-                    if force:
+                    if force and feedback:
+                        r = step(
+                            drive_l[k],
+                            adc_xst(float(row_xst @ sv) + w_xst[k]),
+                            adc_f(float(row_f @ sv) + w_f[k]),
+                        )
+                    elif force:
                         r = step(drive_l[k], adc_xst(float(row_xst @ sv) + w_xst[k]))
                     else:
                         r = drive_l[k]
