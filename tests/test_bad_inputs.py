@@ -321,8 +321,13 @@ def test_coefficient_numbers_that_are_strings_are_refused(cli, files, tmp_path):
         (lambda d: d["covariance"]["matrix"][2].__setitem__(2, None), "covariance.matrix[2][2]"),
         (lambda d: d.pop("frf"), "no measured inner_loop FRF"),
         (lambda d: d["frf"].pop("compliance"), "no measured compliance FRF"),
+        (lambda d: d["structure"]["covariance"][0].__setitem__(0, None),
+         "structure.covariance[0][0]"),
+        (lambda d: d["structure"]["covariance"][1].__setitem__(1, -1.0),
+         "structure.covariance[1][1] = -1 is a negative variance of c_st"),
     ],
-    ids=["nan-covariance", "no-frf", "no-compliance-frf"],
+    ids=["nan-covariance", "no-frf", "no-compliance-frf", "null-structure-covariance",
+         "negative-structure-variance"],
 )
 def test_tune_refuses_a_model_without_covariance_or_frf(cli, files, tmp_path, edit, named):
     d = json.loads((files / "model.json").read_text())

@@ -172,16 +172,17 @@ def test_over_stroke_is_refused_for_a_peak_force():
     within its limit and the velocity is not; at that force the design passes."""
     model = lr.identified_model(1)
     limits = classic().replace(stroke=1.0, velocity=1.2)
-    with pytest.raises(Refused, match="over-stroke") as err:
+    with pytest.raises(Refused, match="over-velocity: ") as err:
         design(model, limits.replace(peak_force=200.0))
     msg = str(err.value)
+    assert "over-stroke" not in msg
     assert "m/s of piston velocity against a limit of 1.2 m/s (margin -" in msg
     assert "of stroke" not in msg
     largest = float(msg.split("up to a peak of ")[1].split(" N")[0])
     # (forced: a classic design on case 1 misses the robust spec, not the stroke)
     r = design(model, limits.replace(peak_force=0.999 * largest), force=True)
     assert r.stroke.ok and r.stroke.velocity_peak_m_per_s == pytest.approx(1.2, rel=2e-3)
-    assert not any("over-stroke" in w for w in r.warnings)
+    assert not any("over-" in w for w in r.warnings)
     # A sine at the structure's 3 Hz with ~1 % error: x_st = f/(c w).
     assert r.stroke.worst_hz == pytest.approx(3.0, abs=0.2)
     f = r.stroke.peak_force_n

@@ -713,7 +713,7 @@ def refusals(chosen: Candidate, checks: Checks) -> list[str]:
         )
         out.append("unstable design: " + s.reason() + remedy)
     if checks.stroke is not None and checks.stroke.ok is False:
-        out.append("over-stroke: " + checks.stroke.describe())
+        out.append(f"{checks.stroke.heading}: " + checks.stroke.describe())
     if checks.worse_than_c2_one is not None:
         hz, by = checks.worse_than_c2_one
         out.append(

@@ -77,6 +77,13 @@ class StrokeCheck:
         return [q for q, (v, lim, _) in self.uses().items() if v > lim]
 
     @property
+    def heading(self) -> str:
+        """What the refusal is, by the limits exceeded: ``over-stroke``, ``over-velocity``
+        or both."""
+        names = {"stroke": "over-stroke", "velocity": "over-velocity"}
+        return " and ".join(names[q] for q in self.exceeded) or "within the limits"
+
+    @property
     def largest_scale(self) -> float | None:
         """Largest factor the force could be scaled by with every limit given met
         (None without a limit)."""

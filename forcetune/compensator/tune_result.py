@@ -175,7 +175,8 @@ class TuneResult:
         overridden to write it; the stroke and velocity are judged apart (``stroke``)."""
         overridden = [
             w for w in self.warnings
-            if w.startswith("written despite") and not w.startswith("written despite: over-stroke")
+            if w.startswith("written despite")
+            and not w.startswith(("written despite: over-stroke", "written despite: over-velocity"))
         ]  # fmt: skip
         return self.chosen.meets(self.requirements) and self.spec_met and not overridden
 

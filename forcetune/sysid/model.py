@@ -834,6 +834,37 @@ class IdentifiedModel:
 FRF_KEYS = ("inner_loop", "structure", "compliance")
 
 
+def _check_covariance(
+    matrix: np.ndarray, names: tuple[str, ...], key: str, source: str
+) -> None:
+    """Refuse a covariance with an entry that is not a finite number, a negative variance
+    or an asymmetric pair (``key`` is where it sits in the file)."""
+    cov = np.asarray(matrix, dtype=float)
+    bad = np.argwhere(~np.isfinite(cov))
+    if bad.size:
+        i, j = (int(v) for v in bad[0])
+        raise InputError(
+            f"{source}: {key}[{i}][{j}] ({names[i]}, {names[j]}) is not a finite number: tune"
+            " needs the identified parameter covariance (its uncertainty band and robust"
+            " objective); identify the model again"
+        )
+    neg = np.flatnonzero(np.diag(cov) < 0)
+    if neg.size:
+        k = int(neg[0])
+        raise InputError(
+            f"{source}: {key}[{k}][{k}] = {cov[k, k]:g} is a negative variance of {names[k]};"
+            " identify the model again"
+        )
+    scale = np.sqrt(np.outer(np.diag(cov), np.diag(cov)))
+    asym = np.argwhere(np.abs(cov - cov.T) > 1e-6 * scale + 1e-300)
+    if asym.size:
+        i, j = (int(v) for v in asym[0])
+        raise InputError(
+            f"{source}: {key}[{i}][{j}] differs from [{j}][{i}]; a covariance is symmetric"
+            " (the file was edited)"
+        )
+
+
 def check_for_design(model: IdentifiedModel, source: str = "model") -> None:
     """Refuse a model file that lacks what a compensator design is based on.
 
@@ -849,31 +880,13 @@ def check_for_design(model: IdentifiedModel, source: str = "model") -> None:
         Naming the first covariance entry that is not a finite number (or a negative
         variance, or an asymmetric pair), or the FRF that is missing or empty.
     """
-    cov = np.asarray(model.covariance, dtype=float)
-    names = COVARIANCE_PARAMETERS
-    bad = np.argwhere(~np.isfinite(cov))
-    if bad.size:
-        i, j = (int(v) for v in bad[0])
-        raise InputError(
-            f"{source}: covariance.matrix[{i}][{j}] ({names[i]}, {names[j]}) is not a finite"
-            " number: tune needs the identified parameter covariance (its uncertainty band and"
-            " robust objective); identify the model again"
-        )
-    neg = np.flatnonzero(np.diag(cov) < 0)
-    if neg.size:
-        k = int(neg[0])
-        raise InputError(
-            f"{source}: covariance.matrix[{k}][{k}] = {cov[k, k]:g} is a negative variance"
-            f" of {names[k]}; identify the model again"
-        )
-    scale = np.sqrt(np.outer(np.diag(cov), np.diag(cov)))
-    asym = np.argwhere(np.abs(cov - cov.T) > 1e-6 * scale + 1e-300)
-    if asym.size:
-        i, j = (int(v) for v in asym[0])
-        raise InputError(
-            f"{source}: covariance.matrix[{i}][{j}] differs from [{j}][{i}]; a covariance is"
-            " symmetric (the file was edited)"
-        )
+    _check_covariance(model.covariance, COVARIANCE_PARAMETERS, "covariance.matrix", source)
+    _check_covariance(model.structure.covariance, ("m_st", "c_st", "k_st"),
+                      "structure.covariance", source)  # fmt: skip
+    actuator = getattr(model, "actuator", None)
+    if actuator is not None:
+        _check_covariance(actuator.covariance, tuple(actuator.names), "actuator.covariance",
+                          source)  # fmt: skip
     for key in FRF_KEYS:
         frf = model.frf.get(key)
         if frf is None or frf.f_hz.size == 0:
