@@ -62,7 +62,7 @@ def test_demo_identifies_the_rig_and_passes_the_case2_target(case2):
     assert tuned["robust_fraction"] <= 1.0 and tuned["within_robust_spec_fraction"] >= 0.95
     assert read_log(files["verify_force-multisine"]).mode == "force"
     assert "report" not in files
-    assert set(s["steps_s"]) == {"excite", "simulate", "identify", "tune", "verify"}
+    assert set(s["steps_s"]) == {"excite", "simulate", "identify", "tune", "verify", "hybrid"}
     # Every artefact is listed (issue 15), and the demo's own excitation has settled the
     # structure before its measured periods: identify does not warn of a transient.
     assert files["excitation_csv"].endswith("excitation.csv") and os.path.isfile(files["excitation_csv"])
@@ -75,6 +75,13 @@ def test_demo_identifies_the_rig_and_passes_the_case2_target(case2):
     assert not [w for w in s["warnings"] if "start-up transient" in w]
     # The effective-force step played the bundled record (the lag test below leaves it out).
     assert s["force_history"] is not None and s["force_history"]["runs"]
+    # The hybrid step ran the bundled frame on the rig's structure, within issue 21's targets.
+    hy = s["hybrid"]
+    assert hy is not None and not hy["run"]["stopped"] and hy["stability"]["stable"]
+    for ref in ("identified", "truth"):
+        j = hy["J"][ref]
+        assert j["J4"] < 0.02 and j["J5"] < 0.03 and max(j["J6"], j["J7"]) < 0.02, j
+    assert os.path.isfile(files["hybrid"]) and read_log(files["hybrid_log"]).signal("x_num_2").n
 
 
 def test_demo_refuses_to_replace_artefacts_without_force(cli, case2):
