@@ -28,9 +28,9 @@ from __future__ import annotations
 import json
 import math
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -44,6 +44,10 @@ from forcetune.fileio import (
     read_json,
     write_text,
 )
+
+if TYPE_CHECKING:
+    import control
+    import scipy.signal
 
 FORMAT = "forcetune.coefficients/1"
 LAW = "x_cmd[k] = G_r(z) f_des[k] + G_y(z) x_st[k]"
@@ -68,6 +72,10 @@ MAX_MODEL_ORDER = 64
 MAX_DELAY_ORDER = 16
 
 
+def _rate(sample_rate_hz: float) -> float:
+    return ranges.SAMPLE_RATE.check(sample_rate_hz, "sample_rate_hz")
+
+
 def max_order(sample_rate_hz: float) -> int:
     """Highest filter order a coefficient file at ``sample_rate_hz`` may have.
 
@@ -90,11 +98,29 @@ class DiscreteTF:
         ``den[0] == 1``.
     unit : str
         Unit of output over input (``m/N`` or ``m/m``).
+    dt : float, optional
+        Sample period, s, as python-control's ``dt`` (``1 / sample_rate_hz``).  The
+        filters of a :class:`Coefficients` carry theirs; ``None``: not bound to a rate
+        (the rate is then given to :meth:`frequency_response` and :meth:`to_control`).
+
+    Notes
+    -----
+    Evaluated from its coefficients, a filter with poles close to ``z = 1`` (a robust
+    design's ``G_r`` has them at ``|z| = 0.9995``) loses digits to cancellation near DC:
+    the sum of the coefficients is far smaller than the coefficients.  Any
+    double-precision evaluation of the same coefficients then rounds: on the peaking-loop
+    design's ``G_r``, Horner in ``z^-1`` (forcetune) and in ``z`` (python-control) each
+    land 1.7-1.9e-7 from the exact value of the coefficients (exact rational arithmetic,
+    ``benchmarks/filter_conditioning.py``), so they agree with each other to about 4e-8,
+    not to 1e-15.  This is the evaluation's rounding, not a difference between the
+    filters: both run the same coefficients, and the direct-form filter that runs them
+    (:class:`CompensatorFilter`) is not subject to it.
     """
 
     num: np.ndarray
     den: np.ndarray
     unit: str
+    dt: float | None = None
 
     def __post_init__(self) -> None:
         num = np.atleast_1d(np.asarray(self.num, dtype=float))
@@ -105,28 +131,106 @@ class DiscreteTF:
             raise InputError("num and den must be finite")
         if abs(den[0] - 1.0) > 1e-12:
             raise InputError(f"den[0] must be 1, got {den[0]!r}")
+        if self.dt is not None:
+            if isinstance(self.dt, bool) or not (
+                isinstance(self.dt, int | float) and math.isfinite(self.dt) and self.dt > 0
+            ):
+                raise InputError(f"dt must be a positive sample period in s, got {self.dt!r}")
+            object.__setattr__(self, "dt", float(self.dt))
         object.__setattr__(self, "num", num)
         object.__setattr__(self, "den", den)
 
-    def frequency_response(self, f_hz: np.ndarray, sample_rate_hz: float) -> np.ndarray:
-        """``H(exp(j 2 pi f / fs))`` at ``f_hz`` (Hz)."""
-        zi = np.exp(-2j * np.pi * np.asarray(f_hz, dtype=float) / sample_rate_hz)
+    @property
+    def sample_rate_hz(self) -> float | None:
+        """``1 / dt``, Hz (None: not bound to a rate)."""
+        return None if self.dt is None else 1.0 / self.dt
+
+    def at_rate(self, sample_rate_hz: float) -> DiscreteTF:
+        """The same coefficients bound to ``sample_rate_hz`` (Hz)."""
+        return replace(self, dt=1.0 / _rate(sample_rate_hz))
+
+    def _rate(self, sample_rate_hz: float | None) -> float:
+        if sample_rate_hz is not None:
+            return _rate(sample_rate_hz)
+        if self.dt is None:
+            raise InputError(
+                "sample_rate_hz is needed: this filter is not bound to a rate (dt is None)"
+            )
+        return 1.0 / self.dt
+
+    def frequency_response(
+        self, f_hz: np.ndarray | float, sample_rate_hz: float | None = None
+    ) -> np.ndarray:
+        """Complex response ``H(exp(j 2 pi f / fs))`` at ``f_hz``, in the filter's unit.
+
+        Parameters
+        ----------
+        f_hz : array_like
+            Frequencies, Hz (not rad/s: :meth:`to_control` for python-control's rad/s).
+        sample_rate_hz : float, optional
+            The rate the filter runs at, Hz; default ``1 / dt``.
+        """
+        fs = self._rate(sample_rate_hz)
+        zi = np.exp(-2j * np.pi * np.asarray(f_hz, dtype=float) / fs)
         return np.polyval(self.num[::-1], zi) / np.polyval(self.den[::-1], zi)
 
-    def to_control(self, sample_rate_hz: float):
-        """The filter as a python-control discrete transfer function at ``sample_rate_hz``.
+    def to_control(self, sample_rate_hz: float | None = None) -> control.TransferFunction:
+        """The filter as a python-control discrete transfer function (``dt = 1 / fs``).
 
         ``num`` and ``den`` are padded with trailing zeros to one length, so the powers of
         ``z`` python-control reads are the powers of ``z^-1`` of the file, shifted alike.
+        python-control evaluates responses at ``omega`` in rad/s.  :meth:`from_control`
+        is its inverse.
         """
         import control  # deferred: python-control takes a second to import
 
+        num, den = self._padded()
+        return control.tf(num, den, 1.0 / self._rate(sample_rate_hz))
+
+    def to_scipy(self, sample_rate_hz: float | None = None) -> scipy.signal.TransferFunction:
+        """The filter as a ``scipy.signal`` discrete transfer function (``dt = 1 / fs``;
+        ``scipy.signal.dfreqresp`` takes rad/sample).  :meth:`from_scipy` is its inverse."""
+        import scipy.signal
+
+        num, den = self._padded()
+        return scipy.signal.TransferFunction(num, den, dt=1.0 / self._rate(sample_rate_hz))
+
+    def _padded(self) -> tuple[np.ndarray, np.ndarray]:
         n = max(self.num.size, self.den.size)
-        return control.tf(
-            np.pad(self.num, (0, n - self.num.size)),
-            np.pad(self.den, (0, n - self.den.size)),
-            1.0 / sample_rate_hz,
-        )
+        return np.pad(self.num, (0, n - self.num.size)), np.pad(self.den, (0, n - self.den.size))
+
+    @classmethod
+    def from_control(cls, tf: control.TransferFunction, unit: str) -> DiscreteTF:
+        """A single-input single-output discrete python-control transfer function (its
+        ``dt`` kept), e.g. one :meth:`to_control` made; ``unit`` of output over input."""
+        dt = getattr(tf, "dt", None)
+        if not (getattr(tf, "ninputs", 0) == 1 and getattr(tf, "noutputs", 0) == 1):
+            raise InputError(f"tf must be a SISO control.TransferFunction, got {tf!r}")
+        if dt is None or dt is True or dt == 0:
+            raise InputError(f"tf must be discrete with a sample period dt in s, got dt={dt!r}")
+        num, den = (np.asarray(c[0][0], dtype=float) for c in (tf.num, tf.den))
+        return cls._from_powers_of_z(num, den, unit, float(dt))
+
+    @classmethod
+    def from_scipy(cls, system: scipy.signal.TransferFunction, unit: str) -> DiscreteTF:
+        """A discrete ``scipy.signal.TransferFunction`` (its ``dt`` kept)."""
+        dt = getattr(system, "dt", None)
+        if dt is None:
+            raise InputError(f"system must be a discrete scipy.signal system, got {system!r}")
+        num, den = np.asarray(system.num, dtype=float), np.asarray(system.den, dtype=float)
+        return cls._from_powers_of_z(num, den, unit, float(dt))
+
+    @classmethod
+    def _from_powers_of_z(cls, num: np.ndarray, den: np.ndarray, unit: str, dt: float) -> DiscreteTF:
+        # Descending powers of z over descending powers of z: pad the shorter on the left
+        # to one degree, then the same list is ascending powers of z^-1.
+        n = max(num.size, den.size)
+        num, den = np.pad(num, (n - num.size, 0)), np.pad(den, (n - den.size, 0))
+        if den[0] == 0:
+            raise InputError("the system is not causal (den's leading coefficient is 0)")
+        num, den = num / den[0], den / den[0]
+        return cls(np.trim_zeros(num, "b") if np.any(num) else num[:1], np.trim_zeros(den, "b"),
+                   unit, dt)  # fmt: skip
 
     def poles(self) -> np.ndarray:
         """Poles in the z-plane."""
@@ -169,6 +273,14 @@ class Coefficients:
     model: dict[str, Any] = field(default_factory=dict)
     delay: dict[str, Any] = field(default_factory=lambda: {"method": "thiran", "order": 0})
     g_f: DiscreteTF | None = None
+
+    def __post_init__(self) -> None:
+        # The filters carry the rate they run at (python-control's ``dt``).
+        dt = 1.0 / _rate(self.sample_rate_hz)
+        for name in ("g_r", "g_y", "g_f"):
+            tf = getattr(self, name)
+            if tf is not None and tf.dt != dt:
+                object.__setattr__(self, name, replace(tf, dt=dt))
 
     @property
     def format(self) -> str:
@@ -228,11 +340,14 @@ class Coefficients:
         """A fresh (zero-state) runtime filter of this compensator."""
         return CompensatorFilter(self)
 
-    def to_control(self):
+    def to_control(self) -> tuple[control.TransferFunction, ...]:
         """``(G_r, G_y)`` (and ``G_f`` with force feedback) as python-control discrete
-        transfer functions."""
-        fs = self.sample_rate_hz
-        return tuple(tf.to_control(fs) for tf in self.filters().values())
+        transfer functions, ``dt = 1 / sample_rate_hz`` (responses at ``omega`` in rad/s)."""
+        return tuple(tf.to_control() for tf in self.filters().values())
+
+    def to_scipy(self) -> tuple[scipy.signal.TransferFunction, ...]:
+        """``(G_r, G_y)`` (and ``G_f``) as ``scipy.signal`` discrete transfer functions."""
+        return tuple(tf.to_scipy() for tf in self.filters().values())
 
     @classmethod
     def from_dict(cls, d: dict[str, Any], source: str = "coefficients") -> Coefficients:

@@ -43,6 +43,10 @@ from forcetune.fileio import json_array, json_count, json_number, jsonable, read
 from forcetune.sysid import delay_names as dn
 
 if TYPE_CHECKING:
+    import control
+    import scipy.signal
+
+    from forcetune.compensator.coefficients import DiscreteTF
     from forcetune.sysid.actuator import ActuatorModel
 
 FORMAT = "forcetune.model/1"
@@ -389,13 +393,42 @@ class InnerLoopModel:
         if den.size > 1 and np.any(np.roots(den).real >= 0):
             raise InputError(f"{source}.den has roots in the right half-plane (unstable)")
 
-    def response(self, f_hz: np.ndarray) -> np.ndarray:
-        """Complex frequency response at ``f_hz`` (Hz)."""
+    def response(self, f_hz: np.ndarray | float) -> np.ndarray:
+        """Complex response ``x_p / x_cmd`` (m/m) at ``f_hz`` (Hz, not rad/s), continuous."""
         s = 2j * np.pi * np.asarray(f_hz, dtype=float)
         h = self.gain * np.exp(-s * self.tau_s)
         if self.kind == "delay-rational":
             h = h * np.polyval(self.num, s) / np.polyval(self.den, s)
         return h
+
+    def discrete(
+        self, sample_rate_hz: float, delay_method: str = "thiran", delay_order: int = 3
+    ) -> DiscreteTF:
+        """The discrete model the compensator and its stability check use, at a rate.
+
+        The rational factor by the bilinear transform, the delay by ``z^-n`` times a
+        fractional-delay element.  Its :meth:`~DiscreteTF.frequency_response` takes Hz;
+        it carries ``dt = 1 / sample_rate_hz``.
+
+        Parameters
+        ----------
+        sample_rate_hz : float
+            Rate, Hz.
+        delay_method : {"thiran", "lagrange", "pade"}
+        delay_order : int
+            The fractional-delay element.
+
+        Returns
+        -------
+        DiscreteTF
+            In m/m.
+        """
+        from forcetune.compensator.coefficients import DiscreteTF
+        from forcetune.compensator.predictor import discretise_inner_loop
+
+        fs = ranges.SAMPLE_RATE.check(sample_rate_hz, "sample_rate_hz")
+        zn, zd, _ = discretise_inner_loop(self, fs, delay_method, delay_order)
+        return DiscreteTF(zn / zd[0], zd / zd[0], "m/m", dt=1.0 / fs)
 
     def to_control(
         self,
@@ -403,16 +436,15 @@ class InnerLoopModel:
         delay_method: str = "thiran",
         delay_order: int = 3,
         pade_order: int = 6,
-    ):
-        """The model as a python-control transfer function.
+    ) -> control.TransferFunction:
+        """The model as a python-control transfer function (responses at ``omega``, rad/s).
 
         Parameters
         ----------
         sample_rate_hz : float, optional
-            Discrete at this rate: the rational factor by the bilinear transform and the
-            delay by ``z^-n`` times a fractional-delay element (the same discrete model
-            forcetune's compensator and stability check use, and its frequency response
-            to rounding).  Default: continuous, the delay as a Pade approximant.
+            Discrete at this rate (``dt = 1 / sample_rate_hz``): :meth:`discrete`, the
+            same discrete model forcetune's compensator and stability check use.
+            Default: continuous, the delay as a Pade approximant.
         delay_method, delay_order : str, int
             The fractional-delay element (discrete).
         pade_order : int
@@ -425,21 +457,35 @@ class InnerLoopModel:
         """
         import control  # deferred: python-control takes a second to import
 
-        num = np.asarray(self.num if self.kind == "delay-rational" else (1.0,), dtype=float)
-        den = np.asarray(self.den if self.kind == "delay-rational" else (1.0,), dtype=float)
-        if sample_rate_hz is None:
-            rational = control.tf(self.gain * num, den)
-            if self.tau_s == 0:
-                return rational
-            pn, pd = control.pade(self.tau_s, int(pade_order))
-            return rational * control.tf(pn, pd)
-        from forcetune.compensator.predictor import discretise_inner_loop
+        if sample_rate_hz is not None:
+            return self.discrete(sample_rate_hz, delay_method, delay_order).to_control()
+        num, den = self._rational()
+        rational = control.tf(self.gain * num, den)
+        if self.tau_s == 0:
+            return rational
+        pn, pd = control.pade(self.tau_s, int(pade_order))
+        return rational * control.tf(pn, pd)
 
-        zn, zd, _ = discretise_inner_loop(self, float(sample_rate_hz), delay_method, delay_order)
-        n = max(zn.size, zd.size)
-        return control.tf(
-            np.pad(zn, (0, n - zn.size)), np.pad(zd, (0, n - zd.size)), 1.0 / sample_rate_hz
-        )
+    def to_scipy(
+        self,
+        sample_rate_hz: float | None = None,
+        delay_method: str = "thiran",
+        delay_order: int = 3,
+        pade_order: int = 6,
+    ) -> scipy.signal.TransferFunction:
+        """The model as a ``scipy.signal.TransferFunction``: the same system as
+        :meth:`to_control` (continuous with a Pade delay, or discrete with ``dt``)."""
+        import scipy.signal
+
+        if sample_rate_hz is not None:
+            return self.discrete(sample_rate_hz, delay_method, delay_order).to_scipy()
+        tf = self.to_control(pade_order=pade_order)
+        return scipy.signal.TransferFunction(tf.num[0][0], tf.den[0][0])
+
+    def _rational(self) -> tuple[np.ndarray, np.ndarray]:
+        if self.kind != "delay-rational":
+            return np.ones(1), np.ones(1)
+        return np.asarray(self.num, dtype=float), np.asarray(self.den, dtype=float)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready form."""
