@@ -306,13 +306,17 @@ class SpectraAccumulator:
             np.empty((periods, self.det_bins.size), complex, order="F") for _ in range(k)
         ]
         self.nonfinite = np.zeros(k, dtype=np.int64)
+        self.infinite = np.zeros(k, dtype=np.int64)
         self.also = also
         ranges = [(first + p * n_per, first + (p + 1) * n_per) for p in range(periods)]
         self.segments = Segments(ranges, self._period)
 
     def _period(self, p: int, seg: np.ndarray) -> None:
         n_per = self.excitation.period_samples
-        self.nonfinite += np.count_nonzero(~np.isfinite(seg), axis=1)
+        bad = np.count_nonzero(~np.isfinite(seg), axis=1)
+        self.nonfinite += bad
+        if bad.any():
+            self.infinite += np.count_nonzero(np.isinf(seg), axis=1)
         spec = rfft(seg, axis=1) * (2.0 / n_per)
         for i, row in enumerate(spec):
             self.spectra[i][p] = row[self.excitation.lines]
@@ -338,10 +342,13 @@ class SpectraAccumulator:
         """
         if not self.segments.done:
             raise InputError(f"{self.source}: the log ended before its measured periods did")
-        for name, bad in zip(self.names, self.nonfinite.tolist(), strict=True):
+        for name, bad, inf in zip(
+            self.names, self.nonfinite.tolist(), self.infinite.tolist(), strict=True
+        ):
             if bad:
                 raise InputError(
-                    f"{self.source}: {name} holds {bad} NaN samples in the measured periods"
+                    f"{self.source}: {name} holds {_nonfinite_text(bad - inf, inf)} in the"
+                    " measured periods"
                 )
         ms = self.excitation
         return PeriodicSpectra(
@@ -711,3 +718,9 @@ def _detection(ps: PeriodicSpectra, expr: str) -> np.ndarray:
         term = sign * ps.detection[name]
         out = term if out is None else out + term
     return out
+
+
+def _nonfinite_text(nan: int, inf: int) -> str:
+    """``3 NaN samples``, ``1 inf sample``, ``2 NaN and 1 inf samples``."""
+    parts = [f"{n} {what}" for n, what in ((nan, "NaN"), (inf, "inf")) if n]
+    return " and ".join(parts) + (" sample" if nan + inf == 1 else " samples")
