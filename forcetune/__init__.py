@@ -5,22 +5,64 @@ verify -> report.  Every stage is an importable function; the ``forcetune`` comm
 is a thin layer over them.  The main steps on plain data (:mod:`forcetune.api`) are
 available here, imported on first use so that ``import forcetune`` stays cheap:
 :func:`design_excitation`, :func:`simulate`, :func:`log_from_arrays`, :func:`identify`,
-:func:`tune`, :func:`verify`.
+:func:`tune`, :func:`verify`, with :class:`TuneOptions`; the errors and warning
+categories they raise and issue (:mod:`forcetune.errors`) are here too.
 """
+
+from typing import TYPE_CHECKING
+
+from forcetune.errors import (
+    DataQualityWarning,
+    ForcetuneError,
+    ForcetuneWarning,
+    InputError,
+    LimitsWarning,
+    Refused,
+    RobustnessWarning,
+)
+
+if TYPE_CHECKING:  # what a type checker sees of the names loaded on first use
+    from forcetune.api import (
+        design_excitation,
+        identify,
+        log_from_arrays,
+        simulate,
+        tune,
+        verify,
+    )
+    from forcetune.compensator.options import TuneOptions
 
 __version__ = "0.1.0"
 
 _API = ("design_excitation", "identify", "log_from_arrays", "simulate", "tune", "verify")
+_LAZY = {**{name: "forcetune.api" for name in _API}, "TuneOptions": "forcetune.compensator.options"}
 
-__all__ = ["__version__", *_API]
+__all__ = [
+    "DataQualityWarning",
+    "ForcetuneError",
+    "ForcetuneWarning",
+    "InputError",
+    "LimitsWarning",
+    "Refused",
+    "RobustnessWarning",
+    "TuneOptions",
+    "__version__",
+    "design_excitation",
+    "identify",
+    "log_from_arrays",
+    "simulate",
+    "tune",
+    "verify",
+]
 
 
-def __getattr__(name: str):
-    if name in _API:
-        from forcetune import api
+def __getattr__(name: str) -> object:
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'forcetune' has no attribute {name!r}")
+    import importlib
 
-        return getattr(api, name)
-    raise AttributeError(f"module 'forcetune' has no attribute {name!r}")
+    return getattr(importlib.import_module(module), name)
 
 
 def __dir__() -> list[str]:

@@ -1,8 +1,14 @@
-"""Exceptions that carry a user-facing message.
+"""Exceptions and warnings that carry a user-facing message.
 
 The command line turns :class:`InputError` into a one-line message and exit status 2,
 and :class:`Refused` into a one-line message and exit status 1.  Library callers can
 catch them like any other exception.
+
+The warnings of a stage (``model.warnings``, ``tuned.warnings``, ``result.warnings``) are
+lists of one-line messages that the command line prints and the files record; the
+notebook API (:mod:`forcetune.api`) also issues each through :mod:`warnings`, in one of
+the :class:`ForcetuneWarning` categories below, so that a notebook shows them and a
+script can filter them (``warnings.simplefilter("error", DataQualityWarning)``).
 """
 
 
@@ -43,3 +49,24 @@ class Refused(ForcetuneError):
     """
 
     exit_code = 1
+
+
+class ForcetuneWarning(UserWarning):
+    """Base category of the warnings forcetune's notebook API issues."""
+
+
+class DataQualityWarning(ForcetuneWarning):
+    """The data a result rests on is weaker than it should be: fewer measured periods
+    than excited, low coherence, a start-up transient, a fit that does not explain the
+    measurement, nonlinear distortion, logs that disagree."""
+
+
+class RobustnessWarning(ForcetuneWarning):
+    """The design or the verification holds with less margin than asked: drawn rigs out
+    of spec or unstable, drift the design does not survive, a spec written despite a
+    failed check, a filter that needs double precision."""
+
+
+class LimitsWarning(ForcetuneWarning):
+    """A rig limit is reached or would be: stroke, velocity, force, valve, limit events
+    in the log."""
