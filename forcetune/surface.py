@@ -184,7 +184,7 @@ def category_of(message: str, stage: str) -> type[ForcetuneWarning]:
     return _DEFAULT_CATEGORY.get(stage, ForcetuneWarning)
 
 
-def issue_warnings(messages: Iterable[str], stage: str, stacklevel: int = 2) -> None:
+def issue_warnings(messages: Iterable[str], stage: str, stacklevel: int = 1) -> None:
     """Issue each message through :mod:`warnings`, in its category, in the API's words
     (``stacklevel`` as :func:`warnings.warn`'s, counted from the caller)."""
     for message in messages:

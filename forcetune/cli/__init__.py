@@ -19,14 +19,21 @@ def main(argv: list[str] | None = None) -> None:
     stdout, as the errors of a running command are (:func:`.common.print_error`).
     """
     import sys
+    import warnings
 
     from forcetune.cli.app import app
+    from forcetune.errors import ForcetuneWarning
 
     args = sys.argv[1:] if argv is None else list(argv)
     options = args[: args.index("--")] if "--" in args else args
     as_json = "--json" in options
     try:
-        rv = app(args=args, prog_name="forcetune", standalone_mode=False)
+        # The command line prints each stage's warnings itself (``warning: ...`` lines,
+        # the --json document's lists); the warnings module's copies of them, which the
+        # notebook API issues, would print them twice.
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ForcetuneWarning)
+            rv = app(args=args, prog_name="forcetune", standalone_mode=False)
     except Exception as exc:
         # click's (or typer's bundled click's) ClickException: format_message, exit_code
         message = getattr(exc, "format_message", None)
