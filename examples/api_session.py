@@ -64,7 +64,7 @@ def session(periods: int = 4, starts: int = 40, mc_draws: int = 40) -> Session:
     # responses take rad/s, forcetune's Hz.
     coefficients = tuned.coefficients
     g_r, g_y, *g_f = coefficients.to_control()
-    assert g_y.dt == coefficients.g_y.dt == 1.0 / coefficients.sample_rate_hz
+    assert all(tf.dt == 1.0 / coefficients.sample_rate_hz for tf in (g_r, g_y, *g_f))
     h_control = control.frequency_response(g_y, 2 * np.pi * F_HZ).complex
     h_forcetune = coefficients.g_y.frequency_response(F_HZ)
     # ... and as scipy.signal systems (dt too), which round-trip.

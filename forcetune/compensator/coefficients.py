@@ -105,16 +105,16 @@ class DiscreteTF:
 
     Notes
     -----
-    Evaluated from its coefficients, a filter with poles close to ``z = 1`` (a robust
-    design's ``G_r`` has them at ``|z| = 0.9995``) loses digits to cancellation near DC:
-    the sum of the coefficients is far smaller than the coefficients.  Any
-    double-precision evaluation of the same coefficients then rounds: on the peaking-loop
-    design's ``G_r``, Horner in ``z^-1`` (forcetune) and in ``z`` (python-control) each
-    land 1.7-1.9e-7 from the exact value of the coefficients (exact rational arithmetic,
-    ``benchmarks/filter_conditioning.py``), so they agree with each other to about 4e-8,
-    not to 1e-15.  This is the evaluation's rounding, not a difference between the
-    filters: both run the same coefficients, and the direct-form filter that runs them
-    (:class:`CompensatorFilter`) is not subject to it.
+    Evaluated from its coefficients, a filter with poles close to ``z = 1`` (the robust
+    and predictive designs' ``G_r`` on the peaking-loop rig have them at ``|z| = 0.99945``)
+    loses digits to cancellation near DC: the polynomials' values there are far smaller
+    than their terms.  Every double-precision evaluation of the same coefficients then
+    rounds, the more the higher the order: against the exact value of the coefficients
+    (rational arithmetic, ``benchmarks/filter_conditioning.py``), the predictive design's
+    order-12 ``G_r`` is 7.3e-9 off by Horner in ``z^-1`` (:meth:`frequency_response`) and
+    3.5e-8 by python-control's Horner in ``z``, so the two agree to 4.1e-8; the robust
+    design's order-4 ``G_r`` to 6e-12.  This is the evaluation's rounding, not a
+    difference between the filters (both are the file's coefficients).
     """
 
     num: np.ndarray
