@@ -4,7 +4,6 @@ to end on arrays, and both the example and three misuses of the API through
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import re
 import subprocess
@@ -25,37 +24,43 @@ MISUSE = ROOT / "tests" / "typing" / "api_misuse.py"
 SHORT = {"periods": 2, "starts": 4, "mc_draws": 10}
 
 
-def _load_example():
-    spec = importlib.util.spec_from_file_location("api_session", EXAMPLE)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+#: The example's parameter line, and the short test's.
+FULL = 'RIG, PERIODS, STARTS, MC_DRAWS = "peaking-loop", 4, 40, 40'
+SHORT_LINE = 'RIG, PERIODS, STARTS, MC_DRAWS = "peaking-loop", {periods}, {starts}, {mc_draws}'
 
 
-def test_the_readme_example_runs_on_arrays_and_its_warnings_show():
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        s = _load_example().session(**SHORT)
-    quality = [w for w in caught if issubclass(w.category, ft.DataQualityWarning)]
-    assert any("only 2 measured periods" in str(w.message) for w in quality)
-    assert all(w.filename == str(EXAMPLE) for w in caught if issubclass(w.category, ft.ForcetuneWarning))
-    # In the API's words, and kept in the lists too (the CLI's words there).
-    (two,) = [str(w.message) for w in quality if "only 2" in str(w.message)]
-    assert "design_excitation(periods=4)" in two and "--periods" not in two
-    assert any("only 2 measured periods" in w for w in s.model.warnings)
-    assert s.model.structure.m_st == pytest.approx(150.0, rel=1e-2)
-    assert s.g_y_vs_control < 1e-9 and s.inner_loop_vs_control < 1e-8
-
-
-def test_the_readme_shows_the_example():
-    """Every line of the README's API snippet is a line of examples/api_session.py."""
+def _readme_snippet() -> str:
     readme = (ROOT / "README.md").read_text()
     section = readme[readme.index("## Python API") :]
-    snippet = section[section.index("```python") + 9 : section.index("```", section.index("```python") + 9)]
-    example = {line.strip() for line in EXAMPLE.read_text().splitlines()}
-    lines = [ln.strip() for ln in snippet.splitlines() if ln.strip() and not ln.strip().startswith("#")]
-    assert len(lines) >= 8
-    assert [ln for ln in lines if ln not in example] == []
+    start = section.index("```python\n") + len("```python\n")
+    return section[start : section.index("```\n", start)]
+
+
+def test_the_readme_snippet_is_the_example():
+    """The README's snippet is examples/api_session.py after its docstring, verbatim."""
+    example = EXAMPLE.read_text()
+    assert example.endswith(_readme_snippet())
+    assert FULL in example
+
+
+def test_the_readme_example_runs_on_arrays_and_its_warnings_show(capsys):
+    code = EXAMPLE.read_text().replace(FULL, SHORT_LINE.format(**SHORT))
+    namespace: dict = {}
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        exec(compile(code, str(EXAMPLE), "exec"), namespace)
+    ours = [w for w in caught if issubclass(w.category, ft.ForcetuneWarning)]
+    quality = [str(w.message) for w in ours if issubclass(w.category, ft.DataQualityWarning)]
+    (two,) = [m for m in quality if "only 2 measured periods" in m]
+    # At the example's own line, in the API's words; the list keeps the CLI's.
+    assert {w.filename for w in ours} == {str(EXAMPLE)}
+    assert "design_excitation(periods=4)" in two and "--periods" not in two
+    assert any("only 2 measured periods" in w for w in namespace["model"].warnings)
+    assert namespace["model"].structure.m_st == pytest.approx(150.0, rel=1e-2)
+    h_c, h_f = namespace["h_control"], namespace["h_forcetune"]
+    assert abs(h_c / h_f - 1).max() < 1e-9
+    out = capsys.readouterr().out
+    assert "G_y, python-control vs forcetune" in out and "inner loop, python-control" in out
 
 
 def test_the_notebook_runs(monkeypatch):

@@ -1,6 +1,6 @@
 """Three misuses of the notebook API that ``mypy --strict`` must catch (tests/test_api_types.py).
 
-Each line marked ``# misuse:`` is wrong on purpose; the test asserts that mypy reports an
+Each line with a "misuse" comment is wrong on purpose; the test asserts that mypy reports an
 error on exactly those lines and on no other.  Never run.
 """
 
