@@ -9,6 +9,8 @@ available here, imported on first use so that ``import forcetune`` stays cheap:
 categories they raise and issue (:mod:`forcetune.errors`) are here too.
 """
 
+import sys
+import types
 from typing import TYPE_CHECKING
 
 from forcetune.errors import (
@@ -54,6 +56,24 @@ __all__ = [
     "tune",
     "verify",
 ]
+
+
+class _Package(types.ModuleType):
+    """The package, whose name ``verify`` is the API's function, not the subpackage.
+
+    Importing the subpackage :mod:`forcetune.verify` (``from forcetune.verify.check import
+    ...``) would set the package's attribute ``verify`` to it; that one assignment is left
+    out, so ``forcetune.verify(...)`` is :func:`forcetune.api.verify` whatever was imported
+    first (the subpackage's modules stay importable by their full names).
+    """
+
+    def __setattr__(self, name: str, value: object) -> None:
+        if name == "verify" and isinstance(value, types.ModuleType):
+            return
+        super().__setattr__(name, value)
+
+
+sys.modules[__name__].__class__ = _Package
 
 
 def __getattr__(name: str) -> object:

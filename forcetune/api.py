@@ -1,16 +1,17 @@
 """The main steps for notebooks and scripts, on plain data (arrays and dataclasses).
 
 Everything here is a thin, typed entry to a function of the domain packages; nothing is
-written to disk.  The shortest session (``examples/api_session.py`` runs it)::
+written to disk.  The README's "Python API" section (``examples/api_session.py``, which
+the tests run and type-check) is the shortest session::
 
     import forcetune as ft
-    from forcetune.compensator.options import TuneOptions
 
     exc = ft.design_excitation(band_hz=(0.5, 20.0), peak=0.002)      # a Multisine
     run = ft.simulate("peaking-loop", exc, seed=1)                    # or the rig's arrays:
-    log = ft.log_from_arrays(1024.0, x_cmd=run.log.signal("x_cmd").values, ...)
+    x_cmd, x_p, f, x_st = (run.log.signal(n).values for n in ("x_cmd", "x_p", "f", "x_st"))
+    log = ft.log_from_arrays(1024.0, x_cmd=x_cmd, x_p=x_p, f=f, x_st=x_st)
     model = ft.identify(log, excitation=exc)                          # an IdentifiedModel
-    tuned = ft.tune(model, TuneOptions(mc_draws=40), rig="peaking-loop")  # a TuneResult
+    tuned = ft.tune(model, ft.TuneOptions(mc_draws=40), rig="peaking-loop")  # a TuneResult
     g_r, g_y, *g_f = tuned.coefficients.to_control()                  # discrete, dt = 1/1024
 
 The rig is given the same way everywhere: a :class:`~forcetune.rig.Rig`, a bundled
@@ -32,7 +33,6 @@ Errors and warnings, in this module's words (:mod:`forcetune.surface`):
 from __future__ import annotations
 
 import os
-import sys
 from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
@@ -42,7 +42,8 @@ from numpy.typing import ArrayLike
 from forcetune.compensator.design import design
 from forcetune.compensator.options import TuneOptions
 from forcetune.errors import InputError
-from forcetune.excitation.multisine import Multisine, design_multisine
+from forcetune.excitation.grid import GRIDS
+from forcetune.excitation.multisine import PHASE_METHODS, Multisine, design_multisine
 from forcetune.logs import Log, Signal, open_log
 from forcetune.pipeline.identify import identify as identify_logs
 from forcetune.pipeline.verify import verify as verify_compensator
@@ -155,6 +156,9 @@ design_excitation = api_function(
         "transient_periods": lambda n, v: _count(n, v, 1),
         "starts": lambda n, v: _count(n, v, 1),
         "seed": lambda n, v: _count(n, v, 0),
+        "kind": lambda n, v: _choice(n, v, MODES),
+        "grid": lambda n, v: _choice(n, v, GRIDS),
+        "phase_method": lambda n, v: _choice(n, v, PHASE_METHODS),
     },
 )(design_multisine)
 """A crest-factor-minimised multisine: :func:`forcetune.excitation.design_multisine`,
@@ -171,6 +175,8 @@ def simulate(
     seed: int | None = 0,
     noise: bool = True,
     nonlinear: bool = False,
+    substeps: int | None = None,
+    start_time_ns: int | None = None,
 ) -> SimulationResult:
     """Play an excitation on the rig simulator (:func:`forcetune.simulator.simulate`).
 
@@ -190,6 +196,10 @@ def simulate(
         White sensor noise (the ADCs quantise either way).
     nonlinear : bool
         The nonlinearities the rig's ``[nonlinear]`` table switches on.
+    substeps : int, optional
+        Integration steps per inner sample in nonlinear mode (default: enough).
+    start_time_ns : int, optional
+        Time stamp of the first sample, ns since the Unix epoch (default: now).
 
     Returns
     -------
@@ -204,11 +214,13 @@ def simulate(
         excitation = _signal("excitation", excitation)
     if coefficients is not None:
         _instance("coefficients", coefficients, (Coefficients,), "Coefficients (tuned.coefficients)")
-    if seed is not None:
-        _count("seed", seed)
+    for name, value, least in (("seed", seed, 0), ("substeps", substeps, 1),
+                               ("start_time_ns", start_time_ns, 0)):  # fmt: skip
+        if value is not None:
+            _count(name, value, least)
     return simulate_rig(
         the_rig, excitation, mode=mode, coefficients=coefficients, seed=seed, noise=noise,
-        nonlinear=nonlinear,
+        nonlinear=nonlinear, substeps=substeps, start_time_ns=start_time_ns,
     )  # fmt: skip
 
 
@@ -382,12 +394,11 @@ verify = api_function(
 )(verify_compensator)
 """Force tests of a compensator on the rig simulator: :func:`forcetune.pipeline.verify.verify`
 (nothing is written unless ``out_dir`` is given); its ``warnings`` are also issued."""
+# ``forcetune.verify`` is this function (forcetune/__init__.py), and the subpackage of the
+# same name stays importable: ``import forcetune.verify.check as check`` finds the
+# submodule by the ``__name__`` of what ``forcetune.verify`` is, as for a package.
+verify.__name__ = "forcetune.verify"
 
-
-# The subpackage forcetune.verify shares the name of this step: importing it (as this
-# module does) sets the package's attribute to the subpackage, so the top-level name is
-# put back to the function here (``forcetune.verify.*`` modules stay importable).
-sys.modules["forcetune"].verify = verify  # type: ignore[attr-defined]
 
 __all__ = [
     "MODES",

@@ -43,6 +43,16 @@ def test_import_is_cheap_and_the_api_loads_on_first_use():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.split() == ["False", "False"]
     assert callable(ft.tune) and "identify" in dir(ft)
+    # forcetune.verify is the API's function whatever was imported first, and the
+    # subpackage of the same name stays importable.
+    code = (
+        "import forcetune.verify.check; import forcetune as ft;"
+        " import forcetune.verify.perturb as p; print(callable(ft.verify), p.__name__)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["True", "forcetune.verify.perturb"]
+    with pytest.raises(InputError, match=r"verify\(\) has no parameter 'peak_froce'.*peak_force"):
+        ft.verify("c.json", "peaking-loop", peak_froce=3.0)
     with pytest.raises(AttributeError):
         ft.no_such_thing  # noqa: B018
 
