@@ -53,9 +53,7 @@ from forcetune.surface import api_function
 from forcetune.sysid.model import IdentifiedModel, load_model
 
 if TYPE_CHECKING:
-    from forcetune.compensator.coefficients import Coefficients
     from forcetune.compensator.tune_result import TuneResult
-    from forcetune.simulator.run import SimulationResult
 
 #: Units of the signals :func:`log_from_arrays` takes.
 UNITS = {"x_cmd": "m", "x_p": "m", "f": "N", "x_st": "m", "f_des": "N", "u": "V", "dp": "Pa"}
@@ -165,63 +163,34 @@ design_excitation = api_function(
 with its keyword-only parameters, in this module's words."""
 
 
-@api_function("simulate")
-def simulate(
-    rig: RigLike,
-    excitation: Multisine | ArrayLike,
-    *,
-    mode: str = "position",
-    coefficients: Coefficients | None = None,
-    seed: int | None = 0,
-    noise: bool = True,
-    nonlinear: bool = False,
-    substeps: int | None = None,
-    start_time_ns: int | None = None,
-) -> SimulationResult:
-    """Play an excitation on the rig simulator (:func:`forcetune.simulator.simulate`).
-
-    Parameters
-    ----------
-    rig : Rig, str or path-like
-        The rig, a bundled rig's name or a rig file.
-    excitation : Multisine or array_like
-        The definition (at the rig's outer rate), or the drive samples at that rate:
-        ``x_cmd`` (m) in position mode, ``f_des`` (N) in force mode (1-D).
-    mode : {"position", "force"}
-    coefficients : Coefficients, optional
-        Force mode's compensator (``tuned.coefficients``); default ``C2 = 1``.
-    seed : int or None
-        Seed of the sensor noise.
-    noise : bool
-        White sensor noise (the ADCs quantise either way).
-    nonlinear : bool
-        The nonlinearities the rig's ``[nonlinear]`` table switches on.
-    substeps : int, optional
-        Integration steps per inner sample in nonlinear mode (default: enough).
-    start_time_ns : int, optional
-        Time stamp of the first sample, ns since the Unix epoch (default: now).
-
-    Returns
-    -------
-    SimulationResult
-        Its ``.log`` is a :class:`~forcetune.logs.Log` (signals in SI units).
-    """
+def _coefficients(name: str, value: object) -> None:
     from forcetune.compensator.coefficients import Coefficients
 
-    the_rig = _rig("rig", rig)
-    _choice("mode", mode, MODES)
-    if not isinstance(excitation, Multisine):
-        excitation = _signal("excitation", excitation)
-    if coefficients is not None:
-        _instance("coefficients", coefficients, (Coefficients,), "Coefficients (tuned.coefficients)")
-    for name, value, least in (("seed", seed, 0), ("substeps", substeps, 1),
-                               ("start_time_ns", start_time_ns, 0)):  # fmt: skip
-        if value is not None:
-            _count(name, value, least)
-    return simulate_rig(
-        the_rig, excitation, mode=mode, coefficients=coefficients, seed=seed, noise=noise,
-        nonlinear=nonlinear, substeps=substeps, start_time_ns=start_time_ns,
-    )  # fmt: skip
+    if value is not None:
+        _instance(name, value, (Coefficients,), "Coefficients (tuned.coefficients)")
+
+
+def _excitation(name: str, value: object) -> None:
+    if not isinstance(value, Multisine):
+        _signal(name, value)  # type: ignore[arg-type]
+
+
+simulate = api_function(
+    "simulate",
+    name="simulate",
+    checks={
+        "rig": _rig,
+        "excitation": _excitation,
+        "mode": lambda n, v: _choice(n, v, MODES),
+        "coefficients": _coefficients,
+        "seed": lambda n, v: None if v is None else _count(n, v, 0),
+        "substeps": lambda n, v: None if v is None else _count(n, v, 1),
+        "start_time_ns": lambda n, v: None if v is None else _count(n, v, 0),
+    },
+)(simulate_rig)
+"""Play an excitation on the rig simulator: :func:`forcetune.simulator.simulate`, with
+its keyword-only parameters, in this module's words (``.log`` of the result is a
+:class:`~forcetune.logs.Log`)."""
 
 
 @api_function("simulate")

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import hashlib
 import math
+import os
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -190,7 +191,7 @@ class SimulationRun:
 
     def __init__(
         self,
-        rig: Rig | str,
+        rig: Rig | str | os.PathLike[str],
         excitation: Multisine | np.ndarray,
         *,
         mode: str = "position",
@@ -383,7 +384,7 @@ class SimulationRun:
 
 
 def simulate(
-    rig: Rig | str,
+    rig: Rig | str | os.PathLike[str],
     excitation: Multisine | np.ndarray,
     *,
     mode: str = "position",
@@ -398,7 +399,7 @@ def simulate(
 
     Parameters
     ----------
-    rig : Rig or str
+    rig : Rig, str or path-like
         The rig, or a bundled rig's name or a rig file's path.
     excitation : Multisine or ndarray
         The definition (its sample rate must be the rig's outer rate), or the drive
