@@ -110,10 +110,10 @@ class DiscreteTF:
     loses digits to cancellation near DC: the polynomials' values there are far smaller
     than their terms.  Every double-precision evaluation of the same coefficients then
     rounds, the more the higher the order: against the exact value of the coefficients
-    (rational arithmetic, ``benchmarks/filter_conditioning.py``), the predictive design's
-    order-12 ``G_r`` is 7.3e-9 off by Horner in ``z^-1`` (:meth:`frequency_response`) and
-    3.5e-8 by python-control's Horner in ``z``, so the two agree to 4.1e-8; the robust
-    design's order-4 ``G_r`` to 6e-12.  This is the evaluation's rounding, not a
+    (rational arithmetic, ``benchmarks/filter_conditioning.py``), the predictive form's
+    order-12 ``G_r`` is 6e-9 to 3.5e-8 off by :meth:`frequency_response` (Horner in
+    ``z^-1``) and by python-control's Horner in ``z``, which agree to 2.4e-8-4.1e-8; the
+    robust design's order-4 ``G_r`` to 6e-12.  This is the evaluation's rounding, not a
     difference between the filters (both are the file's coefficients).
     """
 
