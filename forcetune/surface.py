@@ -92,8 +92,13 @@ FILE_FLAGS = {"excitation", "model", "coeffs", "map", "rig", "history"}
 _NUMBER = r"-?(?:\d+\.?\d*|\.\d+)(?:e[+-]?\d+)?"
 _COMMAND = re.compile(r"`forcetune (\w+)((?: [^`]*)?)`")
 _FLAG = re.compile(
-    rf"--(?P<flag>[a-z][a-z0-9-]*)(?P<value>(?: {_NUMBER}){{1,2}}(?![\w.])| [A-Za-z][\w.-]*)?"
+    rf"--(?P<flag>[a-z][a-z0-9-]*)"
+    rf"(?P<value>(?: {_NUMBER}){{1,2}}(?![\w.])| [A-Z][A-Z_]*(?:\.json)?\b| [a-z][\w.-]*)?"
 )
+#: A value the command line's help writes as a placeholder (``--peak-force N``).
+_PLACEHOLDER = re.compile(r"[A-Z][A-Z_]*(?:\.json)?")
+#: Flags that switch something on (no value).
+SWITCHES = {"force", "nonlinear", "no-noise", "no-dynamic", "json", "serial"}
 
 # The words that put a warning of any stage in a category of its own.
 _LIMITS = re.compile(r"\b(stroke|velocity|limit event|valve saturat|over the limit)", re.I)
@@ -139,9 +144,12 @@ def in_api_words(message: str, stage: str) -> str:
 def _argument(m: re.Match[str], stage: str) -> str:
     """One flag (and the value it takes) as the API's ``name=value``."""
     flag, value = m.group("flag"), m.group("value") or ""
+    placeholder = _PLACEHOLDER.fullmatch(value.strip()) is not None
     is_number = bool(value) and re.fullmatch(_NUMBER, value.split()[0]) is not None
     takes_word = flag in WORD_FLAGS | FILE_FLAGS
-    if value and takes_word == is_number:  # not the flag's value: it stays in the sentence
+    if placeholder:
+        value, rest = "", ""
+    elif value and takes_word == is_number:  # not the flag's value: it stays in the sentence
         value, rest = "", value
     else:
         rest = ""
@@ -162,6 +170,8 @@ def _argument(m: re.Match[str], stage: str) -> str:
     elif value:
         numbers = value.split()
         text = f"{name}=({', '.join(numbers)})" if len(numbers) == 2 else f"{name}={numbers[0]}"
+    elif placeholder or (m.start() > 0 and flag not in SWITCHES):
+        text = f"{name}=..."  # a parameter named inside a sentence: give it a value
     else:
         text = name
     if in_design:
