@@ -11,6 +11,8 @@ the :class:`ForcetuneWarning` categories below, so that a notebook shows them an
 script can filter them (``warnings.simplefilter("error", DataQualityWarning)``).
 """
 
+from typing import Any
+
 
 class ForcetuneError(Exception):
     """Base class of the errors forcetune raises on purpose.
@@ -28,7 +30,7 @@ class ForcetuneError(Exception):
     exit_code = 2
 
     @property
-    def details(self) -> dict:
+    def details(self) -> dict[str, Any]:
         """Extra fields of the ``--json`` error object (none by default)."""
         return {}
 
