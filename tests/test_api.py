@@ -195,6 +195,10 @@ def test_filters_carry_their_rate_and_round_trip():
     assert np.max(np.abs(h / disc.frequency_response(F) - 1)) < 1e-8
     _, hs = scipy.signal.freqresp(dyn.to_scipy(), 2 * np.pi * F)
     assert np.max(np.abs(hs / dyn.response(F) - 1)) < 1e-8
+    st = model.structure
+    for h in (control.frequency_response(st.to_control(), 2 * np.pi * F).complex,
+              scipy.signal.freqresp(st.to_scipy(), 2 * np.pi * F)[1]):  # fmt: skip
+        assert np.max(np.abs(h / st.compliance(F) - 1)) < 1e-12
 
 
 def test_cli_prints_warnings_once_and_issues_none(cli, small_run, tmp_path):

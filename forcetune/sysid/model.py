@@ -601,10 +601,24 @@ class StructureModel:
         k = self.k_st + k_lc
         return math.sqrt(k / self.m_st) / (2 * math.pi), self.c_st / (2 * math.sqrt(self.m_st * k))
 
-    def compliance(self, f_hz: np.ndarray) -> np.ndarray:
-        """``S(j 2 pi f) = x_st / f``, m/N."""
+    def compliance(self, f_hz: np.ndarray | float) -> np.ndarray:
+        """``S(j 2 pi f) = x_st / f``, m/N, at ``f_hz`` (Hz, not rad/s): the structure's
+        frequency response."""
         s = 2j * np.pi * np.asarray(f_hz, dtype=float)
         return 1.0 / (self.m_st * s**2 + self.c_st * s + self.k_st)
+
+    def to_control(self) -> control.TransferFunction:
+        """``x_st / f = 1 / (m_st s^2 + c_st s + k_st)`` (m/N) as a python-control
+        continuous transfer function (responses at ``omega``, rad/s)."""
+        import control  # deferred: python-control takes a second to import
+
+        return control.tf([1.0], [self.m_st, self.c_st, self.k_st])
+
+    def to_scipy(self) -> scipy.signal.TransferFunction:
+        """The same as a ``scipy.signal.TransferFunction``."""
+        import scipy.signal
+
+        return scipy.signal.TransferFunction([1.0], [self.m_st, self.c_st, self.k_st])
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready form (with ``f_n_hz``, ``zeta`` and every ``*_std``)."""
