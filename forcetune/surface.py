@@ -70,7 +70,7 @@ PARAMETERS = {
 }
 
 #: The design's options are :class:`~forcetune.compensator.options.TuneOptions` fields:
-#: outside ``tune``'s own parameters, these flags name a field of it.
+#: in the messages of ``tune`` (other than its own parameters), these flags name one.
 TUNE_OPTIONS = {
     "fs": "sample_rate_hz",
     "band": "band_hz",
@@ -118,14 +118,15 @@ def in_api_words(message: str, stage: str) -> str:
     message : str
         A message of the domain functions (errors or warnings).
     stage : {"excite", "simulate", "identify", "tune", "verify"}
-        The API function it comes out of (a flag of ``tune``'s design is a
-        :class:`~forcetune.compensator.options.TuneOptions` field elsewhere, and a field
-        of ``options`` inside ``tune``).
+        The API function it comes out of (in ``tune``'s messages a flag of the design
+        is a field of its ``options``, a :class:`~forcetune.compensator.options.TuneOptions`).
 
     Examples
     --------
-    >>> in_api_words("design it with --fs 1024", "simulate")
-    'design it with TuneOptions(sample_rate_hz=1024)'
+    >>> in_api_words("design it with `forcetune excite --fs 1024`", "simulate")
+    'design it with `design_excitation(sample_rate_hz=1024)`'
+    >>> in_api_words("met over 0.5-4 Hz (--band 0.5 4)", "tune")
+    'met over 0.5-4 Hz (options=TuneOptions(band_hz=(0.5, 4)))'
     >>> in_api_words("excite again with `forcetune excite --periods 4`", "identify")
     'excite again with `design_excitation(periods=4)`'
     """
@@ -156,7 +157,7 @@ def _argument(m: re.Match[str], stage: str) -> str:
     value = value.strip()
     if flag == "force" and not value:
         return "force=True" + rest
-    in_design = flag in TUNE_OPTIONS and stage in ("tune", "simulate")
+    in_design = flag in TUNE_OPTIONS and stage == "tune"
     if in_design:
         name = TUNE_OPTIONS[flag]
     else:

@@ -129,6 +129,9 @@ def test_misuses_are_input_errors_in_the_apis_words():
     assert "did you mean tune(..., options=TuneOptions(sample_rate_hz=...))" in str(
         _raises(_misuses()[7][1])
     )
+    assert "design it with `design_excitation(sample_rate_hz=1024)`" in str(
+        _raises(_misuses()[6][1])
+    )
 
 
 def _raises(call):

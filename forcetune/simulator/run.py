@@ -127,7 +127,8 @@ def _drive(
         if abs(excitation.sample_rate_hz - fs) > 1e-9 * fs:
             raise InputError(
                 f"excitation {excitation.id} is sampled at {excitation.sample_rate_hz:g} Hz but rig"
-                f" {rig.name} runs its outer loop at {fs:g} Hz (design it with --fs {fs:g})"
+                f" {rig.name} runs its outer loop at {fs:g} Hz (design it with"
+                f" `forcetune excite --fs {fs:g}`)"
             )
         if excitation.kind != mode:
             want = "--mode force" if excitation.kind == "force" else "--mode position"
