@@ -103,6 +103,9 @@ SWITCHES = {"force", "nonlinear", "no-noise", "no-dynamic", "json", "serial"}
 # The words that put a warning of any stage in a category of its own.
 _LIMITS = re.compile(r"\b(stroke|velocity|limit event|valve saturat|over the limit)", re.I)
 _DATA = re.compile(r"\b(covariance|coherence|measured periods|FRFs were measured)", re.I)
+# Notes about a good result, not a shortfall (the base category): which model form
+# describes the inner loop, and that a design feeds back the force.
+_NOTES = re.compile(r"^inner loop: a pure delay .* describes|feeds back the measured force")
 _DEFAULT_CATEGORY = {
     "identify": DataQualityWarning,
     "tune": RobustnessWarning,
@@ -183,11 +186,16 @@ def _argument(m: re.Match[str], stage: str) -> str:
 def category_of(message: str, stage: str) -> type[ForcetuneWarning]:
     """The warning category of a message of ``stage``.
 
-    A message about a rig limit (stroke, velocity, limit events, valve saturation) is a
-    :class:`LimitsWarning`; one about the data (coherence, measured periods, a missing
-    covariance) a :class:`DataQualityWarning`; otherwise the stage's own:
-    ``identify`` data quality, ``tune`` and ``verify`` robustness.
+    A note about a good result (a pure delay describes the inner loop only over part of
+    the band, where the delay-rational model does; a design that feeds back the force)
+    is a plain :class:`ForcetuneWarning`; a message about a rig limit (stroke,
+    velocity, limit events, valve saturation) a :class:`LimitsWarning`; one about the
+    data (coherence, measured periods, a missing covariance) a
+    :class:`DataQualityWarning`; otherwise the stage's own: ``identify`` data quality,
+    ``tune`` and ``verify`` robustness.
     """
+    if _NOTES.search(message):
+        return ForcetuneWarning
     if _LIMITS.search(message):
         return LimitsWarning
     if _DATA.search(message):

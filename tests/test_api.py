@@ -165,6 +165,13 @@ def test_warning_categories():
     assert category_of("the stroke 51 mm is over the limit", "tune") is LimitsWarning
     assert category_of("3.0 % of the rigs drawn ... are unstable", "tune") is RobustnessWarning
     assert issubclass(RobustnessWarning, ft.ForcetuneWarning)
+    # Notes about a good result are not shortfalls: a script that stops on weak data
+    # does not stop on them.
+    note = "inner loop: a pure delay (tau = 11.16 ms) describes x_p/x_cmd to 1 %/1 deg only up"
+    assert category_of(note, "identify") is ft.ForcetuneWarning
+    assert category_of("this compensator feeds back the measured force (...)", "tune") is (
+        ft.ForcetuneWarning
+    )
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         issue_warnings(["x: only 2 measured periods"], "identify")
