@@ -24,15 +24,13 @@ from forcetune.errors import (
 )
 
 if TYPE_CHECKING:  # what a type checker sees of the names loaded on first use
-    from forcetune.api import (
-        design_excitation,
-        identify,
-        log_from_arrays,
-        simulate,
-        tune,
-        verify,
-    )
-    from forcetune.compensator.options import TuneOptions
+    from forcetune.api import design_excitation as design_excitation
+    from forcetune.api import identify as identify
+    from forcetune.api import log_from_arrays as log_from_arrays
+    from forcetune.api import simulate as simulate
+    from forcetune.api import tune as tune
+    from forcetune.api import verify as verify
+    from forcetune.compensator.options import TuneOptions as TuneOptions
 
 __version__ = "0.1.0"
 
@@ -49,12 +47,7 @@ __all__ = [
     "RobustnessWarning",
     "TuneOptions",
     "__version__",
-    "design_excitation",
-    "identify",
-    "log_from_arrays",
-    "simulate",
-    "tune",
-    "verify",
+    *_API,
 ]
 
 
