@@ -298,7 +298,8 @@ class ActuatorModel:
         return self.command_path(f_hz)
 
     def inner_loop(self, f_hz: np.ndarray, structure: StructureModel, k_lc: float) -> np.ndarray:
-        """``x_p / x_cmd`` with ``structure`` on a spring ``k_lc`` (N/m), at ``f_hz``."""
+        """``x_p / x_cmd`` (m/m) with ``structure`` on a spring ``k_lc`` (N/m), at ``f_hz``
+        (Hz, not rad/s)."""
         s = 2j * np.pi * np.asarray(f_hz, dtype=float)
         model = _LoopModel(self.form, load_impedance(structure, k_lc, s))
         return model.response(model.vector(self.params), s)
