@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import hashlib
 import math
+import os
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -127,7 +128,8 @@ def _drive(
         if abs(excitation.sample_rate_hz - fs) > 1e-9 * fs:
             raise InputError(
                 f"excitation {excitation.id} is sampled at {excitation.sample_rate_hz:g} Hz but rig"
-                f" {rig.name} runs its outer loop at {fs:g} Hz (design it with --fs {fs:g})"
+                f" {rig.name} runs its outer loop at {fs:g} Hz (design it with"
+                f" `forcetune excite --fs {fs:g}`)"
             )
         if excitation.kind != mode:
             want = "--mode force" if excitation.kind == "force" else "--mode position"
@@ -196,7 +198,7 @@ class SimulationRun:
 
     def __init__(
         self,
-        rig: Rig | str,
+        rig: Rig | str | os.PathLike[str],
         excitation: Multisine | np.ndarray,
         *,
         mode: str = "position",
@@ -394,7 +396,7 @@ class SimulationRun:
 
 
 def simulate(
-    rig: Rig | str,
+    rig: Rig | str | os.PathLike[str],
     excitation: Multisine | np.ndarray,
     *,
     mode: str = "position",
@@ -409,7 +411,7 @@ def simulate(
 
     Parameters
     ----------
-    rig : Rig or str
+    rig : Rig, str or path-like
         The rig, or a bundled rig's name or a rig file's path.
     excitation : Multisine or ndarray
         The definition (its sample rate must be the rig's outer rate), or the drive
