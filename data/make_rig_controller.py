@@ -16,8 +16,12 @@
   (the starter map of ``forcetune info rig-controller.csv --suggest-map`` with its one
   edit, the force's sign).
 
-Everything is seeded: the files are the same on every run (``tests/test_foreign_example.py``
-checks the shipped ones against :func:`make`).
+Everything is seeded. The rig file and the map are the same on every run; the multisine's
+crest-factor search is an iteration on FFTs, so another numpy or CPU can end it on a
+neighbouring design (phases 1e-3 rad apart, crest factor 2e-5 apart), and the test then
+differs in the last printed digit. ``tests/test_foreign_example.py`` checks the shipped
+files against :func:`make`: the rig file and map exactly, the excitation's lines and
+crest factor, and the CSV made from the *shipped* excitation to its last printed digit.
 """
 
 from __future__ import annotations
@@ -118,10 +122,11 @@ unit = "N"
 """
 
 
-def make() -> dict[str, str]:
-    """The example's files by name (text)."""
+def make(played=None) -> dict[str, str]:
+    """The example's files by name (text); ``played``, a :class:`Multisine`, is the
+    excitation to simulate instead of designing it again."""
     rig = parse_rig(rig_text(), RIG_NAME)
-    ms = excitation(rig)
+    ms = excitation(rig) if played is None else played
     log = simulate(rig, ms, seed=0).log
     return {
         "rig-controller-rig.toml": rig_text(),

@@ -9,11 +9,14 @@ sign, which no column name states), ``identify``, ``tune``.
 from __future__ import annotations
 
 import importlib.util
+import json
 import tomllib
 from pathlib import Path
 
+import numpy as np
 import pytest
 
+from forcetune.excitation import load_excitation
 from forcetune.logs.channel_map import load_channel_map, parse_channel_map
 from forcetune.rig import load_rig
 
@@ -30,10 +33,32 @@ def _maker():
     return module
 
 
+def _csv_values(text: str) -> np.ndarray:
+    return np.array([[float(v) for v in line.split(";")] for line in text.splitlines()[2:]])
+
+
 def test_the_shipped_files_are_what_their_script_makes():
-    made = _maker().make()
-    for name, text in made.items():
-        assert (DATA / name).read_text(encoding="utf-8") == text, name
+    maker = _maker()
+    made = maker.make()
+    for name in ("rig-controller-rig.toml", "rig-controller-map.toml"):
+        assert (DATA / name).read_text(encoding="utf-8") == made[name], name
+    # The crest-factor search may end on a neighbouring design with another numpy or CPU
+    # (the maker's docstring): the same lines, rate and periods, a crest factor within 1e-3.
+    shipped = load_excitation(EXCITATION)
+    designed = json.loads(made["rig-controller-excitation.json"])
+    assert shipped.sample_rate_hz == designed["sample_rate_hz"] == 1000.0
+    assert shipped.lines.tolist() == designed["lines"]
+    assert (shipped.periods, shipped.transient_periods) == (designed["periods"], 3)
+    assert abs(shipped.crest_factor / designed["crest_factor"] - 1) < 1e-3
+    # The log is the simulation of the shipped excitation, to the CSV's last printed digit
+    # (one unit of it where the rounding falls the other way).
+    again = maker.make(played=shipped)
+    text = CSV.read_text(encoding="utf-8")
+    assert text.splitlines()[:2] == again["rig-controller.csv"].splitlines()[:2]
+    a, b = _csv_values(text), _csv_values(again["rig-controller.csv"])
+    assert a.shape == b.shape
+    last_digit = np.array([1e-3, 1e-4, 1e-4, 1e-4, 1e-5])  # s, mm, mm, mm, kN
+    assert np.all(np.abs(a - b) <= 1.01 * last_digit)
     assert CSV.stat().st_size < 400_000  # a few hundred kB
     assert load_rig(RIG).controller.outer_rate_hz == 1000.0
 
