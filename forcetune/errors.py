@@ -29,10 +29,16 @@ class ForcetuneError(Exception):
 
     exit_code = 2
 
+    def __init__(self, *args: Any, details: dict[str, Any] | None = None):
+        super().__init__(*args)
+        self._details = dict(details or {})
+
     @property
     def details(self) -> dict[str, Any]:
-        """Extra fields of the ``--json`` error object (none by default)."""
-        return {}
+        """Extra fields of the ``--json`` error object (those given when raised, e.g. a
+        limit refusal's :meth:`~forcetune.rig.limits.LimitRefusal.details`; none by
+        default)."""
+        return dict(getattr(self, "_details", {}))
 
 
 class InputError(ForcetuneError, ValueError):

@@ -111,7 +111,16 @@ def test_limit_peaks_of_a_sine_and_the_refusal(history):
     for p in d.limits:
         assert (p.describe() in msg) == (not p.ok)
     assert "margin -" in msg
-    scale = float(msg.split("scaled by at most ")[1].split(" ")[0])
+    scale = float(msg.split("scale the history by at most ")[1].split(" ")[0])
+    top = np.max(np.abs(d.record))
+    details = exc.value.details
+    assert (f"(peak force {details['largest_passing_peak']:.4g} N) to pass every limit"
+            f" (--scale {scale:.4g} multiplies the file's values by that)") in msg  # fmt: skip
+    assert [(e["quantity"], e["signal"]) for e in details["limits_exceeded"]] == [
+        (p.quantity, p.signal) for p in sorted(d.limits, key=lambda p: p.margin) if not p.ok
+    ]
+    assert details["scale_factor"] == pytest.approx(scale, rel=1e-3)
+    assert details["largest_passing_peak"] == pytest.approx(scale * top, rel=1e-3)
     assert scale == pytest.approx(min(p.limit / p.value for p in d.limits), rel=1e-3)
     ok = design_drive(dataclasses.replace(history, f_des=8 * 0.999 * scale * history.f_des),
                       rig_model(), LIMITS)  # fmt: skip

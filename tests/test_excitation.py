@@ -194,9 +194,18 @@ def test_a_limit_refusal_names_only_the_limits_exceeded_and_the_level_that_passe
     msg = str(err.value)
     assert "velocity" not in msg
     assert re.search(r"stroke .* vs limit .* \(margin -11\.1 %\); acceleration .* \(margin -100\.0 %\)", msg)
-    scale = float(re.search(r"passes every limit at up to ([0-9.e+-]+) times its level", msg)[1])
+    scale = float(re.search(r"; scale the signal by at most ([0-9.e+-]+) \(peak ", msg)[1])
     assert scale == pytest.approx(0.5, rel=1e-3)
-    assert f"a peak of {0.5 * reference.peak:.4g} m, --peak" in msg
+    assert f"(peak {1e3 * scale * reference.peak:.4g} mm) to pass every limit (--peak" in msg
+    # the same, as the --json error document's keys (forcetune.rig.limits.LimitRefusal)
+    d = err.value.details
+    assert [e["quantity"] for e in d["limits_exceeded"]] == ["acceleration", "stroke"]
+    acc = d["limits_exceeded"][0]
+    assert acc["limit"] == limits.acceleration and acc["unit"] == "m/s^2"
+    assert acc["value"] == pytest.approx(ext["acceleration"]) and acc["margin"] == pytest.approx(-1.0)
+    assert d["scale_factor"] == pytest.approx(scale, rel=1e-3) and d["scaled"] == "the signal"
+    assert d["peak"] == reference.peak and d["peak_unit"] == "m"
+    assert d["largest_passing_peak"] == pytest.approx(d["scale_factor"] * reference.peak)
     from dataclasses import replace
 
     scaled = replace(reference, amplitudes=reference.amplitudes * scale * 0.9999)

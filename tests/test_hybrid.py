@@ -355,7 +355,8 @@ def test_a_record_over_the_limits_and_modes_far_outside_the_band_are_refused(fra
     model, coeffs = tuned
     rig = load_rig(RIG)
     with pytest.raises(InputError, match=r"the record exceeds the rig's limits: predicted x_p"
-                       r" stroke .*; scaled by at most [0-9.]+ it passes"):  # fmt: skip
+                       r" stroke .*; scale the record by at most [0-9.]+ \(peak ground"
+                       r" acceleration [0-9.]+ m/s\^2\) to pass every limit \(--scale"):  # fmt: skip
         plan_hybrid(frame, model, coeffs, rig, HybridOptions(scale=5.0, duration_s=6.0))
     stiff = parse_substructure(MATRICES.replace("16000.0", "9.0e7"), "stiff.toml")
     with pytest.raises(InputError, match=r"mode 3 of the whole structure is at .* Hz, far above"):

@@ -178,7 +178,13 @@ def test_over_stroke_is_refused_for_a_peak_force():
     assert "over-stroke" not in msg
     assert "m/s of piston velocity against a limit of 1.2 m/s (margin -" in msg
     assert "of stroke" not in msg
-    largest = float(msg.split("up to a peak of ")[1].split(" N")[0])
+    largest = float(msg.split("(peak force ")[1].split(" N")[0])
+    assert "scale the force by at most" in msg and "needing most" not in msg
+    d = err.value.details
+    [vel] = d["limits_exceeded"]
+    assert vel["quantity"] == "velocity" and vel["limit"] == 1.2 and vel["unit"] == "m/s"
+    assert vel["margin"] == pytest.approx(1 - vel["value"] / 1.2) and vel["margin"] < 0
+    assert d["peak"] == 200.0 and d["largest_passing_peak"] == pytest.approx(largest, rel=1e-3)
     # (forced: a classic design on case 1 misses the robust spec, not the stroke)
     r = design(model, limits.replace(peak_force=0.999 * largest), force=True)
     assert r.stroke.ok and r.stroke.velocity_peak_m_per_s == pytest.approx(1.2, rel=2e-3)
@@ -195,13 +201,15 @@ def test_a_stroke_check_names_only_what_it_exceeds():
     over_both = StrokeCheck("a 200 N sine", 0.3, 0.31, 0.31, 0.05, 3.0, 6.0, 1.2, 200.0)
     assert over_both.exceeded == ["stroke", "velocity"] and over_both.limiting == "stroke and velocity"
     assert over_both.largest_peak_force_n == pytest.approx(200 * 0.05 / 0.31)
-    assert "310 mm of stroke against a limit of 50 mm (margin -520.0 %)" in over_both.describe()
+    assert ("310 mm of stroke against a limit of 50 mm (margin -520.0 %; at 3 Hz, the line of"
+            " the band that needs the most stroke)") in over_both.describe()  # fmt: skip
     # the case: 37.22 mm against 70 mm is within; 2.02 m/s against 1.2 m/s is not
     vel = StrokeCheck("a 500 N sine", 0.03722, 0.03722, 0.03722, 0.07, 3.0, 2.02, 1.2, 500.0)
     text = vel.describe()
     assert vel.exceeded == ["velocity"] and "stroke" not in text
     assert "2.02 m/s of piston velocity against a limit of 1.2 m/s (margin -68.3 %)" in text
-    assert f"up to a peak of {500 * 1.2 / 2.02:.4g} N" in text
+    assert f"scale the force by at most {1.2 / 2.02:.4g} (peak force {500 * 1.2 / 2.02:.4g} N)" in text
+    assert vel.refusal().details()["limits_exceeded"][0]["quantity"] == "velocity"
     ok = StrokeCheck("a 50 N sine", 0.01, 0.01, 0.01, None, 3.0, 0.2, None, 50.0)
     assert ok.ok is None and ok.largest_scale is None and "margin" not in ok.describe()
 

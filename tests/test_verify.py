@@ -199,7 +199,13 @@ def test_plan_force_rules():
     # 30 mm of 45 mm), value, limit, margin, and the largest force that meets them all.
     msg = str(err.value)
     assert "1.2 m/s of velocity on rig rig, C2 = 1 against its limit 1 m/s (margin -20.0 %)" in msg
-    assert "stroke" not in msg and "up to a peak force of 500 N (0.833 times this one)" in msg
+    assert "stroke" not in msg
+    assert "scale the test's force by at most 0.8333 (peak force 500 N) to pass every limit" in msg
+    d = err.value.details
+    assert [(e["quantity"], e["compensator"]) for e in d["limits_exceeded"]] == [("velocity", "baseline")]
+    assert d["limits_exceeded"][0]["value"] == pytest.approx(1.2)
+    assert d["limits_exceeded"][0]["margin"] == pytest.approx(-0.2)
+    assert d["largest_passing_peak"] == pytest.approx(500.0) and d["peak_unit"] == "N"
     with pytest.raises(InputError) as err:
         plan_force(uses, peak_force=1000.0)
     assert str(err.value).count("against its limit") == 2  # both exceeded, worst first

@@ -820,7 +820,9 @@ def design(
     refused = refusals(chosen, checks)
     if refused:
         if not force:
-            raise Refused("; ".join(refused) + " (use --force to write it anyway)")
+            over = checks.stroke.refusal() if checks.stroke is not None else None
+            raise Refused("; ".join(refused) + " (use --force to write it anyway)",
+                          details=over.details() if over is not None else None)  # fmt: skip
         warnings += [f"written despite: {r}" for r in refused]
     if not attain.met:
         message = attain.message() + "".join(

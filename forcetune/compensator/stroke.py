@@ -21,7 +21,7 @@ from forcetune.compensator.coefficients import Coefficients
 from forcetune.compensator.prediction import force_ratio, stroke_ratio
 from forcetune.errors import InputError
 from forcetune.excitation import Multisine, response_extremes
-from forcetune.rig.limits import largest_scale
+from forcetune.rig.limits import LimitExceeded, LimitRefusal, largest_scale
 from forcetune.sysid.model import IdentifiedModel, InnerLoopModel
 
 
@@ -48,6 +48,8 @@ class StrokeCheck:
     peak_force_n : float or None
         Peak of the force checked (the excitation's reconstruction, or the sine's
         amplitude), N: every figure above is linear in it.
+    velocity_worst_hz : float or None
+        For a peak force: the line where a sine of that peak needs the most velocity.
     """
 
     source: str
@@ -59,6 +61,7 @@ class StrokeCheck:
     velocity_peak_m_per_s: float | None = None
     velocity_limit_m_per_s: float | None = None
     peak_force_n: float | None = None
+    velocity_worst_hz: float | None = None
 
     def uses(self) -> dict[str, tuple[float, float, str]]:
         """The limits given: ``quantity -> (value, limit, what)`` (SI units)."""
@@ -124,30 +127,57 @@ class StrokeCheck:
     def _figure(quantity: str, value: float) -> str:
         return f"{1e3 * value:.4g} mm" if quantity == "stroke" else f"{value:.3g} m/s"
 
+    def _line(self, quantity: str) -> str:
+        """Where a sine needs the most of a quantity (empty for an excitation)."""
+        hz = self.worst_hz if quantity == "stroke" else self.velocity_worst_hz
+        if hz is None:
+            return ""
+        what = "stroke" if quantity == "stroke" else "piston velocity"
+        return f"at {hz:.4g} Hz, the line of the band that needs the most {what}"
+
+    def refusal(self) -> LimitRefusal | None:
+        """The limit refusal (:class:`~forcetune.rig.limits.LimitRefusal`) of a force
+        test over a limit given, None within them: the limits exceeded and only those,
+        and the largest factor of the force (with its peak) that meets every limit."""
+        uses = self.uses()
+        over = self.exceeded
+        if not over or self.largest_scale is None:
+            return None
+        units = {"stroke": "m", "velocity": "m/s"}
+        hz = {"stroke": self.worst_hz, "velocity": self.velocity_worst_hz}
+        return LimitRefusal(
+            tuple(
+                LimitExceeded(q, uses[q][0], uses[q][1], units[q],
+                              {"source": self.source}
+                              | ({} if hz[q] is None else {"frequency_hz": hz[q]}))
+                for q in sorted(over, key=lambda q: uses[q][1] / uses[q][0])
+            ),
+            self.largest_scale, "the force", self.peak_force_n, "N", "peak force",
+        )
+
     def describe(self) -> str:
         """One line for messages.
 
-        Over a limit, it names the limits exceeded and only those (value, limit, margin)
-        and the largest peak of the same force that meets every limit given; otherwise
-        what is needed of each limit and its margin.
+        Over a limit, it names the limits exceeded and only those (value, limit, margin;
+        for a sine, the line that needs the most) and the largest factor of the force that
+        meets every limit given, with its peak (:meth:`refusal`); otherwise what is
+        needed of each limit and its margin.
         """
         uses = self.uses()
-        over = self.exceeded
-        if over:
-            parts = [
-                f"{self._figure(q, uses[q][0])} {uses[q][2]} against a limit of"
-                f" {self._figure(q, uses[q][1])} (margin {100 * (1 - uses[q][0] / uses[q][1]):+.1f} %)"
-                for q in over
-            ]
-            s = f"{self.source} needs " + " and ".join(parts)
-            k = self.largest_scale
-            if self.peak_force_n is not None:
-                s += (
-                    f"; the same force meets every limit up to a peak of"
-                    f" {self.largest_peak_force_n:.4g} N ({k:.3g} times this one)"
+        refusal = self.refusal()
+        if refusal is not None:
+            parts = []
+            for e in refusal.exceeded:
+                line = self._line(e.quantity)
+                parts.append(
+                    f"{self._figure(e.quantity, e.value)} {uses[e.quantity][2]} against a limit"
+                    f" of {self._figure(e.quantity, e.limit)} (margin {100 * e.margin:+.1f} %"
+                    + (f"; {line})" if line else ")")
                 )
-            return s
-        s = f"{self.source} needs {1e3 * self.required_m:.4g} mm of stroke"
+            return f"{self.source} needs " + " and ".join(parts) + f"; {refusal.remedy()}"
+        line = self._line("stroke")
+        s = f"{self.source}" + (f" ({line})" if line else "")
+        s += f" needs {1e3 * self.required_m:.4g} mm of stroke"
         if "stroke" in uses:
             s += f" (limit {1e3 * self.limit_m:.4g} mm, margin {100 * (1 - self.required_m / self.limit_m):+.1f} %)"
         if self.velocity_peak_m_per_s is not None:
@@ -231,9 +261,11 @@ def stroke_check(
         x_p, x_cmd = command_ratios(design, model, f_hz, inner_loop_measured)
         worst = np.maximum(np.abs(x_p), np.abs(x_cmd))
         i = int(np.argmax(worst))
-        velocity = float(peak_force * np.max(2 * np.pi * f_hz * np.abs(x_p)))
+        speeds = 2 * np.pi * f_hz * np.abs(x_p)
+        j = int(np.argmax(speeds))
+        velocity = float(peak_force * speeds[j])
         return StrokeCheck(
-            f"a {peak_force:g} N sine at {f_hz[i]:g} Hz (the line of the band needing most stroke)",
+            f"a {peak_force:g} N sine",
             float(peak_force * np.abs(x_p[i])),
             float(peak_force * np.abs(x_cmd[i])),
             float(peak_force * worst[i]),
@@ -242,5 +274,6 @@ def stroke_check(
             velocity,
             velocity_limit,
             float(peak_force),
+            float(f_hz[j]),
         )
     return None

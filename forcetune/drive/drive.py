@@ -107,10 +107,23 @@ class Drive:
         return dict(self.rig_limits)
 
     def refuse_over_limits(self) -> None:
-        """Raise :class:`~forcetune.errors.InputError` if any limit is exceeded."""
+        """Raise :class:`~forcetune.errors.InputError` if any limit is exceeded, naming
+        the largest factor of the record (and the ``--scale``) that passes every limit."""
         refuse_over_limits(
-            self.limits, f"the {self.signal_name} drive (iteration {self.iteration})"
-        )
+            self.limits, f"the {self.signal_name} drive (iteration {self.iteration})",
+            peak=float(np.max(np.abs(self.record))) if self.record.size else None,
+            scale=self.history_scale,
+        )  # fmt: skip
+
+    @property
+    def history_scale(self) -> float:
+        """The ``--scale`` the history was loaded with (1 when not scaled)."""
+        steps = (self.provenance.get("history") or {}).get("conditioning") or []
+        scale = 1.0
+        for step in steps:
+            if isinstance(step, dict) and step.get("name") == "scale":
+                scale *= float(step.get("scale", 1.0))
+        return scale
 
     def summary(self) -> dict[str, Any]:
         """JSON-ready description (no samples)."""

@@ -23,7 +23,7 @@ import numpy as np
 from scipy.fft import irfft
 
 from forcetune.errors import InputError
-from forcetune.rig.limits import LIMIT_QUANTITIES, largest_scale
+from forcetune.rig.limits import LIMIT_QUANTITIES, LimitExceeded, LimitRefusal, largest_scale
 
 #: Oversampling of the band-limited reconstruction.  The drive is rolled off far below
 #: Nyquist (40 Hz against 512 Hz by default), so between samples the peaks rise by at
@@ -172,24 +172,82 @@ def limit_peaks(
     return out
 
 
-def refuse_over_limits(peaks: list[LimitPeak], what: str = "the drive") -> None:
-    """Raise for a drive over any limit, naming every limit exceeded (worst first) and
-    the largest factor the drive could be scaled by to pass them all.
+def limit_refusal(
+    peaks: list[LimitPeak],
+    *,
+    peak: float | None = None,
+    peak_unit: str = "N",
+    peak_name: str = "peak force",
+    scale: float = 1.0,
+    scaled: str = "the history",
+) -> LimitRefusal | None:
+    """The refusal of a drive (or a record) over any limit, None within them all.
 
     Every peak is linear in the drive (the prediction too: the models are linear), so
     the factor is :func:`~forcetune.rig.limits.largest_scale` over every limit checked.
 
+    Parameters
+    ----------
+    peaks : list of LimitPeak
+    peak : float, optional
+        The record's peak (the drive's desired force), in ``peak_unit``.
+    peak_unit, peak_name : str
+    scaled : str
+        What the factor multiplies, in words (``the history``; ``the record`` of a hybrid
+        test's ground motion).
+    scale : float
+        The ``--scale`` the record was loaded with: the ``--scale`` that passes is this
+        times the factor.
+    """
+    over = sorted((p for p in peaks if not p.ok), key=lambda p: p.margin)
+    if not over:
+        return None
+    factor = largest_scale((p.value, p.limit) for p in peaks)
+    return LimitRefusal(
+        tuple(
+            LimitExceeded(p.quantity, p.value, p.limit, p.unit,
+                          {"signal": p.signal, "time_s": p.time_s,
+                           "time_from_record_start_s": p.time_s - p.record_start_s,
+                           "predicted": p.predicted})
+            for p in over
+        ),
+        factor,
+        scaled,
+        peak,
+        peak_unit,
+        peak_name,
+        f"--scale {scale * factor:.4g} multiplies the file's values by that",
+    )
+
+
+def refuse_over_limits(
+    peaks: list[LimitPeak],
+    what: str = "the drive",
+    *,
+    peak: float | None = None,
+    peak_unit: str = "N",
+    peak_name: str = "peak force",
+    scale: float = 1.0,
+    scaled: str = "the history",
+) -> None:
+    """Raise for a drive over any limit, naming every limit exceeded (worst first) and
+    the largest factor the record could be multiplied by to pass them all
+    (:func:`limit_refusal`; the other parameters are its).
+
     Raises
     ------
     InputError
-        ``<what> exceeds the rig's limits: <each exceeded>; scaled by at most S it
-        passes every limit (--scale)``.
+        ``<what> exceeds the rig's limits: <each exceeded>; scale the history by at
+        most K (peak force P) to pass every limit (--scale S multiplies the file's values
+        by that)``, with the refusal's
+        :meth:`~forcetune.rig.limits.LimitRefusal.details`.
     """
-    over = sorted((p for p in peaks if not p.ok), key=lambda p: p.margin)
-    if over:
-        scale = largest_scale((p.value, p.limit) for p in peaks)
+    refusal = limit_refusal(peaks, peak=peak, peak_unit=peak_unit, peak_name=peak_name,
+                            scale=scale, scaled=scaled)  # fmt: skip
+    if refusal is not None:
+        over = sorted((p for p in peaks if not p.ok), key=lambda p: p.margin)
         raise InputError(
             f"{what} exceeds the rig's limits: {'; '.join(p.describe() for p in over)};"
-            f" scaled by at most {scale:.4g} it passes every limit (--scale multiplies the"
-            " record)"
+            f" {refusal.remedy()}",
+            details=refusal.details(),
         )

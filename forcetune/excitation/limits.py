@@ -15,7 +15,13 @@ import numpy as np
 from forcetune.errors import InputError
 from forcetune.excitation.crest import periodic_signal
 from forcetune.excitation.multisine import OVERSAMPLE, Multisine
-from forcetune.rig.limits import LIMIT_QUANTITIES, RigLimits, largest_scale
+from forcetune.rig.limits import (
+    LIMIT_QUANTITIES,
+    LimitExceeded,
+    LimitRefusal,
+    RigLimits,
+    largest_scale,
+)
 
 
 @dataclass(frozen=True)
@@ -189,16 +195,34 @@ def enforce_limits(ms: Multisine, limits: RigLimits) -> list[LimitCheck]:
         Naming every limit exceeded (and only those), with its value, limit and margin,
         and the largest factor the signal could be scaled by to pass them all
         (:func:`~forcetune.rig.limits.largest_scale`: every extreme is linear in the
-        amplitudes), with the peak it would then have.
+        amplitudes), with the peak it would then have; its ``details`` (the ``--json``
+        error document's keys) are :meth:`~forcetune.rig.limits.LimitRefusal.details`.
     """
     checks = check_limits(ms, limits)
-    over = [c for c in checks if not c.ok]
-    if over:
-        scale = largest_scale((c.value, c.limit) for c in checks)
+    refusal = limit_refusal(ms, checks)
+    if refusal is not None:
         raise InputError(
             "excitation exceeds the rig's limits: "
-            + "; ".join(c.describe() for c in over)
-            + f"; the same signal passes every limit at up to {scale:.4g} times its level"
-            f" (a peak of {scale * ms.peak:.4g} {ms.unit}, --peak)"
+            + "; ".join(c.describe() for c in checks if not c.ok)
+            + f"; {refusal.remedy()}",
+            details=refusal.details(),
         )
     return checks
+
+
+def limit_refusal(ms: Multisine, checks: list[LimitCheck]) -> LimitRefusal | None:
+    """The refusal of an excitation over its limits (None within them): the limits
+    exceeded, worst first, and the largest factor of its level (its ``--peak``) that
+    passes every limit."""
+    over = sorted((c for c in checks if not c.ok), key=lambda c: c.margin)
+    if not over:
+        return None
+    return LimitRefusal(
+        tuple(LimitExceeded(c.quantity, c.value, c.limit, c.unit) for c in over),
+        largest_scale((c.value, c.limit) for c in checks),
+        "the signal",
+        ms.peak,
+        ms.unit,
+        "peak",
+        "--peak sets it",
+    )

@@ -286,7 +286,9 @@ def plan_hybrid(
             f" PGA {record.peak / 9.80665:.3g} g) so that its tightest predicted limit is"
             f" {100 * options.limit_use:g} % used"
         )
-    refuse_over_limits(peaks, "the record")
+    refuse_over_limits(peaks, "the record", peak=record.peak, peak_unit="m/s^2",
+                       peak_name="peak ground acceleration", scale=record.scale,
+                       scaled="the record")  # fmt: skip
     references = {"identified": ident}
     if truth is not None:
         references.update(reference.references(substructure, record.a_g, fs, {"truth": truth}))

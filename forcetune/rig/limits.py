@@ -8,7 +8,8 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
+from typing import Any
 
 from forcetune.errors import InputError
 
@@ -93,3 +94,113 @@ def largest_scale(uses: Iterable[tuple[float, float]]) -> float:
         ``min(limit / value)``; infinity when no value is positive.
     """
     return min((limit / value for value, limit in uses if value > 0), default=math.inf)
+
+
+def figure(value: float, unit: str, reference: float | None = None) -> str:
+    """A limit figure as a test engineer reads it: ``m`` and ``m/s`` below 1 in mm and
+    mm/s, a fraction (unit ``1``) without a unit.
+
+    ``reference`` (e.g. the limit a value is compared with) chooses the unit instead of
+    the value, so that a value and its limit are in the same unit."""
+    if unit in ("m", "m/s") and abs(value if reference is None else reference) < 1.0:
+        return f"{1e3 * value:.4g} m{unit}"
+    return f"{value:.4g}" + ("" if unit in ("", "1") else f" {unit}")
+
+
+@dataclass(frozen=True)
+class LimitExceeded:
+    """One limit a signal exceeds: what, how much, against what.
+
+    Attributes
+    ----------
+    quantity : str
+        ``stroke``, ``velocity``, ``acceleration``, ``force`` (and, for ``verify``,
+        ``valve``, ``spool``, ``adc_x_p``, ...).
+    value : float
+        What the signal needs of it, in ``unit``.
+    limit : float
+        The limit, in ``unit``.
+    unit : str
+    where : dict
+        Where it happens, JSON-ready (``signal``, ``time_s``, ``rig``, ``frequency_hz``...).
+    """
+
+    quantity: str
+    value: float
+    limit: float
+    unit: str
+    where: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def margin(self) -> float:
+        """Fraction of the limit left unused (negative: exceeded)."""
+        return 1.0 - self.value / self.limit
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready form: ``quantity``, ``value``, ``limit``, ``unit``, ``margin`` and
+        the ``where`` keys."""
+        return {"quantity": self.quantity, "value": self.value, "limit": self.limit,
+                "unit": self.unit, "margin": self.margin, **self.where}  # fmt: skip
+
+
+@dataclass(frozen=True)
+class LimitRefusal:
+    """What every limit refusal states (``excite``, ``tune``, ``drive``, ``iterate``,
+    ``verify``, ``hybrid``): the limits exceeded and only those, and the largest factor
+    the same signal could be multiplied by to pass every limit checked, with its peak then.
+
+    Every figure a limit bounds is linear in the signal, so the factor is
+    :func:`largest_scale` over every limit checked (not only those exceeded).
+
+    Attributes
+    ----------
+    exceeded : tuple of LimitExceeded
+        Worst first.
+    scale_factor : float
+        Largest factor to multiply the signal by with every limit met (below 1).
+    scaled : str
+        What the factor multiplies, in words (``the signal``, ``the record``...).
+    peak : float or None
+        The signal's peak now, in ``peak_unit``.
+    peak_unit : str
+    peak_name : str
+        What the peak is called (``peak``, ``peak force``).
+    option : str or None
+        How to ask for the scaled signal, in words (``--scale multiplies the record``).
+    """
+
+    exceeded: tuple[LimitExceeded, ...]
+    scale_factor: float
+    scaled: str
+    peak: float | None = None
+    peak_unit: str = ""
+    peak_name: str = "peak"
+    option: str | None = None
+
+    @property
+    def largest_passing_peak(self) -> float | None:
+        """The peak of the same signal scaled by :attr:`scale_factor`."""
+        return None if self.peak is None else self.scale_factor * self.peak
+
+    def remedy(self) -> str:
+        """The end of the refusal's line: ``scale <what> by at most K (<peak name> P) to
+        pass every limit (<option>)``."""
+        text = f"scale {self.scaled} by at most {self.scale_factor:.4g}"
+        if self.largest_passing_peak is not None:
+            text += f" ({self.peak_name} {figure(self.largest_passing_peak, self.peak_unit)})"
+        text += " to pass every limit"
+        return text + (f" ({self.option})" if self.option else "")
+
+    def details(self) -> dict[str, Any]:
+        """The keys the refusal adds to the ``--json`` error document: ``limits_exceeded``
+        (each :meth:`LimitExceeded.to_dict`), ``scale_factor``, ``scaled`` and, with a
+        peak, ``peak``, ``largest_passing_peak`` and ``peak_unit``."""
+        d: dict[str, Any] = {
+            "limits_exceeded": [e.to_dict() for e in self.exceeded],
+            "scale_factor": self.scale_factor,
+            "scaled": self.scaled,
+        }
+        if self.peak is not None:
+            d |= {"peak": self.peak, "largest_passing_peak": self.largest_passing_peak,
+                  "peak_unit": self.peak_unit}  # fmt: skip
+        return d

@@ -31,6 +31,7 @@ from forcetune.compensator import Coefficients
 from forcetune.errors import InputError
 from forcetune.excitation import Multisine, response_extremes
 from forcetune.rig import Rig
+from forcetune.rig.limits import LimitExceeded, LimitRefusal, figure, largest_scale
 from forcetune.simulator import force_frf
 
 #: Fraction of each limit a planned test may use.
@@ -199,7 +200,8 @@ def plan_force(
     InputError
         A non-positive ``peak_force``, or one that exceeds a limit of the first rig: the
         message names every limit it exceeds there (and only those) with the value, the
-        limit and the margin, and the largest peak force that meets them all.
+        limit and the margin, and the largest peak force that meets them all; its
+        ``details`` are :meth:`~forcetune.rig.limits.LimitRefusal.details`.
     """
     uses = tuple(uses)
     if peak_force is None:
@@ -212,15 +214,23 @@ def plan_force(
     strict = [u for u in uses if u.rig == nominal]
     over = sorted((u for u in strict if u.used(peak_force) > 1.0), key=lambda u: -u.used(peak_force))
     if over:
-        largest = min(u.peak_force(1.0) for u in strict)
+        factor = largest_scale((u.used(peak_force), 1.0) for u in strict)
+        refusal = LimitRefusal(
+            tuple(
+                LimitExceeded(u.quantity, u.per_newton * peak_force, u.limit, u.unit,
+                              {"rig": u.rig, "compensator": u.compensator})
+                for u in over
+            ),
+            factor, "the test's force", float(peak_force), "N", "peak force",
+            f"--peak-force {factor * peak_force:.4g}",
+        )
         named = "; ".join(
-            f"{u.per_newton * peak_force:.4g} {u.unit} of {u.quantity} on rig {u.where}"
-            f" against its limit {u.limit:.4g} {u.unit} (margin {100 * (1 - u.used(peak_force)):+.1f} %)"
+            f"{figure(u.per_newton * peak_force, u.unit, u.limit)} of {u.quantity} on rig {u.where}"
+            f" against its limit {figure(u.limit, u.unit)} (margin {100 * (1 - u.used(peak_force)):+.1f} %)"
             for u in over
         )
         raise InputError(
-            f"--peak-force {peak_force:g} N: {what} would need {named}; the same test meets"
-            f" every limit up to a peak force of {largest:.4g} N ({largest / peak_force:.3g}"
-            " times this one)"
+            f"--peak-force {peak_force:g} N: {what} would need {named}; {refusal.remedy()}",
+            details=refusal.details(),
         )
     return ForcePlan(float(peak_force), False, fraction, binding, uses)
