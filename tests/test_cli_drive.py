@@ -127,3 +127,32 @@ def test_next_drive_directory_names():
         "run-3-2",
     ]
     assert nxt(".", 1).name.endswith("-1")
+
+
+@pytest.mark.parametrize("command", ["drive", "iterate"])
+def test_a_limit_refusal_names_the_one_limit_exceeded_in_the_line_and_the_json(
+    cli, files, tmp_path, command
+):
+    """Issue 23 item 2: over the velocity limit only (stroke and acceleration to spare),
+    drive and iterate refuse (exit 2) naming the velocity alone (each signal over it) with
+    value, limit and margin, and say unambiguously what passes: the factor to multiply the
+    history by, its peak force then, and the --scale that asks for it (here twice the
+    factor: the history was loaded with --scale 2)."""
+    from limit_refusal import only_limit_exceeded, rig_with_limits
+
+    rig = rig_with_limits(tmp_path, velocity_m_per_s=0.05, acceleration_m_per_s2=1000.0)
+    args = [files["history"], "--model", files["model"], "--rig", rig, "--out", tmp_path / "d",
+            "--taper", "0", "--tail", "4", "--scale", "2", "--json"]  # fmt: skip
+    r = cli(command, *args, *(["--runs", "1"] if command == "iterate" else []))
+    doc = only_limit_exceeded(r, "velocity", 2, "the history")
+    assert {e["signal"] for e in doc["limits_exceeded"]} <= {"x_cmd", "x_p"}
+    assert all(e["limit"] == 0.05 and "time_s" in e for e in doc["limits_exceeded"])
+    k = doc["scale_factor"]
+    assert doc["peak"] == pytest.approx(2 * np.max(np.abs(files["f_des"])), rel=1e-6)
+    assert f"(peak force {doc['largest_passing_peak']:.4g} N)" in r.err
+    assert f"(--scale {2 * k:.4g} multiplies the file's values by that)" in r.err
+    assert "scaled by at most" not in r.err and not (tmp_path / "d").exists()
+    # the --scale it names passes (iterate's first drive is drive's: checked once)
+    if command == "drive":
+        args[args.index("--scale") + 1] = f"{0.999 * 2 * k:.6g}"
+        assert cli("drive", *args).code == 0

@@ -118,3 +118,22 @@ def test_user_amplitude_file(cli, tmp_path):
     r = cli("excite", *FAST, "--amplitudes", table, "--out", tmp_path / "amps", "--force")
     assert r.code == 2 and "is an input of this command" in r.err
     assert table.read_text() == "frequency_hz,amplitude\n1,1\n20,0.5\n"
+
+
+def test_a_limit_refusal_names_the_one_limit_exceeded_in_the_line_and_the_json(cli, tmp_path):
+    """Issue 23 item 2: a rig whose velocity limit alone is exceeded (stroke and
+    acceleration to spare): the line and the --json document name the velocity only,
+    with value, limit and margin, and the largest factor (and peak) that passes."""
+    from limit_refusal import only_limit_exceeded, rig_with_limits
+
+    rig = rig_with_limits(tmp_path, velocity_m_per_s=0.05, acceleration_m_per_s2=1000.0)
+    r = cli("excite", *FAST, "--rig", rig, "--peak", "0.002", "--out", tmp_path / "e", "--json")
+    doc = only_limit_exceeded(r, "velocity", 2, "the signal")
+    [v] = doc["limits_exceeded"]
+    assert v["limit"] == 0.05 and v["unit"] == "m/s" and doc["peak"] == 0.002
+    assert doc["peak_unit"] == "m" and "(--peak sets it)" in r.err
+    assert not list(tmp_path.glob("e*"))
+    # at the largest peak it names, the same signal passes
+    passing = 0.999 * doc["largest_passing_peak"]
+    r = cli("excite", *FAST, "--rig", rig, "--peak", f"{passing:.6g}", "--out", tmp_path / "e")
+    assert r.code == 0, r.err

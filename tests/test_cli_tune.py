@@ -602,3 +602,29 @@ def test_rig_option(cli, models, tmp_path):
     r = cli("tune", models[1], "--out", tmp_path / "c.json", "--rig", "paper-case1", "--fs", "2048")
     assert r.code == 2 and "outer rate 1024 Hz" in r.err
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_limit_refusal_names_the_one_limit_exceeded_in_the_line_and_the_json(cli, models, tmp_path):
+    """Issue 23 item 2: over the velocity limit only (the stroke within), tune's refusal
+    (exit 1) names the velocity alone with value, limit and margin and the line of the band
+    that needs the most of it, and the largest peak force that passes, in the line and as
+    the --json document's limits_exceeded / scale_factor / largest_passing_peak."""
+    from limit_refusal import only_limit_exceeded, rig_with_limits
+
+    rig = rig_with_limits(tmp_path, velocity_m_per_s=0.05)
+    out = tmp_path / "c.json"
+    r = cli("tune", models[1], "--out", out, "--rig", rig, "--peak-force", "20", *PREDICTIVE,
+            "--mc", "0", "--json")  # fmt: skip
+    doc = only_limit_exceeded(r, "velocity", 1, "the force")
+    [v] = doc["limits_exceeded"]
+    assert v["limit"] == 0.05 and v["source"] == "a 20 N sine"
+    assert f"at {v['frequency_hz']:.4g} Hz, the line of the band that needs the most piston velocity" in r.err
+    assert "over-velocity: a 20 N sine needs" in r.err and "needing most" not in r.err
+    assert doc["peak"] == 20.0 and doc["peak_unit"] == "N"
+    assert not out.exists()
+    # at the largest peak force named, the stroke check passes
+    r = cli("tune", models[1], "--out", out, "--rig", rig, "--peak-force",
+            f"{0.999 * doc['largest_passing_peak']:.6g}", *PREDICTIVE, "--mc", "0", "--force",
+            "--json")  # fmt: skip
+    assert r.code == 0, r.err
+    assert r.json()["stroke"]["ok"] is True

@@ -451,3 +451,21 @@ def test_perturbed_rigs_on_a_scheduler_that_cannot_be_reached(cli, tmp_path):
     assert r.code == 2 and len(r.err.strip().splitlines()) == 1
     assert "cannot reach the Dask scheduler at tcp://127.0.0.1:9" in r.err
     assert r.json()["exit_status"] == 2
+
+
+def test_a_limit_refusal_names_the_one_limit_exceeded_in_the_line_and_the_json(cli, coeff_file, tmp_path):
+    """Issue 23 item 2: a --peak-force over the velocity limit only (the stroke, valve and
+    the rest to spare) is refused (exit 2) naming the velocity alone, on each compensator
+    that exceeds it, with value, limit and margin, and the largest peak force that passes
+    (--peak-force), in the line and as the --json document's keys."""
+    from limit_refusal import only_limit_exceeded, rig_with_limits
+
+    rig = rig_with_limits(tmp_path, "paper-case2", velocity_m_per_s=0.05)
+    r = cli("verify", coeff_file(2), "--rig", rig, "--peak-force", "10", *SHORT_CLI,
+            "--random-period", "0", "--json")  # fmt: skip
+    doc = only_limit_exceeded(r, "velocity", 2, "the test's force")
+    assert {e["compensator"] for e in doc["limits_exceeded"]} <= {"compensated", "baseline"}
+    assert all(e["rig"] == "paper-case2" and e["unit"] == "m/s" for e in doc["limits_exceeded"])
+    assert doc["peak"] == 10.0 and doc["peak_unit"] == "N"
+    assert f"(--peak-force {doc['largest_passing_peak']:.4g})" in r.err
+    assert "against its limit 50 mm/s (margin -" in r.err
