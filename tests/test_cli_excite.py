@@ -131,7 +131,7 @@ def test_a_limit_refusal_names_the_one_limit_exceeded_in_the_line_and_the_json(c
     doc = only_limit_exceeded(r, "velocity", 2, "the signal")
     [v] = doc["limits_exceeded"]
     assert v["limit"] == 0.05 and v["unit"] == "m/s" and doc["peak"] == 0.002
-    assert doc["peak_unit"] == "m" and "(--peak sets it)" in r.err
+    assert doc["peak_unit"] == "m" and f"(--peak {doc['largest_passing_peak']:.4g})" in r.err
     assert not list(tmp_path.glob("e*"))
     # at the largest peak it names, the same signal passes
     passing = 0.999 * doc["largest_passing_peak"]

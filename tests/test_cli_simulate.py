@@ -134,8 +134,12 @@ def test_over_limit_excitation_is_refused_and_the_interlock_still_stops_a_run(cl
     out = tmp_path / "trip.mcap"
     r = cli("simulate", "-e", tmp_path / "big.json", "--out", out, "--json")
     assert r.code == 2 and r.err.count("\n") == 1
-    assert json.loads(r.out) == {"error": r.err.strip(), "exit_status": 2}
+    doc = json.loads(r.out)
+    assert doc["error"] == r.err.strip() and doc["exit_status"] == 2
     assert "exceeds the rig's limits" in r.err and "stroke" in r.err
+    # the limit refusal's keys, as excite's (forcetune.rig.limits.LimitRefusal)
+    assert "stroke" in {e["quantity"] for e in doc["limits_exceeded"]}
+    assert doc["largest_passing_peak"] == pytest.approx(doc["scale_factor"] * 0.06)
     assert not out.exists()
     # What gets past the check (here the library call, which does not check) meets the
     # interlock: the run stops and the log says so.

@@ -217,12 +217,13 @@ def limit_refusal(ms: Multisine, checks: list[LimitCheck]) -> LimitRefusal | Non
     over = sorted((c for c in checks if not c.ok), key=lambda c: c.margin)
     if not over:
         return None
+    factor = largest_scale((c.value, c.limit) for c in checks)
     return LimitRefusal(
         tuple(LimitExceeded(c.quantity, c.value, c.limit, c.unit) for c in over),
-        largest_scale((c.value, c.limit) for c in checks),
+        factor,
         "the signal",
         ms.peak,
         ms.unit,
         "peak",
-        "--peak sets it",
+        f"--peak {factor * ms.peak:.4g}",
     )
