@@ -193,12 +193,13 @@ def test_plan_force_rules():
     assert plan.binding is uses[1] and plan.peak_force == pytest.approx(250.0)
     given = plan_force(uses, peak_force=400.0)  # over half, within the limits: allowed
     assert not given.planned and given.binding is uses[1]
-    with pytest.raises(InputError, match="velocity on rig rig, C2 = 1") as err:
+    with pytest.raises(InputError, match="piston velocity on rig rig, C2 = 1") as err:
         plan_force(uses, peak_force=600.0)
     # Issue 23 item 2: only the limits exceeded (velocity at 1.2 m/s, not the stroke at
     # 30 mm of 45 mm), value, limit, margin, and the largest force that meets them all.
     msg = str(err.value)
-    assert "1.2 m/s of velocity on rig rig, C2 = 1 against its limit 1 m/s (margin -20.0 %)" in msg
+    assert ("1200 mm/s of piston velocity on rig rig, C2 = 1 against its limit 1000 mm/s"
+            " (margin -20.0 %)") in msg  # fmt: skip
     assert "stroke" not in msg and "up to a peak force of 500 N (0.833 times this one)" in msg
     with pytest.raises(InputError) as err:
         plan_force(uses, peak_force=1000.0)
@@ -208,6 +209,19 @@ def test_plan_force_rules():
     perturbed = [*uses, LimitUse("stroke", 3e-4, 0.045, "m", "rig~1", "compensated")]
     assert plan_force(perturbed).peak_force == pytest.approx(75.0)
     assert plan_force(perturbed, peak_force=200.0).binding is perturbed[2]
+
+
+def test_plan_lines_name_quantities_and_units_a_test_engineer_reads():
+    """Issue 23 item 12 (outside pass): ``verify`` printed "50 % of 1 1" for the spool and
+    internal keys such as ``adc_x_st``."""
+    spool = LimitUse("spool", 0.01, 1.0, "1", "paper-case1", "compensated")
+    line = plan_force([spool]).describe()
+    assert line == ("peak 50 N (planned from the spool travel limit of 100 % of full spool"
+                    " opening on paper-case1, compensated: 50 % of it)")  # fmt: skip
+    adc = LimitUse("adc_x_st", 1e-4, 0.05, "m", "paper-case1", "baseline")
+    line = plan_force([adc], peak_force=100.0).describe()
+    assert "structure displacement ADC input limit of 50 mm" in line and "adc_" not in line
+    assert "given" in line and "20 % of it" in line
 
 
 def test_tracking_indices_on_a_known_delay():

@@ -38,6 +38,20 @@ LIMIT_FRACTION = 0.5
 
 _CHANNELS = ("x_p", "x_cmd", "x_st", "f", "u")
 
+#: How a test engineer reads each quantity: its name, and the unit it is printed in with
+#: the factor from the SI value (the JSON keeps the quantity's key and SI unit).
+SHOWN: dict[str, tuple[str, str, float]] = {
+    "stroke": ("stroke", "mm", 1e3),
+    "velocity": ("piston velocity", "mm/s", 1e3),
+    "acceleration": ("piston acceleration", "m/s^2", 1.0),
+    "force": ("force", "N", 1.0),
+    "valve": ("valve command", "V", 1.0),
+    "spool": ("spool travel", "% of full spool opening", 100.0),
+    "adc_x_p": ("piston displacement ADC input", "mm", 1e3),
+    "adc_x_st": ("structure displacement ADC input", "mm", 1e3),
+    "adc_f": ("load cell ADC input", "N", 1.0),
+}
+
 
 @dataclass(frozen=True)
 class LimitUse:
@@ -64,6 +78,16 @@ class LimitUse:
     unit: str
     rig: str
     compensator: str
+
+    @property
+    def name(self) -> str:
+        """The quantity in words (``piston velocity``), for messages."""
+        return SHOWN.get(self.quantity, (self.quantity, "", 1.0))[0]
+
+    def show(self, value: float) -> str:
+        """``value`` (SI) in the unit a test engineer reads (``70 mm``), for messages."""
+        _, unit, factor = SHOWN.get(self.quantity, ("", self.unit, 1.0))
+        return f"{value * factor:.4g} {unit}"
 
     @property
     def where(self) -> str:
@@ -143,10 +167,10 @@ class ForcePlan:
     def describe(self) -> str:
         """One line: the force and what limits it."""
         b = self.binding
-        how = "planned" if self.planned else "given"
+        how = "planned from" if self.planned else "given; closest to"
         return (
-            f"peak {self.peak_force:.4g} N ({how}; {b.quantity} on {b.where}:"
-            f" {100 * b.used(self.peak_force):.0f} % of {b.limit:.4g} {b.unit})"
+            f"peak {self.peak_force:.4g} N ({how} the {b.name} limit of {b.show(b.limit)}"
+            f" on {b.where}: {100 * b.used(self.peak_force):.0f} % of it)"
         )
 
     def to_dict(self) -> dict:
@@ -214,8 +238,8 @@ def plan_force(
     if over:
         largest = min(u.peak_force(1.0) for u in strict)
         named = "; ".join(
-            f"{u.per_newton * peak_force:.4g} {u.unit} of {u.quantity} on rig {u.where}"
-            f" against its limit {u.limit:.4g} {u.unit} (margin {100 * (1 - u.used(peak_force)):+.1f} %)"
+            f"{u.show(u.per_newton * peak_force)} of {u.name} on rig {u.where}"
+            f" against its limit {u.show(u.limit)} (margin {100 * (1 - u.used(peak_force)):+.1f} %)"
             for u in over
         )
         raise InputError(
