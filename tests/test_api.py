@@ -167,7 +167,7 @@ def test_warning_categories():
     assert issubclass(RobustnessWarning, ft.ForcetuneWarning)
     # Notes about a good result are not shortfalls: a script that stops on weak data
     # does not stop on them.
-    note = "inner loop: a pure delay (tau = 11.16 ms) describes x_p/x_cmd to 1 %/1 deg only up"
+    note = "inner loop: a pure delay (phase-slope fit delay 11.16 ms) describes x_p/x_cmd to 1 %/1 deg only up"
     assert category_of(note, "identify") is ft.ForcetuneWarning
     assert category_of("this compensator feeds back the measured force (...)", "tune") is (
         ft.ForcetuneWarning

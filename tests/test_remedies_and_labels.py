@@ -142,3 +142,21 @@ def test_an_inconclusive_verdict_names_the_force_and_periods_that_settle_it():
     text = _settle_remedy(check, 0.9, 1.3, 1.1)  # half width 0.2 about 1.1: twice the margin
     assert "a peak force 2 times larger (--peak-force 160 N)" in text
     assert "4 times the measured periods (--periods 16)" in text
+
+
+def test_user_facing_delay_labels_use_the_delay_names_not_tau(small_run, verified):
+    """Issue 23 item 10 (outside pass): "tau" left in labels where each delay has a name."""
+    from forcetune.report.figures import inner_loop_chart
+    from forcetune.sysid.model import load_model
+    from forcetune.sysid.plot import plot_inner_loop
+
+    tau = re.compile(r"\btau\b")
+    text, _ = verified
+    assert not tau.search(text), text
+    model = load_model(small_run / "model.json")
+    labels = {ln.label for p in inner_loop_chart(model).panels for ln in p.lines}
+    assert any(lb.startswith("pure delay: phase-slope fit delay ") for lb in labels), labels
+    fig = plot_inner_loop(model)
+    shown = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+    shown += [ax.get_ylabel() for ax in fig.axes]
+    assert not [s for s in [*labels, *shown] if tau.search(s)], (labels, shown)

@@ -58,7 +58,7 @@ PARAMETERS = {
     "k_st": ("structure's stiffness", "N/m"),
     "m_st": ("structure's mass", "kg"),
     "k_lc": ("added-compliance stiffness", "N/m"),
-    "tau_s": ("inner-loop delay", "s"),
+    "tau_s": ("phase-slope fit delay", "s"),
 }
 
 #: Default thresholds, fractions of the reference (``tau_s``: see :class:`DriftRules`).

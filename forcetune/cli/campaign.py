@@ -155,7 +155,7 @@ def _print_runs(result) -> None:
         ])  # fmt: skip
     print_table(
         rows,
-        header=["#", "run", "kind", "time (UTC)", "verdict", "f_n Hz", "zeta", "tau ms",
+        header=["#", "run", "kind", "time (UTC)", "verdict", "f_n Hz", "zeta", "phase-slope fit delay ms",
                 "predicted", "measured", "J2 aligned %", "flagged"],
     )  # fmt: skip
 

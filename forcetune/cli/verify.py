@@ -70,7 +70,7 @@ def _table(result: VerifyResult) -> None:
     typer.echo(
         "J1-J3 of the random-force run (the spec judges the multisine's f/f_des): J2 and J3"
         " after J1 compare f with f_des shifted by the measured delay J1; raw, the designed"
-        " delay is in them (a delay alone gives J2 = 2 sin(pi f tau))"
+        " delay is in them (a delay d alone gives J2 = 2 sin(pi f d) at frequency f)"
     )
 
 

@@ -37,6 +37,7 @@ from forcetune.rig.file import parse_rig
 from forcetune.sysid.actuator import ActuatorModel, fit_actuator
 from forcetune.sysid.checks import ClippingCheck, events_in
 from forcetune.sysid.compliance import fit_compliance
+from forcetune.sysid.delay_names import PHASE_SLOPE_FIT
 from forcetune.sysid.frf import (
     PeriodicSpectra,
     SpectraAccumulator,
@@ -586,8 +587,8 @@ def identify(
                 f" {dyn.model.max_phase_error_deg:.3g} deg"
             )
         warnings.append(
-            f"inner loop: a pure delay (tau = {1e3 * pure.model.tau_s:.4g} ms) describes"
-            f" x_p/x_cmd to {100 * MAGNITUDE_TOLERANCE:g} %/{PHASE_TOLERANCE_DEG:g} deg {where}"
+            f"inner loop: a pure delay ({PHASE_SLOPE_FIT.name} {1e3 * pure.model.tau_s:.4g} ms)"
+            f" describes x_p/x_cmd to {100 * MAGNITUDE_TOLERANCE:g} %/{PHASE_TOLERANCE_DEG:g} deg {where}"
             f" (max error {100 * pure.model.max_magnitude_error:.3g} %,"
             f" {pure.model.max_phase_error_deg:.3g} deg over {band[0]:g}-{band[1]:g} Hz){better}"
         )

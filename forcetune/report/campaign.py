@@ -54,7 +54,7 @@ DISPLAY = {
     "k_st": ("k_st", "kN/m", 1e-3),
     "m_st": ("m_st", "kg", 1.0),
     "k_lc": ("k_lc", "kN/m", 1e-3),
-    "tau_s": ("inner-loop delay", "ms", 1e3),
+    "tau_s": ("phase-slope fit delay", "ms", 1e3),
 }
 
 

@@ -37,6 +37,7 @@ from forcetune.report.charts import (
 from forcetune.report.gather import C2_ONE, COMPENSATED, ForceTracking, LogReport
 from forcetune.report.units import PageUnits
 from forcetune.report.verify_record import VerifyRecord
+from forcetune.sysid.delay_names import PHASE_SLOPE_FIT, TRANSPORT
 from forcetune.sysid.model import FRF, IdentifiedModel
 
 #: Length of the zoomed window of a force run's time history, s.
@@ -144,8 +145,9 @@ def excitation_charts(ms, units: PageUnits, key: str) -> list[Chart]:
 
 # -- identified relations ---------------------------------------------------------------
 def inner_loop_chart(model: IdentifiedModel) -> Chart:
-    """``x_p/x_cmd``: magnitude, phase with the identified delay's phase ``-w tau``, the
-    phase error against that delay, coherence; the pure-delay and delay-rational models."""
+    """``x_p/x_cmd``: magnitude, phase, the phase error against the phase-slope fit delay,
+    coherence; the pure-delay and delay-rational models (each labelled with its named
+    delay: :mod:`forcetune.sysid.delay_names`)."""
     frf = model.frf["inner_loop"]
     f = frf.f_hz
     grid = union_frequencies(f, log_grid(f.min(), f.max(), MODEL_POINTS))
@@ -157,11 +159,11 @@ def inner_loop_chart(model: IdentifiedModel) -> Chart:
     )
     err_meas = err_meas - 360 * np.round(np.nanmean(err_meas) / 360)
     mags, phs, errs = [mag], [ph], [Line("measured", err_meas, COLOURS[0], "points")]
-    models = [("pure delay", model.inner_loop, COLOURS[1])]
+    models = [("pure delay", PHASE_SLOPE_FIT, model.inner_loop, COLOURS[1])]
     if model.inner_loop_dynamic is not None:
-        models.append(("delay-rational", model.inner_loop_dynamic, COLOURS[2]))
-    for name, m, colour in models:
-        label = f"{name}, tau {1e3 * m.tau_s:.4g} ms"
+        models.append(("delay-rational", TRANSPORT, model.inner_loop_dynamic, COLOURS[2]))
+    for name, delay, m, colour in models:
+        label = f"{name}: {delay.name} {1e3 * m.tau_s:.4g} ms"
         h = m.response(grid)
         p = _align(_deg(h), float(np.interp(grid[0], f, ph_meas)))
         e = np.degrees(np.unwrap(np.angle(h * np.exp(1j * w * tau))))

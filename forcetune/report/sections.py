@@ -630,7 +630,7 @@ def _frf(d: ReportData, fig: Figures, u: PageUnits) -> str:
                 "inner_loop",
                 lambda: inner_loop_chart(m),
                 "Inner loop x_p/x_cmd: measured, the pure delay and the delay-rational model;"
-                " the phase error is the phase with the identified delay's phase -w tau removed.",
+                " the phase error is the phase with the phase-slope fit delay's phase removed.",
             ),
             (
                 "structure",

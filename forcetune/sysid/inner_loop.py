@@ -279,7 +279,7 @@ def fit_pure_delay(data: Sequence[RelationData], start: np.ndarray | None = None
     if not (gain > 0 and 0 <= tau < 1):
         raise InputError(
             f"the inner loop x_p/x_cmd does not look like a delay: fit gives gain {gain:.4g},"
-            f" tau {tau * 1e3:.4g} ms"
+            f" delay {tau * 1e3:.4g} ms"
         )
     ratio = fit.relative_errors() + 1
     mag = float(np.max(np.abs(np.abs(ratio) - 1)))

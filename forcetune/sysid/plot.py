@@ -16,6 +16,7 @@ import numpy as np
 
 from forcetune.fileio import write_outputs
 from forcetune.plotting import new_figure
+from forcetune.sysid.delay_names import PHASE_SLOPE_FIT, TRANSPORT
 from forcetune.sysid.frf import PeriodicSpectra
 from forcetune.sysid.model import FRF, IdentifiedModel
 
@@ -83,11 +84,18 @@ def plot_inner_loop(model: IdentifiedModel, coherence: bool = False):
     undelay = lambda x: 2 * np.pi * x * tau  # noqa: E731 - phase of exp(+s tau)
     ph = _measured(ax_m, ax_p, frf, undelay(f))
     models = [
-        (f"pure delay, tau {1e3 * model.inner_loop.tau_s:.4g} ms", model.inner_loop.response, "C1")
+        (
+            f"pure delay: {PHASE_SLOPE_FIT.name} {1e3 * model.inner_loop.tau_s:.4g} ms",
+            model.inner_loop.response,
+            "C1",
+        )
     ]
     dyn = model.inner_loop_dynamic
     if dyn is not None:
-        label = f"delay-rational ({'+'.join(dyn.factors) or 'dynamic'}), tau {1e3 * dyn.tau_s:.4g} ms"
+        label = (
+            f"delay-rational ({'+'.join(dyn.factors) or 'dynamic'}):"
+            f" {TRANSPORT.name} {1e3 * dyn.tau_s:.4g} ms"
+        )
         models.append((label, dyn.response, "C2"))
     if model.actuator is not None:
         models.append(("actuator model", _actuator_response(model), "C4"))
@@ -104,7 +112,7 @@ def plot_inner_loop(model: IdentifiedModel, coherence: bool = False):
         fig,
         "inner loop (dashed: pure delay valid to 1 %/1 deg)",
         "|x_p / x_cmd|",
-        f"phase + w tau (deg), tau = {1e3 * tau:.4g} ms",
+        f"phase less the {PHASE_SLOPE_FIT.name}'s, {1e3 * tau:.4g} ms (deg)",
     )
 
 
