@@ -160,3 +160,16 @@ def test_user_facing_delay_labels_use_the_delay_names_not_tau(small_run, verifie
     shown = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
     shown += [ax.get_ylabel() for ax in fig.axes]
     assert not [s for s in [*labels, *shown] if tau.search(s)], (labels, shown)
+
+
+def test_the_demo_tracking_table_shows_j2_after_j1_first(capsys):
+    """Issue 23 item 11 (outside pass): the demo's table put the raw J2 first."""
+    from forcetune.cli.demo import _tracking_table
+
+    run = {"magnitude_min": 0.99, "magnitude_max": 1.01, "phase_error_max_deg": 1.0,
+           "nrms_error": 0.35, "nrms_error_aligned": 0.032, "delay_ms": 5.3, "pass": True}  # fmt: skip
+    _tracking_table({"compensated": run, "baseline": {**run, "pass": False}})
+    header, _, tuned, _ = capsys.readouterr().out.splitlines()
+    cols = re.split(r"\s{2,}", header.strip())
+    assert cols.index("J2 after J1") < cols.index("J1, ms") < cols.index("J2 raw (delay in it)")
+    assert re.search(r"3\.2 %\s+5\.300\s+35\.0 %\s+PASS", tuned), tuned

@@ -48,6 +48,27 @@ def _hybrid_table(hy: dict) -> None:
     print_table(rows, header=["", "criterion", *(f"vs reference ({r})" for r in refs)])
 
 
+#: The force-tracking table's columns: J2 after J1 first, then J1 and the raw J2 (which
+#: holds the designed delay), as ``verify`` and the report show them.
+_TRACKING_COLUMNS = (
+    ("|f/f_des| min - max", lambda d: f"{d['magnitude_min']:.4f} - {d['magnitude_max']:.4f}"),
+    ("phase err, deg", lambda d: f"{d['phase_error_max_deg']:.2f}"),
+    ("J2 after J1", lambda d: f"{100 * d['nrms_error_aligned']:.1f} %"),
+    ("J1, ms", lambda d: f"{d['delay_ms']:.3f}"),
+    ("J2 raw (delay in it)", lambda d: f"{100 * d['nrms_error']:.1f} %"),
+    ("verdict", lambda d: "PASS" if d["pass"] else "FAIL"),
+)
+
+
+def _tracking_table(ft: dict) -> None:
+    """The compensated and ``C2 = 1`` rows of the summary's ``force_tracking``."""
+    rows = [
+        [name, *(cell(ft[key]) for _, cell in _TRACKING_COLUMNS)]
+        for name, key in (("compensated (tuned)", "compensated"), ("C2 = 1 (uncompensated)", "baseline"))
+    ]
+    print_table(rows, header=["compensator", *(h for h, _ in _TRACKING_COLUMNS)])
+
+
 @handle_errors
 @file_roles(reads=("rig",), writes=("out",))
 def demo(
@@ -104,43 +125,12 @@ def demo(
     typer.echo(f"\nRig {result.rig.name}: identified against the truth")
     print_table(rows, header=["parameter", "true", "identified", "std", "error"])
     ft = summary["force_tracking"]
-    c, b = ft["compensated"], ft["baseline"]
     band = summary["band_hz"]
     typer.echo(
         f"\nForce tracking f/f_des over {band[0]:g}-{band[1]:g} Hz (spec +-{100 * result.spec.magnitude:g} %,"
         f" +-{result.spec.phase_deg:g} deg of the designed delay {1e3 * ft['designed_delay_s']:.3f} ms)"
     )
-    print_table(
-        [
-            [
-                "compensated (tuned)",
-                f"{c['magnitude_min']:.4f} - {c['magnitude_max']:.4f}",
-                f"{c['phase_error_max_deg']:.2f}",
-                f"{100 * c['nrms_error']:.1f} %",
-                f"{100 * c['nrms_error_aligned']:.1f} %",
-                f"{c['delay_ms']:.3f}",
-                "PASS" if c["pass"] else "FAIL",
-            ],
-            [
-                "C2 = 1 (uncompensated)",
-                f"{b['magnitude_min']:.4f} - {b['magnitude_max']:.4f}",
-                f"{b['phase_error_max_deg']:.2f}",
-                f"{100 * b['nrms_error']:.1f} %",
-                f"{100 * b['nrms_error_aligned']:.1f} %",
-                f"{b['delay_ms']:.3f}",
-                "PASS" if b["pass"] else "FAIL",
-            ],
-        ],
-        header=[
-            "compensator",
-            "|f/f_des| min - max",
-            "phase err, deg",
-            "J2",
-            "J2 after J1",
-            "J1, ms",
-            "verdict",
-        ],
-    )
+    _tracking_table(ft)
     fh = summary.get("force_history")
     if fh:
         src = fh["source"]
