@@ -99,13 +99,49 @@ def test_the_rigs_table_names_every_column(cli):
 
 def test_the_excitation_plot_keeps_its_spectrum_axis_near_the_lines(small_run):
     from forcetune.excitation import load_excitation
-    from forcetune.excitation.export import SPECTRUM_FLOOR, plot_excitation
+    from forcetune.excitation.export import plot_excitation
+    from forcetune.excitation.spectrum import SPECTRUM_FLOOR
 
     ms = load_excitation(small_run / "exc.json")
     ax = plot_excitation(ms).axes[1]
     lo, hi = ax.get_ylim()
     weakest = min(ms.amplitudes)
     assert lo >= 0.4 * SPECTRUM_FLOOR * weakest and hi <= 3 * max(ms.amplitudes)
+
+
+def test_the_report_spectrum_keeps_its_axis_near_the_lines_as_excite_plot_does(small_run):
+    """Issue 23 item 12 (outside pass): the report's amplitude spectrum ran down to 1e-13,
+    the non-excited bins' rounding noise; it is floored by the rule `excite --plot` uses."""
+    import numpy as np
+
+    from forcetune.excitation import load_excitation
+    from forcetune.excitation.spectrum import SPECTRUM_FLOOR
+    from forcetune.report.figures import excitation_charts
+    from forcetune.report.units import choose_units
+
+    ms = load_excitation(small_run / "exc.json")
+    units = choose_units({})
+    [panel] = excitation_charts(ms, units, "exc")[1].panels
+    values = np.concatenate([ln.y for ln in panel.lines])
+    values = values[np.isfinite(values)]
+    scale = units.scale(units.signal(ms.signal_name))
+    weakest = scale * min(ms.amplitudes)
+    assert values.min() >= 0.99 * SPECTRUM_FLOOR * weakest, values.min() / values.max()
+    assert "0.001 of the weakest line" in panel.lines[0].label
+
+
+def test_the_excitation_plot_legend_covers_no_line(small_run):
+    """Issue 23 item 12 (outside pass): `excite --plot`'s legend sat on the spectrum."""
+    from forcetune.excitation import load_excitation
+    from forcetune.excitation.export import plot_excitation
+
+    fig = plot_excitation(load_excitation(small_run / "exc.json"))
+    fig.canvas.draw()
+    ax = fig.axes[1]
+    legend = ax.get_legend().get_window_extent()
+    assert not legend.overlaps(ax.get_window_extent()), (legend, ax.get_window_extent())
+    for other in fig.axes[0], fig.axes[0].title:  # nor the time signal above it
+        assert not legend.overlaps(other.get_window_extent())
 
 
 def test_the_two_period_warning_names_the_periods(small_run):

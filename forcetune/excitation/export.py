@@ -23,6 +23,7 @@ import numpy as np
 
 from forcetune.errors import InputError
 from forcetune.excitation.multisine import Multisine
+from forcetune.excitation.spectrum import period_spectrum
 from forcetune.fileio import write_outputs
 from forcetune.plotting import envelope, new_figure
 
@@ -121,11 +122,6 @@ def _png(ms: Multisine) -> Callable[[BinaryIO], None]:
     return write
 
 
-#: Lowest level of the spectrum axis of :func:`plot_excitation`, relative to the weakest
-#: excited line.
-SPECTRUM_FLOOR = 1e-3
-
-
 def plot_excitation(ms: Multisine):
     """Figure of the time signal and the amplitude spectrum of one measured period.
 
@@ -147,23 +143,15 @@ def plot_excitation(ms: Multisine):
         f"{ms.id}: {ms.lines.size} lines, crest factor {ms.crest_factor:.3f}"
         f" (inter-sample {ms.crest_factor_intersample:.3f})"
     )
-    one = x[ms.measured_start : ms.measured_start + ms.period_samples]
-    spec = np.abs(np.fft.rfft(one)) * 2 / ms.period_samples
-    f = np.arange(spec.size) * ms.frequency_resolution_hz
-    top = min(f[-1], 2.5 * ms.frequencies_hz[-1])
-    keep = f <= top
-    # The other bins of a periodic signal are rounding noise (1e-16 of the peak): drawn to
-    # their true level they would stretch the axis over 16 decades and flatten the lines.
-    floor = SPECTRUM_FLOOR * float(np.min(spec[ms.lines]))
-    ax_f.semilogy(
-        f[keep], np.maximum(spec[keep], floor), ".", ms=2, color="0.6",
-        label=f"other bins (drawn at {SPECTRUM_FLOOR:g} of the weakest line where below)",
-    )  # fmt: skip
-    ax_f.semilogy(ms.frequencies_hz, spec[ms.lines], "o", ms=3, color="C1", label="excited lines")
-    ax_f.set_ylim(0.5 * floor, 2 * float(np.max(spec[ms.lines])))
+    sp = period_spectrum(ms)
+    other, lines = ~sp.excited, sp.excited
+    ax_f.semilogy(sp.f_hz[other], sp.amplitude[other], ".", ms=2, color="0.6", label=sp.OTHER_LABEL)
+    ax_f.semilogy(sp.f_hz[lines], sp.amplitude[lines], "o", ms=3, color="C1", label="excited lines")
+    ax_f.set_ylim(0.5 * sp.floor, 2 * float(np.max(sp.amplitude[lines])))
     ax_f.set_xlabel("frequency (Hz)")
     ax_f.set_ylabel(f"amplitude ({ms.unit})")
-    ax_f.legend(loc="upper right")
+    # Above the axes, outside them: inside, the legend covered lines.
+    ax_f.legend(loc="lower left", bbox_to_anchor=(0.0, 1.0), ncol=2, frameon=False, fontsize=8)
     return fig
 
 

@@ -9,12 +9,63 @@ amplitude per line, or a table of (frequency, amplitude) interpolated at the lin
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from forcetune.errors import InputError
 from forcetune.number_text import parse_number
 
+if TYPE_CHECKING:
+    from forcetune.excitation.multisine import Multisine
+
 SHAPES = {"flat": 0, "displacement": 0, "velocity": 1, "acceleration": 2}
+
+#: Lowest level a drawn amplitude spectrum shows, relative to the weakest excited line
+#: (``excite --plot`` and the report).  The other bins of a periodic signal are rounding
+#: noise (1e-13 to 1e-16 of the peak): drawn at their true level they would stretch a log
+#: axis over 16 decades and flatten the lines.
+SPECTRUM_FLOOR = 1e-3
+
+
+@dataclass(frozen=True)
+class PeriodSpectrum:
+    """The amplitude spectrum of one measured period, as it is drawn.
+
+    Attributes
+    ----------
+    f_hz : ndarray, shape (n,)
+        Bins above 0 Hz up to 2.5 times the highest line (or Nyquist), Hz.
+    amplitude : ndarray, shape (n,)
+        Amplitude of each bin in the signal's unit, raised to ``floor`` where below it.
+    excited : ndarray of bool, shape (n,)
+        The excited lines.
+    floor : float
+        :data:`SPECTRUM_FLOOR` times the weakest excited line.
+    """
+
+    f_hz: np.ndarray
+    amplitude: np.ndarray
+    excited: np.ndarray
+    floor: float
+
+    #: Legend text of the bins that are not excited.
+    OTHER_LABEL = f"other bins (drawn at {SPECTRUM_FLOOR:g} of the weakest line where below)"
+
+
+def period_spectrum(ms: Multisine) -> PeriodSpectrum:
+    """The amplitude spectrum of one measured period of ``ms``, floored for drawing."""
+    one = ms.signal()[ms.measured_start : ms.measured_start + ms.period_samples]
+    spec = np.abs(np.fft.rfft(one)) * 2 / ms.period_samples
+    f = np.arange(spec.size) * ms.frequency_resolution_hz
+    keep = (f > 0) & (f <= min(f[-1], 2.5 * ms.frequencies_hz[-1]))
+    lines = spec[ms.lines]
+    weakest = float(np.min(lines[lines > 0])) if np.any(lines > 0) else float(spec.max())
+    floor = SPECTRUM_FLOOR * weakest
+    excited = np.zeros(spec.size, dtype=bool)
+    excited[ms.lines] = True
+    return PeriodSpectrum(f[keep], np.maximum(spec[keep], floor), excited[keep], floor)
 
 
 def relative_amplitudes(frequencies_hz: np.ndarray, shape: str | np.ndarray = "flat") -> np.ndarray:

@@ -20,6 +20,7 @@ import math
 import numpy as np
 
 from forcetune.errors import InputError
+from forcetune.excitation.spectrum import period_spectrum
 from forcetune.report.charts import (
     COLOURS,
     GREY,
@@ -113,16 +114,10 @@ def excitation_charts(ms, units: PageUnits, key: str) -> list[Chart]:
         spans=((ms.measured_start / fs, ms.measured_stop / fs),),
         height_in=3.2,
     )
-    one = x[ms.measured_start : ms.measured_start + ms.period_samples]
-    spec = np.abs(np.fft.rfft(one)) * 2 / ms.period_samples
-    f = np.arange(spec.size) * ms.frequency_resolution_hz
-    keep = (f > 0) & (f <= min(f[-1], 2.5 * ms.frequencies_hz[-1]))
-    floor = spec.max() * 1e-12
-    amp = np.maximum(spec, floor)
-    grid = f[keep]
-    excited = on_grid(grid, ms.frequencies_hz, amp[ms.lines])
-    other = amp[keep].copy()
-    other[np.isin(grid, ms.frequencies_hz)] = np.nan
+    sp = period_spectrum(ms)  # floored as `excite --plot` draws it
+    grid, amp = sp.f_hz, sp.amplitude * scale
+    excited = np.where(sp.excited, amp, np.nan)
+    other = np.where(sp.excited, np.nan, amp)
     spectrum = Chart(
         f"{key}-spectrum",
         f"{ms.id}: amplitude spectrum of one measured period",
@@ -132,7 +127,7 @@ def excitation_charts(ms, units: PageUnits, key: str) -> list[Chart]:
                 f"amplitude of {ms.signal_name}",
                 unit,
                 (
-                    Line("other bins", other, "#999999", "points"),
+                    Line(sp.OTHER_LABEL, other, "#999999", "points"),
                     Line("excited lines", excited, COLOURS[1], "points"),
                 ),
                 log_y=True,
