@@ -203,6 +203,9 @@ def test_every_section_and_chart_renders_offline(full, full_run):
     assert lay["logTicks"], "no chart with a log y axis"
     for ticks in lay["logTicks"]:
         assert ticks == ["0.000001", "0.000002", "", "0.001", "10"], ticks
+    assert lay["linTicks"], "no chart with a linear y axis"
+    for ticks in lay["linTicks"]:  # uPlot's own format read them "1", "1", "1"
+        assert ticks == ["0.9998", "0.9999", "1.0000"], ticks
 
     # The screenshot is a page with content, not a blank one.
     px = _pixels(shot)

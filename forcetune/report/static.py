@@ -125,6 +125,8 @@ def figure(chart: Chart):
             labelled.add(line.label)
         if panel.log_y and not panel.magnitude:
             ax.set_yscale("log")
+        else:  # tick labels that show the value: no offset (+9.999e-1) or x1e-5 notation
+            ax.ticklabel_format(axis="y", style="plain", useOffset=False)
         ax.set_ylabel(panel.axis_label(db=True), fontsize=8)
         handles, _ = ax.get_legend_handles_labels()
         if handles:
@@ -137,6 +139,8 @@ def figure(chart: Chart):
         axes[0].xaxis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0)))
         axes[0].xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
         axes[0].xaxis.set_minor_formatter(NullFormatter())
+    if chart.is_time or not chart.axis.log:
+        axes[0].ticklabel_format(axis="x", style="plain", useOffset=False)
     axes[-1].set_xlabel("time (s)" if chart.is_time else chart.axis.label)
     axes[0].set_xlim(x_lo, x_hi)
     axes[0].set_title(chart.title, fontsize=10)

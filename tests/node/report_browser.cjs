@@ -151,6 +151,10 @@ async function main() {
         logTicks: Object.values(window.forcetune.charts).flatMap((c) => c.panels)
           .filter((p) => p.uplot.scales.y.distr === 3)
           .map((p) => p.uplot.axes[1].values(p.uplot, [1e-6, 2e-6, 3e-6, 1e-3, 10], 1, 1, 1)),
+        // and a linear axis over a narrow range (coherence near 1), its spacing 1e-4
+        linTicks: Object.values(window.forcetune.charts).flatMap((c) => c.panels)
+          .filter((p) => p.uplot.scales.y.distr !== 3)
+          .map((p) => p.uplot.axes[1].values(p.uplot, [0.9998, 0.9999, 1], 1, 1, 1e-4)),
         provenanceOpen: document.querySelector("details.provenance") ? document.querySelector("details.provenance").open : null,
       };
     });

@@ -11,7 +11,8 @@
  * samples themselves are drawn.  The readout shows the sample nearest the cursor, from
  * the full-resolution data, never an envelope point.
  *
- * window.forcetune: {ready, readyMs, errors, charts: {key: chart state}} for tests.
+ * window.forcetune: {ready, readyMs, errors, charts: {key: chart state}, ticks: the axis
+ * label formats} for tests.
  */
 (function () {
   "use strict";
@@ -191,12 +192,32 @@
       ctx.restore();
     };
   }
+  // A linear axis labels each tick with its value, with the decimals its spacing needs
+  // (uPlot's own format keeps three: coherence ticks 0.9998, 0.9999 all read "1"; no
+  // offset notation either).
+  function tickDecimals(incr) {
+    if (!(incr > 0) || !isFinite(incr)) return 0;
+    for (var d = 0; d < 16; d++) {
+      var m = incr * Math.pow(10, d);
+      if (Math.abs(m - Math.round(m)) < 1e-6 * Math.max(1, m)) return d;
+    }
+    return 16;
+  }
+  function linTicks(u, splits, axisIdx, space, incr) {
+    var d = tickDecimals(incr);
+    return splits.map(function (v) {
+      if (v === null || v === undefined || !isFinite(v)) return "";
+      return (Math.abs(v) < incr * 1e-6 ? 0 : v).toFixed(d);
+    });
+  }
   function logTicks(u, splits) {
     return splits.map(function (v) {
       var m = v / Math.pow(10, Math.floor(Math.log10(v) + 1e-9));
       return Math.abs(m - 1) < 1e-6 || Math.abs(m - 2) < 1e-6 || Math.abs(m - 5) < 1e-6 ? fmt(v, 3) : "";
     });
   }
+
+  api.ticks = { linear: linTicks, log: logTicks };  // for tests
 
   // -- readout -------------------------------------------------------------------------
   function readout(st, panel) {
@@ -299,13 +320,13 @@
       scales: { x: xScale, y: yScale },
       axes: [
         { label: last ? st.spec.x.label + (st.spec.x.unit ? " (" + st.spec.x.unit + ")" : "") : null, labelSize: last ? 18 : 0,
-          size: last ? 34 : 26, font: FONT, labelFont: FONT, values: !time && st.spec.x.log ? logTicks : undefined,
+          size: last ? 34 : 26, font: FONT, labelFont: FONT, values: !time && st.spec.x.log ? logTicks : linTicks,
           filter: !time && st.spec.x.log ? function (u, splits) { return splits; } : undefined,
           grid: { stroke: "rgba(0,0,0,0.08)" } },
         { label: db ? spec.axis_db : spec.axis, labelSize: 18, size: Y_AXIS_PX - 18, font: FONT, labelFont: FONT, space: 24,
           // a log axis labels 1, 2 and 5 of each decade with their value (uPlot's own
           // format rounds small ones to "0")
-          values: spec.log && !db ? logTicks : undefined,
+          values: spec.log && !db ? logTicks : linTicks,
           filter: spec.log && !db ? function (u, splits) { return splits; } : undefined,
           grid: { stroke: "rgba(0,0,0,0.08)" } },
       ],
