@@ -97,3 +97,43 @@ def test_the_map_guesser_places_by_name_and_unit(name, signal):
     from forcetune.logs.suggest import _guess
 
     assert _guess(name) == signal
+
+
+def _ms_variant(path: Path) -> Path:
+    """The bundled CSV as another exporter writes it: a sample counter first, then the
+    time in milliseconds in a column named with its unit in brackets."""
+    lines = CSV.read_text().splitlines()
+    head = [ln for ln in lines if ln.startswith("#")]
+    rows = [ln.split(";") for ln in lines[len(head) + 1 :]]
+    out = [*head, "sample;Time [ms];cmd_mm;piston_mm;struct_mm;force_kN"]
+    out += [";".join([str(i), f"{1e3 * float(r[0]):.3f}", *r[1:]]) for i, r in enumerate(rows)]
+    path.write_text("\n".join(out) + "\n")
+    return path
+
+
+def test_suggest_map_takes_a_time_column_named_with_its_unit_in_brackets(cli, tmp_path):
+    """Issue 23 item 9 (outside pass): "Time [ms]" was not seen as the time column."""
+    from forcetune.logs import open_log
+
+    csv = _ms_variant(tmp_path / "ms.csv")
+    r = cli("info", csv, "--suggest-map", tmp_path / "map.toml", "--json")
+    assert r.code == 0, r.err
+    s = r.json()
+    assert s["time_column"] == "Time [ms]" and s["topics"][0]["rate_hz"] == pytest.approx(1000)
+    m = tomllib.loads((tmp_path / "map.toml").read_text())
+    assert m["time"] == {"source": "Time [ms]", "unit": "ms"}
+    assert "x_cmd" in m["signals"] and "sample" not in str(m["signals"])
+    log = open_log(csv, tmp_path / "map.toml")
+    assert log.signals["x_p"].sample_rate_hz == pytest.approx(1000.0)
+
+
+def test_info_on_a_csv_names_columns_not_topics(cli, tmp_path):
+    """Issue 23 item 9 (outside pass): `info` on a CSV headed its sources "topic"."""
+    r = cli("info", CSV, "--map", DATA / "rig-controller-map.toml")
+    assert r.code == 0, r.err
+    header = next(ln for ln in r.out.splitlines() if ln.startswith("signal "))
+    assert header.split()[:2] == ["signal", "column"], header
+    r = cli("info", CSV, "--suggest-map")
+    first, header = r.out.splitlines()[:2]
+    assert "messages" not in first and "schema" not in first and " rows " in first, first
+    assert header.split()[0] == "column", header

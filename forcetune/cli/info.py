@@ -10,6 +10,7 @@ from forcetune.cli.common import file_roles, handle_errors, print_json, print_ta
 from forcetune.errors import InputError
 from forcetune.fileio import check_new, write_text
 from forcetune.logs.describe import describe_file
+from forcetune.logs.formats.dispatch import source_word
 from forcetune.logs.suggest import starter_map, survey
 
 #: Value of --suggest-map given without a file: print the map.
@@ -43,13 +44,19 @@ def _suggest(
         write_text(target, text, force=force)
     if json_out:
         return
+    csv = s["kind"] == "csv"
     for t in s["topics"]:
-        head = t["topic"] or s["file"]
-        typer.echo(
-            f"{head}  {t['encoding']}  schema {t['schema'] or '-'}  {t['messages']} messages"
-            f"  {_opt(t['rate_hz'])} Hz"
-            + (f"  stamps: {', '.join(t['stamps'])}" if t["stamps"] else "")
-        )
+        if csv:  # a CSV file has columns and rows, not topics, schemas and messages
+            typer.echo(
+                f"{s['file']}  CSV  {t['messages']} rows  {_opt(t['rate_hz'])} Hz"
+                f"  time column {s['time_column']!r}"
+            )
+        else:
+            typer.echo(
+                f"{t['topic'] or s['file']}  {t['encoding']}  schema {t['schema'] or '-'}"
+                f"  {t['messages']} messages  {_opt(t['rate_hz'])} Hz"
+                + (f"  stamps: {', '.join(t['stamps'])}" if t["stamps"] else "")
+            )
         print_table(
             [
                 [
@@ -62,7 +69,7 @@ def _suggest(
                 ]
                 for f in t["fields"]
             ],
-            header=["field", "samples", "rate_hz", "min", "max", "guess"],
+            header=["column" if csv else "field", "samples", "rate_hz", "min", "max", "guess"],
         )
         typer.echo("")
     if target == _STDOUT:
@@ -216,7 +223,7 @@ def info(
         ],
         header=[
             "signal",
-            "topic",
+            source_word(log),
             "unit",
             "rate_hz",
             "samples",

@@ -359,7 +359,11 @@ def _check_keys(src: str, where: str, table: dict, allowed: set[str]) -> None:
             )
 
 
-def _time(src: str, key: str, v: Any, default: TimeSource | None) -> TimeSource:
+def _time(
+    src: str, key: str, v: Any, default: TimeSource | None, columns: bool = False
+) -> TimeSource:
+    """A time source; ``columns``: a CSV map, whose time column is any header text
+    (``Time [ms]``), not a field path."""
     if isinstance(v, str):
         v = {"source": v}
     if not isinstance(v, dict):
@@ -384,7 +388,7 @@ def _time(src: str, key: str, v: Any, default: TimeSource | None) -> TimeSource:
         if "unit" in v:
             raise InputError(f"{src}: {key}.unit: {source} is in ns by definition; remove the unit")
         unit = None
-    else:
+    elif not columns:
         try:
             FieldPath.parse(source)
         except ValueError as exc:
@@ -440,8 +444,11 @@ def parse_channel_map(data: dict[str, Any], source: str = "channel map") -> Chan
         raise InputError(
             f"{src}: csv.missing = {missing!r} must be a list of strings (e.g. [\"\", \"NaN\"])"
         )
-    default_time = _time(src, "time", data.get("time", {"source": "log_time"}), None)
     sigs = data.get("signals")
+    columns = "csv" in data or (
+        isinstance(sigs, dict) and any(isinstance(s, dict) and "column" in s for s in sigs.values())
+    )
+    default_time = _time(src, "time", data.get("time", {"source": "log_time"}), None, columns)
     if not isinstance(sigs, dict) or not sigs:
         raise InputError(
             f"{src}: no [signals.<name>] tables; the map must name at least one signal"
@@ -488,7 +495,7 @@ def parse_channel_map(data: dict[str, Any], source: str = "channel map") -> Chan
             )
         t = default_time
         if "time" in spec:
-            t = _time(src, f"{key}.time", spec["time"], default_time)
+            t = _time(src, f"{key}.time", spec["time"], default_time, columns)
         if "rate_hz" in spec:
             rate = _number(src, f"{key}.rate_hz", spec["rate_hz"], positive=True)
             t = TimeSource(t.source, t.unit, rate)

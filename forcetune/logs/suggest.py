@@ -23,7 +23,7 @@ import re
 
 import numpy as np
 
-from forcetune.logs.channel_map import FORMAT, STAMP_FIELDS, FieldPath, format_path
+from forcetune.logs.channel_map import FORMAT, STAMP_FIELDS, TIME_UNITS, FieldPath, format_path
 from forcetune.logs.map_lines import NAME_UNITS, SIGNAL_QUANTITY, name_unit
 from forcetune.logs.payload.fields import Want, get_path, numeric_leaves
 from forcetune.number_text import parse_numbers
@@ -39,7 +39,8 @@ ALIASES = {
     "u": ("u", "valve", "valve_cmd", "servovalve", "servo_valve"),
     "dp": ("dp", "delta_p", "differential_pressure", "pressure_diff"),
 }
-_TIME_NAMES = ("t", "time", "time_s", "timestamp", "t_s", "seconds")
+#: Names of a time column, without its unit (``time_s``, ``Time [ms]``, ``t (s)``).
+_TIME_NAMES = ("t", "time", "timestamp", "seconds", "elapsed", "elapsed_time")
 
 
 def suggest_hint(path: str | os.PathLike) -> str:
@@ -66,12 +67,13 @@ _COMMAND_WORDS = ("cmd", "command", "setpoint", "demand", "des", "desired", "ref
 
 
 def name_parts(name: str) -> tuple[str, str | None]:
-    """A field or column name without its unit suffix, lower case, and that unit
-    (``force_kN`` -> ``("force", "kN")``, ``position[0]`` -> ``("position", None)``)."""
+    """A field or column name without its unit suffix (or unit in brackets), lower case,
+    and that unit (``force_kN``, ``Force [kN]`` -> ``("force", "kN")``, ``position[0]`` ->
+    ``("position", None)``)."""
     key = re.sub(r"\[\d+\]", "", name.split(".")[-1])
     unit = name_unit(key)
     if unit is not None:
-        key = re.sub(rf"[_\s-]*{re.escape(unit)}$", "", key)
+        key = re.sub(rf"[_\s-]*[\[(]?\s*{re.escape(unit)}\s*[\])]?\s*$", "", key)
     return key.lower(), unit
 
 
@@ -251,7 +253,8 @@ def _survey_csv(path) -> dict:
     table = read_table(path)
     header, rows, delim = table.header, table.rows, table.delimiter
     cols = []
-    tcol = next((h for h in header if h.lower() in _TIME_NAMES), header[0] if header else None)
+    tcol = next((h for h in header if _time_parts(h)[0] in _TIME_NAMES), header[0] if header else None)
+    ns_per_unit = TIME_UNITS[_time_unit(tcol) or "s"]
     times = None
     for j, h in enumerate(header):
         # A column of numbers (empty cells allowed); others are not offered.
@@ -259,7 +262,7 @@ def _survey_csv(path) -> dict:
         if bad.any():
             continue
         if h == tcol:
-            times = np.rint(v * 1e9).astype(np.int64) if np.all(np.isfinite(v)) else None
+            times = np.rint(v * ns_per_unit).astype(np.int64) if np.all(np.isfinite(v)) else None
         cols.append((h, v))
     fields = [
         {"field": h, **_stats(v, times), "signal": None if h == tcol else _guess(h)}
@@ -375,11 +378,23 @@ def starter_map(s: dict) -> str:
     return "\n".join(out) + "\n"
 
 
-#: Time units a time column's name may end with.
-_TIME_UNITS = ("s", "ms", "us", "ns")
+#: Time units a time column's name may state, as a map's ``[time] unit``.
+_TIME_UNITS = {"s": "s", "sec": "s", "ms": "ms", "msec": "ms", "us": "us", "\u00b5s": "us",
+               "\u03bcs": "us", "usec": "us", "ns": "ns"}  # fmt: skip
+
+
+def _time_parts(column: str | None) -> tuple[str, str | None]:
+    """A column's name without its time unit, lower case, and that unit as a map's
+    ``[time] unit``: a suffix or a unit in brackets or parentheses (``time_ms``,
+    ``Time [ms]``, ``t (s)`` -> ``("time", "ms")``, ``("time", "ms")``, ``("t", "s")``)."""
+    name = (column or "").strip().lower()
+    m = re.search(r"\s*[\[(]\s*(\S+?)\s*[\])]$", name) or re.search(r"[_\s-]([^\W\d_]+)$", name)
+    if m and m.group(1) in _TIME_UNITS:
+        return name[: m.start()].strip(" _-"), _TIME_UNITS[m.group(1)]
+    return name, None
 
 
 def _time_unit(column: str | None) -> str | None:
-    """The unit a time column's name ends with (``time_ms`` -> ``ms``), else None."""
-    m = re.search(r"[_\s-]([a-z]+)$", (column or "").lower())
-    return m.group(1) if m and m.group(1) in _TIME_UNITS else None
+    """The unit a time column's name states (``time_ms``, ``Time [ms]`` -> ``ms``), else
+    None."""
+    return _time_parts(column)[1]

@@ -79,6 +79,26 @@ def channel_format(path: str | os.PathLike) -> str | None:
     return None
 
 
+#: What a user calls each format of :func:`channel_format` (and CSV, MCAP).
+FORMAT_NAMES = {"rpc3": "RPC III", "tdms": "TDMS", "hdf5": "HDF5"}
+
+
+def format_name(path: str | os.PathLike) -> str:
+    """The format of a log file as a user names it: ``CSV``, ``RPC III``, ``TDMS``,
+    ``HDF5`` or ``MCAP`` (chosen as the readers choose it)."""
+    if is_csv(path):
+        return "CSV"
+    return FORMAT_NAMES.get(channel_format(path) or "", "MCAP")
+
+
+def source_word(path: str | os.PathLike) -> str:
+    """What a signal's source in the file is called: ``column`` (CSV), ``channel`` (RPC
+    III, TDMS, HDF5) or ``topic`` (MCAP)."""
+    if is_csv(path):
+        return "column"
+    return "topic" if channel_format(path) is None else "channel"
+
+
 def read_channels(path: str | os.PathLike) -> ChannelFile:
     """The raw channels of an RPC III, TDMS or HDF5 file (for ``--suggest-map``).
 

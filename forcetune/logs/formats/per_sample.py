@@ -39,10 +39,11 @@ def time_want(ts: TimeSource) -> Want | None:
     if ts.is_record_time:
         return None
     unit = ts.resolved_unit()
-    return Want(
-        FieldPath.parse(ts.source),
-        "stamp" if unit == "stamp" else ("int" if unit == "ns" else "float"),
-    )
+    try:
+        path = FieldPath.parse(ts.source)
+    except ValueError as exc:  # a CSV map's time column given for an MCAP file
+        raise InputError(f"time source {ts.source!r}: {exc}") from None
+    return Want(path, "stamp" if unit == "stamp" else ("int" if unit == "ns" else "float"))
 
 
 def make_decoder(mcap: Container, channel, wants: list[Want]):
