@@ -137,3 +137,21 @@ def test_info_on_a_csv_names_columns_not_topics(cli, tmp_path):
     first, header = r.out.splitlines()[:2]
     assert "messages" not in first and "schema" not in first and " rows " in first, first
     assert header.split()[0] == "column", header
+
+
+def test_a_report_of_the_csv_names_its_format_and_the_rig_given_to_identify(cli, tmp_path):
+    """Issue 23 item 12 (outside pass): "logs: rig-controller.csv (?)", rig "-" and the
+    model's provenance rig null although identify was given --rig."""
+    shipped = DATA / "rig-controller-map.toml"
+    model = tmp_path / "model.json"
+    r = cli("identify", CSV, "--map", shipped, "--excitation", EXCITATION, "--rig", RIG,
+            "--out", model, "--json")  # fmt: skip
+    assert r.code == 0, r.err
+    prov = r.json()["provenance"]
+    assert prov["rig"] == load_rig(RIG).name
+    assert prov["rig_source"] == f"given to identify: --rig {RIG}"
+    r = cli("report", CSV, "--map", shipped, "--model", model, "--out", tmp_path / "r.html")
+    assert r.code == 0, r.err
+    page = (tmp_path / "r.html").read_text()
+    assert "<td>rig-controller.csv (CSV)</td>" in page and "(?)" not in page
+    assert f"<th>rig</th><td>{load_rig(RIG).name} (given to identify: --rig {RIG})</td>" in page

@@ -694,6 +694,9 @@ def test_foreign_csv_log_through_a_channel_map(cli, tmp_path):
     assert res.json()["sections"] == ["summary", "time-histories", "events", "provenance"]
     text = out.read_text()
     assert "rig-controller.csv" in text and "x_cmd [m] from cmd_mm" in text  # its mapping
+    # what is known of a foreign log, not "(?)" and "-" (issue 23 item 12, outside pass)
+    assert "<td>rig-controller.csv (CSV)</td>" in text and "(?)" not in text
+    assert "<th>rig</th><td>not recorded in the log</td>" in text
     err = _one_line_error(cli("report", data / "rig-controller.csv", "--out", tmp_path / "x.html"))
     assert "channel map" in err
 

@@ -652,7 +652,7 @@ def identify(
         "coherence_min": {k: float(v.coherence.min()) for k, v in frf.items()},
         "periods": [a.spectra.periods for a in analyses],
         "sample_rate_hz": analyses[0].sample_rate_hz,
-        "rig": analyses[0].log.metadata.get("rig"),
+        **_provenance_rig(rig, checks.rig, analyses[0].log),
         "toolkit_version": __version__,
         "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
     }
@@ -734,6 +734,19 @@ class MapChecks:
     def summary(self) -> dict[str, Any]:
         """``quality["map_checks"]``: the figures and the warnings given."""
         return {**self.figures, "warnings": list(self.messages)}
+
+
+def _provenance_rig(
+    rig: Rig | str | os.PathLike | None, checked: tuple[Rig, str] | None, log: Log
+) -> dict[str, Any]:
+    """The model's ``rig`` and ``rig_source``: the rig the log's run metadata names, else
+    the one given to identify (``--rig``; a foreign log records none), else None."""
+    if log.metadata.get("rig"):
+        return {"rig": log.metadata["rig"], "rig_source": "the log's run metadata"}
+    if rig is not None and checked is not None:
+        given = rig.name if isinstance(rig, Rig) else str(rig)
+        return {"rig": checked[0].name, "rig_source": f"given to identify: --rig {given}"}
+    return {"rig": None, "rig_source": None}
 
 
 def _rig_for_checks(

@@ -173,6 +173,21 @@ class LogReport:
         return Path(self.log.name).name
 
     @property
+    def format(self) -> str | None:
+        """The file's format as a user names it (``MCAP``, ``CSV``, ...), None for a log
+        not read from a file."""
+        from forcetune.logs.formats.dispatch import format_name
+
+        src = self.log.source
+        return format_name(src) if src and os.path.isfile(src) else None
+
+    @property
+    def described(self) -> str:
+        """``run.mcap (MCAP, position)``, ``rig-controller.csv (CSV)``: what is known."""
+        known = [k for k in (self.format, self.mode) if k]
+        return f"{self.name} ({', '.join(known)})" if known else self.name
+
+    @property
     def mode(self) -> str | None:
         """``position`` or ``force`` (from the metadata, else from the signals)."""
         if self.log.mode:
@@ -358,6 +373,20 @@ class ReportData:
     def all_logs(self) -> list[LogReport]:
         """Given logs, then the verify file's."""
         return self.logs + self.verify_logs
+
+    #: What the page says of a rig no log and no model records.
+    NO_RIG = "not recorded in the log"
+
+    def rig(self) -> str:
+        """The rig, as far as it is known: the logs' (their run metadata), else the one the
+        model was identified against (``identify --rig``), else :data:`NO_RIG`."""
+        rigs = sorted({str(e.log.metadata["rig"]) for e in self.all_logs if e.log.metadata.get("rig")})
+        if rigs:
+            return ", ".join(rigs)
+        prov = (self.model.provenance if self.model is not None else None) or {}
+        if prov.get("rig"):
+            return f"{prov['rig']} ({prov.get('rig_source') or 'from the model'})"
+        return self.NO_RIG + ("s" if len(self.all_logs) > 1 else "")
 
     @property
     def distortion(self) -> list[dict[str, Any]]:

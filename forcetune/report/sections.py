@@ -178,12 +178,11 @@ def _summary(d: ReportData, u: PageUnits) -> str:
     if h is not None:
         out.append(_hybrid_verdict(h))
     rows = [
-        ("logs", esc(", ".join(f"{e.name} ({e.mode or '?'})" for e in d.logs)) or "-"),
+        ("logs", esc(", ".join(e.described for e in d.logs)) or "none"),
     ]
     if d.verify_logs:
         rows.append(("verify logs", esc(", ".join(e.name for e in d.verify_logs))))
-    rigs = sorted({e.log.metadata.get("rig") for e in d.all_logs if e.log.metadata.get("rig")})
-    rows.append(("rig", esc(", ".join(rigs)) or "-"))
+    rows.append(("rig", esc(d.rig())))
     m = d.model
     if m is not None:
         if d.model_origin == "file" and d.model_file is not None:
@@ -293,7 +292,7 @@ def _provenance_tables(d: ReportData, u: PageUnits) -> str:
             [
                 esc(Path(str(x.get("name"))).name),
                 f'<span class="hash">{esc(x.get("sha256"))}</span>',
-                esc(x.get("mode")),
+                esc(x.get("mode") or "not recorded"),
                 esc(x.get("excitation_id")),
                 num(x.get("periods_used"), 6),
                 "yes" if x.get("sha256") in have else "no",
@@ -306,7 +305,8 @@ def _provenance_tables(d: ReportData, u: PageUnits) -> str:
         out.append(
             kv(
                 [
-                    ("rig", esc(prov.get("rig"))),
+                    ("rig", esc(prov.get("rig") or "not recorded in the logs it was identified from")),
+                    *([("rig from", esc(prov["rig_source"]))] if prov.get("rig_source") else []),
                     ("band (Hz)", f"{num(band[0])}-{num(band[1] if len(band) > 1 else None)}"),
                     ("sample rate (Hz)", num(prov.get("sample_rate_hz"))),
                     ("created", esc(prov.get("created"))),
@@ -361,8 +361,9 @@ def _provenance_tables(d: ReportData, u: PageUnits) -> str:
 def _log_table(entries) -> str:
     """Metadata of every log side by side: one row per field, one column per log."""
     fields: list[tuple[str, Callable]] = [
-        ("mode", lambda e: esc(e.mode)),
-        ("rig", lambda e: esc(e.log.metadata.get("rig"))),
+        ("format", lambda e: esc(e.format)),
+        ("mode", lambda e: esc(e.mode or "not recorded")),
+        ("rig", lambda e: esc(e.log.metadata.get("rig") or "not recorded in the log")),
         ("excitation id", lambda e: esc(e.log.metadata.get("excitation_id"))),
         ("sample rate (Hz)", lambda e: num(e.log.metadata.get("sample_rate_hz") or _rate(e))),
         (
