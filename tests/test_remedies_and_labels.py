@@ -99,13 +99,49 @@ def test_the_rigs_table_names_every_column(cli):
 
 def test_the_excitation_plot_keeps_its_spectrum_axis_near_the_lines(small_run):
     from forcetune.excitation import load_excitation
-    from forcetune.excitation.export import SPECTRUM_FLOOR, plot_excitation
+    from forcetune.excitation.export import plot_excitation
+    from forcetune.excitation.spectrum import SPECTRUM_FLOOR
 
     ms = load_excitation(small_run / "exc.json")
     ax = plot_excitation(ms).axes[1]
     lo, hi = ax.get_ylim()
     weakest = min(ms.amplitudes)
     assert lo >= 0.4 * SPECTRUM_FLOOR * weakest and hi <= 3 * max(ms.amplitudes)
+
+
+def test_the_report_spectrum_keeps_its_axis_near_the_lines_as_excite_plot_does(small_run):
+    """Issue 23 item 12 (outside pass): the report's amplitude spectrum ran down to 1e-13,
+    the non-excited bins' rounding noise; it is floored by the rule `excite --plot` uses."""
+    import numpy as np
+
+    from forcetune.excitation import load_excitation
+    from forcetune.excitation.spectrum import SPECTRUM_FLOOR
+    from forcetune.report.figures import excitation_charts
+    from forcetune.report.units import choose_units
+
+    ms = load_excitation(small_run / "exc.json")
+    units = choose_units({})
+    [panel] = excitation_charts(ms, units, "exc")[1].panels
+    values = np.concatenate([ln.y for ln in panel.lines])
+    values = values[np.isfinite(values)]
+    scale = units.scale(units.signal(ms.signal_name))
+    weakest = scale * min(ms.amplitudes)
+    assert values.min() >= 0.99 * SPECTRUM_FLOOR * weakest, values.min() / values.max()
+    assert "0.001 of the weakest line" in panel.lines[0].label
+
+
+def test_the_excitation_plot_legend_covers_no_line(small_run):
+    """Issue 23 item 12 (outside pass): `excite --plot`'s legend sat on the spectrum."""
+    from forcetune.excitation import load_excitation
+    from forcetune.excitation.export import plot_excitation
+
+    fig = plot_excitation(load_excitation(small_run / "exc.json"))
+    fig.canvas.draw()
+    ax = fig.axes[1]
+    legend = ax.get_legend().get_window_extent()
+    assert not legend.overlaps(ax.get_window_extent()), (legend, ax.get_window_extent())
+    for other in fig.axes[0], fig.axes[0].title:  # nor the time signal above it
+        assert not legend.overlaps(other.get_window_extent())
 
 
 def test_the_two_period_warning_names_the_periods(small_run):
@@ -142,3 +178,34 @@ def test_an_inconclusive_verdict_names_the_force_and_periods_that_settle_it():
     text = _settle_remedy(check, 0.9, 1.3, 1.1)  # half width 0.2 about 1.1: twice the margin
     assert "a peak force 2 times larger (--peak-force 160 N)" in text
     assert "4 times the measured periods (--periods 16)" in text
+
+
+def test_user_facing_delay_labels_use_the_delay_names_not_tau(small_run, verified):
+    """Issue 23 item 10 (outside pass): "tau" left in labels where each delay has a name."""
+    from forcetune.report.figures import inner_loop_chart
+    from forcetune.sysid.model import load_model
+    from forcetune.sysid.plot import plot_inner_loop
+
+    tau = re.compile(r"\btau\b")
+    text, _ = verified
+    assert not tau.search(text), text
+    model = load_model(small_run / "model.json")
+    labels = {ln.label for p in inner_loop_chart(model).panels for ln in p.lines}
+    assert any(lb.startswith("pure delay: phase-slope fit delay ") for lb in labels), labels
+    fig = plot_inner_loop(model)
+    shown = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+    shown += [ax.get_ylabel() for ax in fig.axes]
+    assert not [s for s in [*labels, *shown] if tau.search(s)], (labels, shown)
+
+
+def test_the_demo_tracking_table_shows_j2_after_j1_first(capsys):
+    """Issue 23 item 11 (outside pass): the demo's table put the raw J2 first."""
+    from forcetune.cli.demo import _tracking_table
+
+    run = {"magnitude_min": 0.99, "magnitude_max": 1.01, "phase_error_max_deg": 1.0,
+           "nrms_error": 0.35, "nrms_error_aligned": 0.032, "delay_ms": 5.3, "pass": True}  # fmt: skip
+    _tracking_table({"compensated": run, "baseline": {**run, "pass": False}})
+    header, _, tuned, _ = capsys.readouterr().out.splitlines()
+    cols = re.split(r"\s{2,}", header.strip())
+    assert cols.index("J2 after J1") < cols.index("J1, ms") < cols.index("J2 raw (delay in it)")
+    assert re.search(r"3\.2 %\s+5\.300\s+35\.0 %\s+PASS", tuned), tuned

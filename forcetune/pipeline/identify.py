@@ -37,6 +37,7 @@ from forcetune.rig.file import parse_rig
 from forcetune.sysid.actuator import ActuatorModel, fit_actuator
 from forcetune.sysid.checks import ClippingCheck, events_in
 from forcetune.sysid.compliance import fit_compliance
+from forcetune.sysid.delay_names import PHASE_SLOPE_FIT
 from forcetune.sysid.frf import (
     PeriodicSpectra,
     SpectraAccumulator,
@@ -586,8 +587,8 @@ def identify(
                 f" {dyn.model.max_phase_error_deg:.3g} deg"
             )
         warnings.append(
-            f"inner loop: a pure delay (tau = {1e3 * pure.model.tau_s:.4g} ms) describes"
-            f" x_p/x_cmd to {100 * MAGNITUDE_TOLERANCE:g} %/{PHASE_TOLERANCE_DEG:g} deg {where}"
+            f"inner loop: a pure delay ({PHASE_SLOPE_FIT.name} {1e3 * pure.model.tau_s:.4g} ms)"
+            f" describes x_p/x_cmd to {100 * MAGNITUDE_TOLERANCE:g} %/{PHASE_TOLERANCE_DEG:g} deg {where}"
             f" (max error {100 * pure.model.max_magnitude_error:.3g} %,"
             f" {pure.model.max_phase_error_deg:.3g} deg over {band[0]:g}-{band[1]:g} Hz){better}"
         )
@@ -651,7 +652,7 @@ def identify(
         "coherence_min": {k: float(v.coherence.min()) for k, v in frf.items()},
         "periods": [a.spectra.periods for a in analyses],
         "sample_rate_hz": analyses[0].sample_rate_hz,
-        "rig": analyses[0].log.metadata.get("rig"),
+        **_provenance_rig(rig, checks.rig, analyses[0].log),
         "toolkit_version": __version__,
         "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
     }
@@ -733,6 +734,19 @@ class MapChecks:
     def summary(self) -> dict[str, Any]:
         """``quality["map_checks"]``: the figures and the warnings given."""
         return {**self.figures, "warnings": list(self.messages)}
+
+
+def _provenance_rig(
+    rig: Rig | str | os.PathLike | None, checked: tuple[Rig, str] | None, log: Log
+) -> dict[str, Any]:
+    """The model's ``rig`` and ``rig_source``: the rig the log's run metadata names, else
+    the one given to identify (``--rig``; a foreign log records none), else None."""
+    if log.metadata.get("rig"):
+        return {"rig": log.metadata["rig"], "rig_source": "the log's run metadata"}
+    if rig is not None and checked is not None:
+        given = rig.name if isinstance(rig, Rig) else str(rig)
+        return {"rig": checked[0].name, "rig_source": f"given to identify: --rig {given}"}
+    return {"rig": None, "rig_source": None}
 
 
 def _rig_for_checks(
