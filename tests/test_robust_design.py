@@ -290,3 +290,27 @@ def test_a_design_short_of_the_robust_spec_is_refused_with_its_levers_with_the_m
         design(model, designs.classic_options(mc_draws=20), rig="paper-case1")
     assert err.value.attainability.limiting == "robustness" and err.value.levers
     assert all(lv.option for lv in err.value.levers)
+
+
+def test_a_loosely_identified_structure_is_covered_to_a_physical_range_and_warned():
+    """The structure ranges widen to 2.5 standard deviations of the fit, but never so far
+    that twice them reaches 100 % (a soft spring's c_st known to +-36 % once widened to
+    +-90 % and tune exited 2, "not a rig drifting between runs"): capped at 0.9 / the
+    stability factor, with a warning naming the parameter and the remedy."""
+    from dataclasses import replace
+
+    from forcetune.compensator.plant_set import coverage_shortfalls, covered_drift
+
+    model = lr.identified_model(1)
+    st = model.structure
+    cov = st.covariance.copy()
+    cov[1, 1] = (0.36 * st.c_st) ** 2  # c_st known to +-36 %
+    loose = replace(model, structure=replace(st, covariance=cov))
+    drift = DriftRanges(transport_delay_s=1 / 4096)
+    covered = covered_drift(loose, drift)
+    assert covered.c_st == pytest.approx(0.45)  # 0.9 / the stability factor 2
+    assert covered.k_st == covered_drift(model, drift).k_st  # the others as before
+    assert covered_drift(model, drift).c_st == pytest.approx(drift.c_st)  # well identified
+    (note,) = coverage_shortfalls(loose, drift)
+    assert "c_st uncertain by +-36 %" in note and "--periods" in note
+    assert coverage_shortfalls(model, drift) == []

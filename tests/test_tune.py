@@ -20,12 +20,14 @@ import numpy as np
 import pytest
 
 from forcetune.compensator.classic import design_options
-from forcetune.compensator.design import resolve_setting
+from forcetune.compensator.design import resolve_setting, spec_shortfall
 from forcetune.compensator.drift import DriftRanges
+from forcetune.compensator.levers import Lever
 from forcetune.compensator.options import ClassicOptions, TuneOptions
 from forcetune.compensator.prediction import Spec, force_ratio
 from forcetune.compensator.predictor import design_compensator
 from forcetune.compensator.stability import loop_is_stable, rig_plant
+from forcetune.compensator.tune_result import SpecNotMet
 from forcetune.compensator.tuning import predicted_tracking
 from forcetune.compensator.uncertainty import draw_parameters, rig_ensemble
 from forcetune.errors import InputError, Refused
@@ -403,4 +405,21 @@ def test_the_spec_not_met_refusal_names_its_levers():
     (band,) = r.levers
     assert band.kind == "narrower band" and band.option.startswith("--band 0.5 ")
     assert set(band.predicted) == {"nominal_fraction", "robust_fraction"}
+    # Unforced, the one line names the refusal no lever lifts and then what is not met,
+    # what limits it and the levers (once it named only the first); the error carries the
+    # attainability and the levers.
+    with pytest.raises(SpecNotMet) as err:
+        design(lr.identified_model(1), classic())
+    msg = str(err.value)
+    assert msg.startswith("the design tracks worse than no compensation (C2 = 1)")
+    assert "; the design is not robust over 0.5-20 Hz" in msg and "limited by robustness" in msg
+    assert msg.endswith("; or use --force to write this design")
+    assert err.value.details["levers"][0]["kind"] == "narrower band"
+    assert err.value.details["attainability"]["limiting_factor"] == "robustness"
+    # A lever that would not meet both specs is not offered as a way out.
+    short = Lever("softer spring", "fit a softer spring, k_LC = 1 N/m", "", meets=False)
+    meets = dataclasses.replace(short, text="feed back the force", meets=True)
+    line = spec_shortfall(a, [short, meets])
+    assert "; not enough either: fit a softer spring" in line
+    assert "; or feed back the force" in line and "; or fit" not in line
     assert r.summary()["levers"][0]["option"] == band.option

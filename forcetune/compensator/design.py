@@ -60,6 +60,7 @@ from forcetune.compensator.plant_set import (
     DesignGrid,
     PlantSet,
     actuator_load_path,
+    coverage_shortfalls,
     design_grid,
     plant_set,
 )
@@ -728,6 +729,35 @@ def refusals(chosen: Candidate, checks: Checks) -> list[str]:
     return out
 
 
+def spec_shortfall(attain: Attainability, levers: list[Lever]) -> str:
+    """The line saying that the specs are not met, what limits them, and the levers: those
+    that meet both specs as ways out ("or ..."), the others with what they would give."""
+    text = attain.message()
+    for lv in levers:
+        if lv.kind == "narrower band":
+            continue  # the attainable band is in the message already
+        text += f"; or {lv.text}" if lv.meets else f"; not enough either: {lv.text}"
+    return text
+
+
+def refusal(
+    refused: list[str], attain: Attainability, levers: list[Lever], checks: Checks
+) -> Refused:
+    """The error that refuses the design, in one line: what no lever changes (unstable,
+    over a limit, worse than ``C2 = 1``, a negative designed delay), then, where the specs
+    are not met, by how much, what limits them and the levers that would meet them (one
+    does not hide the other); :class:`SpecNotMet` (with the attainability and the levers)
+    when the specs are not met, else :class:`Refused`."""
+    parts = refused + ([] if attain.met else [spec_shortfall(attain, levers)])
+    over = checks.stroke.refusal() if checks.stroke is not None else None
+    details = over.details() if over is not None else None
+    if attain.met:
+        return Refused("; ".join(parts) + " (use --force to write it anyway)", details=details)
+    return SpecNotMet(
+        "; ".join(parts) + "; or use --force to write this design", attain, levers, details
+    )
+
+
 def _corner_text(mc: MonteCarlo) -> str:
     u = next((u for u in mc.unstable if u["kind"] == "corner"), None)
     if u is None:
@@ -797,6 +827,7 @@ def design(
     grid, notes = design_grid(model, options.band_hz, fs, setting.reference, source)
     warnings = setting.warnings + notes
     drift = drift_of(options, setting, grid.band_hz[1])
+    warnings += coverage_shortfalls(model, drift)
     plants = plant_set(model, grid, drift, inner_loop_check(setting, drift, options))
     req = requirements_of(options)
     band = grid.in_band
@@ -818,19 +849,12 @@ def design(
         levers = _levers(model, cands, chosen, attain, plants, options, setting, excitation)
     warnings += _warnings(chosen, checks)
     refused = refusals(chosen, checks)
-    if refused:
+    if refused or not attain.met:
         if not force:
-            over = checks.stroke.refusal() if checks.stroke is not None else None
-            raise Refused("; ".join(refused) + " (use --force to write it anyway)",
-                          details=over.details() if over is not None else None)  # fmt: skip
+            raise refusal(refused, attain, levers, checks)
         warnings += [f"written despite: {r}" for r in refused]
-    if not attain.met:
-        message = attain.message() + "".join(
-            f"; or {lv.text}" for lv in levers if lv.kind != "narrower band"
-        )
-        if not force:
-            raise SpecNotMet(message + "; or use --force to write this design", attain, levers)
-        warnings.append("written despite: " + message)
+        if not attain.met:
+            warnings.append("written despite: " + spec_shortfall(attain, levers))
     coeffs = _with_record(chosen, model, model_source, grid, attain, checks)
     predictions = {"chosen": prediction("chosen", chosen.description, chosen.assessment, band,
                                         checks.stability.stable)}  # fmt: skip

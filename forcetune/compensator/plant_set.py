@@ -199,12 +199,11 @@ def covered_drift(model: IdentifiedModel, drift: DriftRanges) -> DriftRanges:
     """
     import dataclasses
 
-    st = model.structure
-    std = st.std
+    cap = coverage_cap(drift)
 
     def widen(name: str, value: float) -> float:
-        rel = std.get(name, 0.0) / abs(getattr(st, name))
-        return max(value, COVERAGE_SIGMAS * rel) if math.isfinite(rel) else value
+        rel = _relative_std(model, name)
+        return max(value, min(COVERAGE_SIGMAS * rel, cap)) if math.isfinite(rel) else value
 
     tau_std = delay_std(model)
     return dataclasses.replace(
@@ -216,6 +215,36 @@ def covered_drift(model: IdentifiedModel, drift: DriftRanges) -> DriftRanges:
             drift.transport_delay_s, COVERAGE_SIGMAS * tau_std if math.isfinite(tau_std) else 0.0
         ),
     )
+
+
+def coverage_cap(drift: DriftRanges) -> float:
+    """The widest a structure range is widened to: 90 % of what keeps it under 100 % at the
+    stability factor (0.45 at the default factor 2), so that every rig designed for exists."""
+    return 0.9 / drift.stability_factor
+
+
+def _relative_std(model: IdentifiedModel, name: str) -> float:
+    st = model.structure
+    return st.std.get(name, 0.0) / abs(getattr(st, name))
+
+
+def coverage_shortfalls(model: IdentifiedModel, drift: DriftRanges) -> list[str]:
+    """Warnings for the structure parameters identified too loosely for the ranges to cover
+    :data:`COVERAGE_SIGMAS` standard deviations of them (their range stops at
+    :func:`coverage_cap`), with the remedy: a test that identifies them better."""
+    cap = coverage_cap(drift)
+    out = []
+    for name in ("k_st", "m_st", "c_st"):
+        rel = _relative_std(model, name)
+        if math.isfinite(rel) and COVERAGE_SIGMAS * rel > cap and getattr(drift, name) < cap:
+            out.append(
+                f"the identification leaves {name} uncertain by +-{100 * rel:.3g} % (one"
+                f" standard deviation): the design covers +-{100 * cap:.3g} % of it, not the"
+                f" {COVERAGE_SIGMAS:g} standard deviations it covers elsewhere; identify from a"
+                " longer or stronger position test (more --periods, a larger --peak) before"
+                " trusting its robustness"
+            )
+    return out
 
 
 def actuator_load_path(model: IdentifiedModel, f_hz: np.ndarray) -> np.ndarray | None:

@@ -31,16 +31,22 @@ class SpecNotMet(Refused):
     levers that would meet them."""
 
     def __init__(
-        self, message: str, attainability: Attainability, levers: list[Lever] | None = None
+        self,
+        message: str,
+        attainability: Attainability,
+        levers: list[Lever] | None = None,
+        details: dict[str, Any] | None = None,
     ):
-        super().__init__(message)
+        super().__init__(message, details=details)
         self.attainability = attainability
         self.levers = list(levers or [])
 
     @property
     def details(self) -> dict[str, Any]:
-        """JSON-ready fields of the refusal (merged into the one ``--json`` document)."""
+        """JSON-ready fields of the refusal (merged into the one ``--json`` document): a
+        limit refusal's keys where a limit is exceeded too, the attainability, the levers."""
         return {
+            **super().details,
             **self.attainability.to_dict(),
             "attainability": self.attainability.to_dict(),
             "levers": [lv.to_dict() for lv in self.levers],
