@@ -175,9 +175,17 @@ def test_an_inconclusive_verdict_names_the_force_and_periods_that_settle_it():
     from forcetune.verify.runs import _settle_remedy
 
     check = SimpleNamespace(multisine=SimpleNamespace(excitation=SimpleNamespace(peak=80.0, periods=4)))
-    text = _settle_remedy(check, 0.9, 1.3, 1.1)  # half width 0.2 about 1.1: twice the margin
-    assert "a peak force 2 times larger (--peak-force 160 N)" in text
-    assert "4 times the measured periods (--periods 16)" in text
+    # 0.2 below 1.1, twice the distance to 1: twice the force, with the 1.25 to spare
+    text = _settle_remedy(check, 0.9, 1.3, 1.1)
+    assert "a peak force 2.5 times larger (--peak-force 200 N)" in text
+    assert "6.25 times the measured periods (--periods 25)" in text
+    # An asymmetric band (an outside pass: 0.18-1.03 about 0.56) is settled by its side
+    # towards 1, never by less force or fewer periods than the run had.
+    check = SimpleNamespace(multisine=SimpleNamespace(excitation=SimpleNamespace(peak=50.97, periods=16)))
+    text = _settle_remedy(check, 0.18, 1.03, 0.56)
+    k = float(re.search(r"a peak force ([0-9.]+) times larger", text)[1])
+    assert k == pytest.approx(1.25 * 0.47 / 0.44, rel=1e-2) and k > 1
+    assert int(re.search(r"--periods (\d+)", text)[1]) > 16
 
 
 def test_user_facing_delay_labels_use_the_delay_names_not_tau(small_run, verified):

@@ -423,3 +423,18 @@ def test_the_spec_not_met_refusal_names_its_levers():
     assert "; not enough either: fit a softer spring" in line
     assert "; or feed back the force" in line and "; or fit" not in line
     assert r.summary()["levers"][0]["option"] == band.option
+
+
+def test_margins_in_words_say_when_a_loop_has_no_crossover():
+    """A loop whose |L| never reaches 1 has no phase margin: said so, not "inf deg at nan
+    Hz" (an outside pass, on a lightly damped rig)."""
+    from forcetune.compensator.stability import LoopStability
+
+    st = LoopStability(True, True, True, 0.99, 0.995, 1.0, 14.1, 15.96, math.inf, math.nan,
+                       0.925, 18.31)  # fmt: skip
+    text = st.margins_text()
+    assert text.startswith("gain margin 14.1 at 15.96 Hz, no phase margin to state")
+    assert "nan" not in text and "inf" not in text
+    assert text.endswith("least distance to -1 0.925 at 18.31 Hz")
+    finite = dataclasses.replace(st, phase_margin_deg=30.8, phase_margin_hz=4.1)
+    assert "phase margin 30.8 deg at 4.1 Hz" in finite.margins_text()

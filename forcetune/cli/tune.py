@@ -442,10 +442,8 @@ def _print(result: TuneResult) -> None:
         )
     st = result.stability
     typer.echo(
-        f"stability (identified model): {'stable' if st.stable else 'UNSTABLE'}; gain margin"
-        f" {st.gain_margin:.3g} at {st.gain_margin_hz:.4g} Hz, phase margin"
-        f" {st.phase_margin_deg:.3g} deg at {st.phase_margin_hz:.4g} Hz, least distance to -1"
-        f" {st.stability_margin:.3g} at {st.stability_margin_hz:.4g} Hz"
+        f"stability (identified model): {'stable' if st.stable else 'UNSTABLE'};"
+        f" {st.margins_text()}"
     )
     co = result.costs
     typer.echo(

@@ -84,6 +84,26 @@ class LoopStability:
         """JSON-ready form."""
         return asdict(self)
 
+    def margins_text(self) -> str:
+        """The margins in words: ``gain margin 1.73 at 15.96 Hz, phase margin 30.8 deg at
+        4.1 Hz, least distance to -1 0.308 at 5.2 Hz``; a margin the loop has no crossover
+        for is said so (no phase crossover: no gain makes it reach -1)."""
+        gm = (
+            f"gain margin {self.gain_margin:.3g} at {self.gain_margin_hz:.4g} Hz"
+            if math.isfinite(self.gain_margin) and math.isfinite(self.gain_margin_hz)
+            else "no gain margin to state (the loop's phase never crosses -180 deg)"
+        )
+        pm = (
+            f"phase margin {self.phase_margin_deg:.3g} deg at {self.phase_margin_hz:.4g} Hz"
+            if math.isfinite(self.phase_margin_deg) and math.isfinite(self.phase_margin_hz)
+            else "no phase margin to state (|L| never reaches 1: no phase change alone puts"
+            " the loop through -1)"
+        )
+        return (
+            f"{gm}, {pm}, least distance to -1 {self.stability_margin:.3g} at"
+            f" {self.stability_margin_hz:.4g} Hz"
+        )
+
     def reason(self) -> str:
         """Why the design is unstable (empty when stable)."""
         parts = []

@@ -171,12 +171,19 @@ def verdict_notes(compensated: ForceCheck, others: list[ForceCheck], exact: dict
     return out
 
 
+#: How much more than just enough the settling remedy asks for.
+SETTLE_MARGIN = 1.25
+
+
 def _settle_remedy(compensated: ForceCheck, lo: float, hi: float, ratio: float) -> str:
     """The peak force, or the periods, that narrow the noise band off the verdict's edge:
-    the band's half width falls with the force and with the square root of the periods."""
-    half = 0.5 * (hi - lo)
+    the band's excursion towards 1 (the spec's edge) falls with the force and with the
+    square root of the periods, and must fall below the measured distance from 1; with
+    :data:`SETTLE_MARGIN` to spare (the band is a two-standard-deviation estimate)."""
+    excursion = hi - ratio if ratio < 1.0 else ratio - lo
     margin = abs(ratio - 1.0)
-    k = half / margin if margin > 0 else 2.0
+    k = SETTLE_MARGIN * excursion / margin if margin > 0 else 2.0
+    k = max(k, SETTLE_MARGIN)  # inconclusive means the band reaches 1: k > 1 by construction
     ms = compensated.multisine.excitation
     return (
         f"a peak force {k:.3g} times larger (--peak-force {k * ms.peak:.4g} N) or"
