@@ -182,6 +182,9 @@ def test_case_1_summary_states_the_robustness_in_the_users_terms():
     assert set(rob["sensitivity"]) == DRIFTS
     for name, v in rob["sensitivity"].items():
         assert 0.5 <= v["at_hz"] <= 20.0 and v["magnitude_error_max"] >= 0, name
+        # the change from the identified rig's f/f_des, not the drifted rig's whole error:
+        # within the robust spec (+-5 % / 5 deg) that the design meets on every drift
+        assert 0 < v["magnitude_change_max"] < 0.05 and 0 < v["phase_change_max_deg"] < 5, name
     assert s["levers"] == [] and s["attainability"]["met"] is True
     names = [c["name"] for c in s["choice"]["candidates"]]
     assert names[:2] == ["robust", "robust, force feedback"] and "predictive" in names

@@ -431,15 +431,21 @@ def _print(result: TuneResult) -> None:
                     (name if name.endswith(("_st", "_lc")) else name.replace("_", " "))
                     + (" (probe)" if v.get("probe") else ""),
                     f"+-{amount:.3g} {unit}",
+                    f"{100 * v['magnitude_change_max']:.3g} %",
+                    f"{v['phase_change_max_deg']:.3g}",
                     f"{100 * v['magnitude_error_max']:.3g} %",
-                    f"{v['phase_error_max_deg']:.3g}",
                     f"{v['at_hz']:.4g}",
                 ]
             )
-        typer.echo("each drift alone, at either end of its range:")
-        print_table(
-            rows, header=["drift", "range", "| |f/f_des| - 1 |", "phase deg", "worst at Hz"]
+        typer.echo(
+            "each drift alone, at either end of its range: how far it moves f/f_des from the"
+            " identified rig's, and the error then:"
         )
+        print_table(
+            rows,
+            header=["drift", "range", "moves |f/f_des| by", "moves phase by deg",
+                    "| |f/f_des| - 1 | then", "worst at Hz"],
+        )  # fmt: skip
     st = result.stability
     typer.echo(
         f"stability (identified model): {'stable' if st.stable else 'UNSTABLE'};"

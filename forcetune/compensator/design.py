@@ -741,14 +741,20 @@ def spec_shortfall(attain: Attainability, levers: list[Lever]) -> str:
 
 
 def refusal(
-    refused: list[str], attain: Attainability, levers: list[Lever], checks: Checks
+    refused: list[str],
+    attain: Attainability,
+    levers: list[Lever],
+    checks: Checks,
+    loose: list[str] = (),
 ) -> Refused:
     """The error that refuses the design, in one line: what no lever changes (unstable,
     over a limit, worse than ``C2 = 1``, a negative designed delay), then, where the specs
     are not met, by how much, what limits them and the levers that would meet them (one
     does not hide the other); :class:`SpecNotMet` (with the attainability and the levers)
-    when the specs are not met, else :class:`Refused`."""
-    parts = refused + ([] if attain.met else [spec_shortfall(attain, levers)])
+    when the specs are not met, else :class:`Refused`.  ``loose``: the structure parameters
+    identified too loosely to be covered (:func:`coverage_shortfalls`), which a better
+    identification, not the design, would change."""
+    parts = refused + ([] if attain.met else [spec_shortfall(attain, levers)]) + list(loose)
     over = checks.stroke.refusal() if checks.stroke is not None else None
     details = over.details() if over is not None else None
     if attain.met:
@@ -827,7 +833,8 @@ def design(
     grid, notes = design_grid(model, options.band_hz, fs, setting.reference, source)
     warnings = setting.warnings + notes
     drift = drift_of(options, setting, grid.band_hz[1])
-    warnings += coverage_shortfalls(model, drift)
+    loose = coverage_shortfalls(model, drift)
+    warnings += loose
     plants = plant_set(model, grid, drift, inner_loop_check(setting, drift, options))
     req = requirements_of(options)
     band = grid.in_band
@@ -851,7 +858,7 @@ def design(
     refused = refusals(chosen, checks)
     if refused or not attain.met:
         if not force:
-            raise refusal(refused, attain, levers, checks)
+            raise refusal(refused, attain, levers, checks, loose)
         warnings += [f"written despite: {r}" for r in refused]
         if not attain.met:
             warnings.append("written despite: " + spec_shortfall(attain, levers))

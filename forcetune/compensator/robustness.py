@@ -92,9 +92,12 @@ class MonteCarlo:
         The corners of the stability ranges whose own position loop is unstable, with the
         frequency of the unstable pole (``at_hz``).
     sensitivity : dict of str to dict
-        Each drift alone at either end of its range, on the nominal rig: the largest
-        ``| |f/f_des| - 1 |`` and phase error it causes and where (``valve_bandwidth``,
-        ``transport_delay``, ``loop_gain``, ``k_st``, ``m_st``, ``c_st``, ``k_lc``).
+        Each drift alone at either end of its range, on the nominal rig: how far it moves
+        ``|f/f_des|`` and its phase from the nominal rig's (``magnitude_change_max``,
+        ``phase_change_max_deg``), the largest ``| |f/f_des| - 1 |`` and phase error on the
+        drifted rig (``magnitude_error_max``, ``phase_error_max_deg``), the robust spec's
+        use and where (``valve_bandwidth``, ``transport_delay``, ``loop_gain``, ``k_st``,
+        ``m_st``, ``c_st``, ``k_lc``).
     """
 
     draws: int
@@ -451,9 +454,14 @@ def _sensitivity(
         np.column_stack([np.full(2, m), np.full(2, c), np.full(2, k), springs]),
     )
     rigs["k_lc"] = (il, np.array([compliance] * 2), springs[:, None], r_k, not drift.k_lc)
+    nominal_ratio = force_ratio(
+        g_r[None, :], g_y[None, :], np.array([compliance]), np.full((1, 1), k_lc),
+        il_nominal[None, :], g_f[None, :],
+    )[0]  # fmt: skip
     out = {}
     for name, (il, comp, kk, r, probe) in rigs.items():
         ratio = force_ratio(g_r[None, :], g_y[None, :], comp, kk, il, g_f[None, :])
+        change = ratio / nominal_ratio
         use = spec_use(f_hz, ratio, designed_delay_s, robust_spec)
         j = np.unravel_index(int(np.argmax(use)), use.shape)
         rel = ratio * np.exp(2j * np.pi * f_hz * designed_delay_s)
@@ -465,6 +473,8 @@ def _sensitivity(
             "sign": -1.0 if j[0] == 0 else 1.0,
             "magnitude_error_max": float(np.max(np.abs(np.abs(ratio) - 1.0))),
             "phase_error_max_deg": float(np.degrees(np.max(np.abs(np.angle(rel))))),
+            "magnitude_change_max": float(np.max(np.abs(np.abs(change) - 1.0))),
+            "phase_change_max_deg": float(np.degrees(np.max(np.abs(np.angle(change))))),
         }
     return out
 
