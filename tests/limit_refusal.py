@@ -50,6 +50,7 @@ def only_limit_exceeded(result, quantity: str, exit_status: int, scaled: str) ->
         assert not re.search(rf"\b{other}\b", named), (other, line)
     k = doc["scale_factor"]
     assert 0 < k < 1 and doc["scaled"] == scaled
-    assert doc["largest_passing_peak"] == pytest.approx(k * doc["peak"])
+    # rounded down to 4 significant figures, so that the figure as printed passes
+    assert (1 - 1e-3) * k * doc["peak"] <= doc["largest_passing_peak"] <= k * doc["peak"]
     assert f"; scale {scaled} by at most {k:.4g} (" in line and ") to pass every limit" in line
     return doc

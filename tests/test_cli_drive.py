@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -150,9 +151,10 @@ def test_a_limit_refusal_names_the_one_limit_exceeded_in_the_line_and_the_json(
     k = doc["scale_factor"]
     assert doc["peak"] == pytest.approx(2 * np.max(np.abs(files["f_des"])), rel=1e-6)
     assert f"(peak force {doc['largest_passing_peak']:.4g} N)" in r.err
-    assert f"(--scale {2 * k:.4g} multiplies the file's values by that)" in r.err
+    passing = re.search(r"\(--scale ([0-9.e-]+) multiplies the file's values by that\)", r.err)[1]
+    assert float(passing) == pytest.approx(2 * k, rel=1e-3) and float(passing) <= 2 * k
     assert "scaled by at most" not in r.err and not (tmp_path / "d").exists()
     # the --scale it names passes (iterate's first drive is drive's: checked once)
     if command == "drive":
-        args[args.index("--scale") + 1] = f"{0.999 * 2 * k:.6g}"
+        args[args.index("--scale") + 1] = passing  # as printed
         assert cli("drive", *args).code == 0

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 
@@ -133,7 +134,7 @@ def test_a_limit_refusal_names_the_one_limit_exceeded_in_the_line_and_the_json(c
     assert v["limit"] == 0.05 and v["unit"] == "m/s" and doc["peak"] == 0.002
     assert doc["peak_unit"] == "m" and f"(--peak {doc['largest_passing_peak']:.4g})" in r.err
     assert not list(tmp_path.glob("e*"))
-    # at the largest peak it names, the same signal passes
-    passing = 0.999 * doc["largest_passing_peak"]
-    r = cli("excite", *FAST, "--rig", rig, "--peak", f"{passing:.6g}", "--out", tmp_path / "e")
+    # at the largest peak it names, as printed (rounded down), the same signal passes
+    passing = re.search(r"\(--peak ([0-9.e-]+)\)", r.err)[1]
+    r = cli("excite", *FAST, "--rig", rig, "--peak", passing, "--out", tmp_path / "e")
     assert r.code == 0, r.err

@@ -139,7 +139,8 @@ def test_over_limit_excitation_is_refused_and_the_interlock_still_stops_a_run(cl
     assert "exceeds the rig's limits" in r.err and "stroke" in r.err
     # the limit refusal's keys, as excite's (forcetune.rig.limits.LimitRefusal)
     assert "stroke" in {e["quantity"] for e in doc["limits_exceeded"]}
-    assert doc["largest_passing_peak"] == pytest.approx(doc["scale_factor"] * 0.06)
+    assert doc["largest_passing_peak"] == pytest.approx(doc["scale_factor"] * 0.06, rel=1e-3)
+    assert doc["largest_passing_peak"] <= doc["scale_factor"] * 0.06  # rounded down
     assert not out.exists()
     # What gets past the check (here the library call, which does not check) meets the
     # interlock: the run stops and the log says so.

@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import io
 import json
+import re
 import shutil
 import subprocess
 
@@ -622,9 +623,10 @@ def test_a_limit_refusal_names_the_one_limit_exceeded_in_the_line_and_the_json(c
     assert "over-velocity: a 20 N sine needs" in r.err and "needing most" not in r.err
     assert doc["peak"] == 20.0 and doc["peak_unit"] == "N"
     assert not out.exists()
-    # at the largest peak force named, the stroke check passes
-    r = cli("tune", models[1], "--out", out, "--rig", rig, "--peak-force",
-            f"{0.999 * doc['largest_passing_peak']:.6g}", *PREDICTIVE, "--mc", "0", "--force",
-            "--json")  # fmt: skip
+    # at the largest peak force named, as printed (rounded down), the stroke check passes
+    passing = re.search(r"\(peak force ([0-9.e-]+) N\) to pass every limit", r.err)[1]
+    assert float(passing) == doc["largest_passing_peak"]
+    r = cli("tune", models[1], "--out", out, "--rig", rig, "--peak-force", passing,
+            *PREDICTIVE, "--mc", "0", "--force", "--json")  # fmt: skip
     assert r.code == 0, r.err
     assert r.json()["stroke"]["ok"] is True

@@ -294,3 +294,16 @@ def test_polish_linearises_a_bounded_number_of_peaks(monkeypatch):
     _, cf = crest._polish(grid, exact, phases, 1)
     assert rows == [5]
     assert cf <= crest_factor(exact.signal(phases))
+
+
+def test_what_a_limit_refusal_offers_as_passing_is_rounded_down():
+    """An outside pass followed the printed "at most" figures and was refused again
+    (35.0958 N printed as 35.1 N; "--peak 0.002" for a 2 mm limit): they are rounded down."""
+    from forcetune.rig.limits import LimitExceeded, LimitRefusal, at_most
+
+    assert at_most(35.0958) == 35.09 and at_most(0.00199999) == 0.001999
+    assert at_most(0.9484) == 0.9484 and at_most(1.0) == 1.0  # on the grid: kept
+    r = LimitRefusal((LimitExceeded("stroke", 2.0e-3, 1.99999e-3, "m"),), 0.9999995, "the signal",
+                     2.0e-3, "m")  # fmt: skip
+    assert r.scale_factor <= 0.9999995 and r.largest_passing_peak <= 1.99999e-3
+    assert "by at most 0.9999 (peak 1.999 mm)" in r.remedy()

@@ -23,7 +23,13 @@ import numpy as np
 from scipy.fft import irfft
 
 from forcetune.errors import InputError
-from forcetune.rig.limits import LIMIT_QUANTITIES, LimitExceeded, LimitRefusal, largest_scale
+from forcetune.rig.limits import (
+    LIMIT_QUANTITIES,
+    LimitExceeded,
+    LimitRefusal,
+    at_most,
+    largest_scale,
+)
 
 #: Oversampling of the band-limited reconstruction.  The drive is rolled off far below
 #: Nyquist (40 Hz against 512 Hz by default), so between samples the peaks rise by at
@@ -216,7 +222,7 @@ def limit_refusal(
         peak,
         peak_unit,
         peak_name,
-        f"--scale {scale * factor:.4g} multiplies the file's values by that",
+        f"--scale {at_most(scale * factor):.4g} multiplies the file's values by that",
     )
 
 

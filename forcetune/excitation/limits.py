@@ -20,6 +20,7 @@ from forcetune.rig.limits import (
     LimitExceeded,
     LimitRefusal,
     RigLimits,
+    at_most,
     largest_scale,
 )
 
@@ -225,5 +226,5 @@ def limit_refusal(ms: Multisine, checks: list[LimitCheck]) -> LimitRefusal | Non
         ms.peak,
         ms.unit,
         "peak",
-        f"--peak {factor * ms.peak:.4g}",
+        f"--peak {at_most(factor * ms.peak):.4g}",
     )

@@ -96,6 +96,21 @@ def largest_scale(uses: Iterable[tuple[float, float]]) -> float:
     return min((limit / value for value, limit in uses if value > 0), default=math.inf)
 
 
+#: Significant figures of a limit refusal's "at most" figures.
+PASSING_DIGITS = 4
+
+
+def at_most(value: float, digits: int = PASSING_DIGITS) -> float:
+    """``value`` rounded *down* to ``digits`` significant figures: the figure a refusal
+    offers as passing, so that the value printed (``:.4g``) and given back passes too
+    (rounded to nearest, 35.0958 N printed as 35.1 N is refused again)."""
+    if not (math.isfinite(value) and value > 0):
+        return value
+    step = 10.0 ** (math.floor(math.log10(value)) - digits + 1)
+    down = math.floor(value / step * (1 + 1e-12)) * step  # 1e-12: a value already on the grid
+    return float(f"{min(down, value):.{digits}g}")
+
+
 def figure(value: float, unit: str, reference: float | None = None) -> str:
     """A limit figure as a test engineer reads it: ``m`` and ``m/s`` below 1 in mm and
     mm/s, a fraction (unit ``1``) without a unit.
@@ -177,10 +192,15 @@ class LimitRefusal:
     peak_name: str = "peak"
     option: str | None = None
 
+    def __post_init__(self) -> None:
+        # What is offered as passing is rounded down (at_most), so that it passes as given.
+        object.__setattr__(self, "scale_factor", at_most(self.scale_factor))
+
     @property
     def largest_passing_peak(self) -> float | None:
-        """The peak of the same signal scaled by :attr:`scale_factor`."""
-        return None if self.peak is None else self.scale_factor * self.peak
+        """The peak of the same signal scaled by :attr:`scale_factor` (rounded down to
+        :data:`PASSING_DIGITS` significant figures)."""
+        return None if self.peak is None else at_most(self.scale_factor * self.peak)
 
     def remedy(self) -> str:
         """The end of the refusal's line: ``scale <what> by at most K (<peak name> P) to

@@ -31,7 +31,7 @@ from forcetune.compensator import Coefficients
 from forcetune.errors import InputError
 from forcetune.excitation import Multisine, response_extremes
 from forcetune.rig import Rig
-from forcetune.rig.limits import LimitExceeded, LimitRefusal, largest_scale
+from forcetune.rig.limits import LimitExceeded, LimitRefusal, at_most, largest_scale
 from forcetune.simulator import force_frf
 
 #: Fraction of each limit a planned test may use.
@@ -246,7 +246,7 @@ def plan_force(
                 for u in over
             ),
             factor, "the test's force", float(peak_force), "N", "peak force",
-            f"--peak-force {factor * peak_force:.4g}",
+            f"--peak-force {at_most(factor * peak_force):.4g}",
         )
         named = "; ".join(
             f"{u.show(u.per_newton * peak_force)} of {u.name} on rig {u.where}"
