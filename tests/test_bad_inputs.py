@@ -325,9 +325,21 @@ def test_coefficient_numbers_that_are_strings_are_refused(cli, files, tmp_path):
          "structure.covariance[0][0]"),
         (lambda d: d["structure"]["covariance"][1].__setitem__(1, -1.0),
          "structure.covariance[1][1] = -1 is a negative variance of c_st"),
+        # Huge but finite (an outside pass: a traceback from an SVD, overflow warnings):
+        (lambda d: d["covariance"]["matrix"][1].__setitem__(1, 1e300), "covariance.matrix[1][1]"),
+        (lambda d: d["structure"]["covariance"][0].__setitem__(0, 1e300),
+         "structure.covariance[0][0] = 1e+300 is the variance of a standard deviation"),
+        (lambda d: d["frf"]["inner_loop"]["re"].__setitem__(3, 1e300),
+         "frf.inner_loop.re[3] = 1e+300 is"),
+        (lambda d: d["frf"]["structure"]["std"].__setitem__(2, 1e300), "frf.structure.std[2]"),
+        (lambda d: d["inner_loop"].__setitem__("tau_std_s", 1e300), "inner_loop.tau_std_s"),
+        (lambda d: d["compliance"].__setitem__("k_lc_std", 1e300), "compliance.k_lc_std"),
+        (lambda d: d["frf"]["inner_loop"]["re"].__setitem__(3, None),
+         "frf.inner_loop.re[3] = null: must be finite"),
     ],
     ids=["nan-covariance", "no-frf", "no-compliance-frf", "null-structure-covariance",
-         "negative-structure-variance"],
+         "negative-structure-variance", "huge-variance", "huge-structure-variance",
+         "huge-frf-value", "huge-frf-std", "huge-delay-std", "huge-k-lc-std", "null-frf-value"],
 )
 def test_tune_refuses_a_model_without_covariance_or_frf(cli, files, tmp_path, edit, named):
     d = json.loads((files / "model.json").read_text())

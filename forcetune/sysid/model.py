@@ -77,10 +77,26 @@ def _finite(x: float) -> float | None:
     return float(x) if x is not None and math.isfinite(x) else None
 
 
-def _spread(value: float, where: str) -> None:
-    """A standard deviation: a finite number, not negative."""
+#: The largest standard deviation an identified parameter may carry, relative to its
+#: value: ten times the value (1000 %) is not an identification but a guess.
+MAX_RELATIVE_STD = 10.0
+#: How far a measured FRF's magnitudes (and their standard deviations) may stand above
+#: the FRF's median magnitude: a resonance with zeta 0.001 above a band of lines mostly
+#: above it stands 2e5 times it.
+MAX_FRF_SPREAD = 1e8
+
+
+def _spread(value: float, where: str, of: float | None = None) -> None:
+    """A standard deviation: a finite number, not negative, and (``of``: the value it is
+    the standard deviation of) at most :data:`MAX_RELATIVE_STD` times that value."""
     if not (math.isfinite(value) and value >= 0):
         raise InputError(f"{where} = {value!r}: must be a finite standard deviation (0 or more)")
+    if of is not None and value > MAX_RELATIVE_STD * abs(of):
+        raise InputError(
+            f"{where} = {value:g} is {value / abs(of):.3g} times the value it belongs to"
+            f" ({of:g}): an identified parameter's standard deviation is at most"
+            f" {MAX_RELATIVE_STD:g} times it; identify the model again"
+        )
 
 
 def _figure(value: float, where: str) -> None:
@@ -162,9 +178,22 @@ class FRF:
             bad = np.flatnonzero(~ok(values))
             if bad.size:
                 i = int(bad[0])
-                raise InputError(f"{source}.{key}[{i}] = {values[i]!r}: must be {what}")
+                shown = "null" if np.isnan(values[i]) else f"{values[i]:g}"
+                raise InputError(f"{source}.{key}[{i}] = {shown}: must be {what}")
         if np.any(np.diff(self.f_hz) <= 0):
             raise InputError(f"{source}.f_hz: the lines must be increasing")
+        mag = np.abs(self.h)
+        typical = float(np.median(mag)) if mag.size else 0.0
+        for key, values in (("re", self.h.real), ("im", self.h.imag), ("std", self.std)):
+            far = np.flatnonzero(np.abs(values) > MAX_FRF_SPREAD * typical)
+            if typical > 0 and far.size:
+                i = int(far[0])
+                raise InputError(
+                    f"{source}.{key}[{i}] = {values[i]:g} is {abs(values[i]) / typical:.3g}"
+                    f" times the FRF's median magnitude ({typical:.3g}): not a measured"
+                    f" response (a lightly damped resonance stands up to 1e5 times above it; at most"
+                    f" {MAX_FRF_SPREAD:g}); identify the model again"
+                )
         if self.coherence is not None:
             c = self.coherence
             bad = np.flatnonzero(~np.isnan(c) & ~((c >= 0) & (c <= 1)))
@@ -374,8 +403,9 @@ class InnerLoopModel:
             raise InputError(f"{source}: unknown inner-loop kind {self.kind!r}")
         ranges.DELAY.check(self.tau_s, f"{source}.tau_s")
         ranges.GAIN.check(self.gain, f"{source}.gain")
-        for key in ("tau_std_s", "gain_std"):
-            _spread(getattr(self, key), f"{source}.{key}")
+        # the delay's own scale: at least 1 ms, so that a delay near 0 may be uncertain
+        _spread(self.tau_std_s, f"{source}.tau_std_s", max(abs(self.tau_s), 1e-3))
+        _spread(self.gain_std, f"{source}.gain_std", self.gain)
         _band(self.band_hz, f"{source}.band_hz")
         for key in ("residual", "max_magnitude_error", "max_phase_error_deg"):
             _figure(getattr(self, key), f"{source}.{key}")
@@ -879,7 +909,7 @@ class IdentifiedModel:
         if st.c_st == 0:
             raise InputError(f"{source}: structure.c_st = {st.c_st!r}: must be positive")
         ranges.DAMPING_RATIO.check(st.zeta, f"{source}: structure.zeta (from m_st, c_st, k_st)")
-        _spread(cl.k_lc_std, f"{source}: compliance.k_lc_std")
+        _spread(cl.k_lc_std, f"{source}: compliance.k_lc_std", cl.k_lc)
         for key, part in (("structure", st), ("compliance", cl)):
             _band(part.band_hz, f"{source}: {key}.band_hz")
             _figure(part.residual, f"{source}: {key}.residual")
@@ -895,10 +925,15 @@ FRF_KEYS = ("inner_loop", "structure", "compliance")
 
 
 def _check_covariance(
-    matrix: np.ndarray, names: tuple[str, ...], key: str, source: str
+    matrix: np.ndarray,
+    names: tuple[str, ...],
+    key: str,
+    source: str,
+    values: tuple[float, ...] | None = None,
 ) -> None:
-    """Refuse a covariance with an entry that is not a finite number, a negative variance
-    or an asymmetric pair (``key`` is where it sits in the file)."""
+    """Refuse a covariance with an entry that is not a finite number, a negative variance,
+    an asymmetric pair or (with the parameters' ``values``) a standard deviation more than
+    :data:`MAX_RELATIVE_STD` times its parameter (``key`` is where it sits in the file)."""
     cov = np.asarray(matrix, dtype=float)
     bad = np.argwhere(~np.isfinite(cov))
     if bad.size:
@@ -915,7 +950,17 @@ def _check_covariance(
             f"{source}: {key}[{k}][{k}] = {cov[k, k]:g} is a negative variance of {names[k]};"
             " identify the model again"
         )
-    scale = np.sqrt(np.outer(np.diag(cov), np.diag(cov)))
+    if values is not None:
+        for k, (name, value) in enumerate(zip(names, values, strict=True)):
+            std = math.sqrt(cov[k, k])
+            if std > MAX_RELATIVE_STD * abs(value):
+                raise InputError(
+                    f"{source}: {key}[{k}][{k}] = {cov[k, k]:g} is the variance of a standard"
+                    f" deviation {std / abs(value):.3g} times {name} ({value:g}): at most"
+                    f" {MAX_RELATIVE_STD:g} times it; identify the model again"
+                )
+    with np.errstate(over="ignore"):
+        scale = np.sqrt(np.outer(np.diag(cov), np.diag(cov)))
     asym = np.argwhere(np.abs(cov - cov.T) > 1e-6 * scale + 1e-300)
     if asym.size:
         i, j = (int(v) for v in asym[0])
@@ -940,9 +985,12 @@ def check_for_design(model: IdentifiedModel, source: str = "model") -> None:
         Naming the first covariance entry that is not a finite number (or a negative
         variance, or an asymmetric pair), or the FRF that is missing or empty.
     """
-    _check_covariance(model.covariance, COVARIANCE_PARAMETERS, "covariance.matrix", source)
-    _check_covariance(model.structure.covariance, ("m_st", "c_st", "k_st"),
-                      "structure.covariance", source)  # fmt: skip
+    st = model.structure
+    tau = max(abs(model.inner_loop.tau_s), 1e-3)  # the delay's own scale, as for tau_std_s
+    _check_covariance(model.covariance, COVARIANCE_PARAMETERS, "covariance.matrix", source,
+                      (tau, st.m_st, st.c_st, st.k_st, model.compliance.k_lc))  # fmt: skip
+    _check_covariance(st.covariance, ("m_st", "c_st", "k_st"), "structure.covariance", source,
+                      (st.m_st, st.c_st, st.k_st))  # fmt: skip
     actuator = getattr(model, "actuator", None)
     if actuator is not None:
         _check_covariance(actuator.covariance, tuple(actuator.names), "actuator.covariance",
