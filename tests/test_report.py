@@ -732,3 +732,13 @@ def test_limit_events_are_listed_and_flag_the_frf():
     text, _ = render(d)
     assert f"{len(log.events)} event(s)" in text
     assert all(e.message in text for e in log.events[:3])
+
+
+def test_a_value_without_a_standard_deviation_is_shown_alone():
+    """An outside pass read "low-frequency delay (ms) | 6.0149 ± -" in the summary."""
+    from forcetune.report.markup import pm
+
+    assert pm(6.0149e-3, None, 5, 1e3) == "6.0149"
+    assert pm(6.0149e-3, float("nan"), 5, 1e3) == "6.0149"
+    assert pm(6.0149e-3, 1.2e-5, 5, 1e3) == "6.0149 ± 0.012"
+    assert pm(None, 1.0) == "-"

@@ -222,8 +222,8 @@ def test_plan_lines_name_quantities_and_units_a_test_engineer_reads():
     internal keys such as ``adc_x_st``."""
     spool = LimitUse("spool", 0.01, 1.0, "1", "paper-case1", "compensated")
     line = plan_force([spool]).describe()
-    assert line == ("peak 50 N (planned from the spool travel limit of 100 % of full spool"
-                    " opening on paper-case1, compensated: 50 % of it)")  # fmt: skip
+    assert line == ("peak 50 N (planned from the spool travel limit of 100 % (of full"
+                    " opening) on paper-case1, compensated: 50 % of it)")  # fmt: skip
     adc = LimitUse("adc_x_st", 1e-4, 0.05, "m", "paper-case1", "baseline")
     line = plan_force([adc], peak_force=100.0).describe()
     assert "structure displacement ADC input limit of 50 mm" in line and "adc_" not in line

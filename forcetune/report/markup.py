@@ -27,9 +27,12 @@ def num(v: Any, digits: int = 4, scale: float = 1.0) -> str:
 
 
 def pm(v: float | None, s: float | None, digits: int = 5, scale: float = 1.0) -> str:
-    """``value +- std``."""
+    """``value +- std``; the value alone where no standard deviation was estimated (the
+    low-frequency delay, read off a model, has none)."""
     if v is None:
         return "-"
+    if s is None or isinstance(s, bool) or not math.isfinite(float(s)):
+        return num(v, digits, scale)
     return f"{num(v, digits, scale)} ± {num(s, 2, scale)}"
 
 

@@ -47,7 +47,7 @@ SHOWN: dict[str, tuple[str, str, float]] = {
     "acceleration": ("piston acceleration", "m/s^2", 1.0),
     "force": ("force", "N", 1.0),
     "valve": ("valve command", "V", 1.0),
-    "spool": ("spool travel", "% of full spool opening", 100.0),
+    "spool": ("spool travel", "% (of full opening)", 100.0),
     "adc_x_p": ("piston displacement ADC input", "mm", 1e3),
     "adc_x_st": ("structure displacement ADC input", "mm", 1e3),
     "adc_f": ("load cell ADC input", "N", 1.0),
