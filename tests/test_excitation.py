@@ -196,7 +196,8 @@ def test_a_limit_refusal_names_only_the_limits_exceeded_and_the_level_that_passe
     assert re.search(r"stroke .* vs limit .* \(margin -11\.1 %\); acceleration .* \(margin -100\.0 %\)", msg)
     scale = float(re.search(r"; scale the signal by at most ([0-9.e+-]+) \(peak ", msg)[1])
     assert scale == pytest.approx(0.5, rel=1e-3)
-    assert f"(peak {1e3 * scale * reference.peak:.4g} mm) to pass every limit (--peak" in msg
+    peak_mm = float(re.search(r"\(peak ([0-9.]+) mm\) to pass every limit \(--peak", msg)[1])
+    assert peak_mm == pytest.approx(1e3 * 0.5 * reference.peak, rel=1e-3)  # rounded down
     # the same, as the --json error document's keys (forcetune.rig.limits.LimitRefusal)
     d = err.value.details
     assert [e["quantity"] for e in d["limits_exceeded"]] == ["acceleration", "stroke"]
@@ -302,7 +303,7 @@ def test_what_a_limit_refusal_offers_as_passing_is_rounded_down():
     from forcetune.rig.limits import LimitExceeded, LimitRefusal, at_most
 
     assert at_most(35.0958) == 35.09 and at_most(0.00199999) == 0.001999
-    assert at_most(0.9484) == 0.9484 and at_most(1.0) == 1.0  # on the grid: kept
+    assert at_most(500.0) == 499.9 and at_most(1.0) == 0.9999  # strictly below: a limit met
     r = LimitRefusal((LimitExceeded("stroke", 2.0e-3, 1.99999e-3, "m"),), 0.9999995, "the signal",
                      2.0e-3, "m")  # fmt: skip
     assert r.scale_factor <= 0.9999995 and r.largest_passing_peak <= 1.99999e-3

@@ -201,12 +201,13 @@ def test_plan_force_rules():
     assert ("1200 mm/s of piston velocity on rig rig, C2 = 1 against its limit 1000 mm/s"
             " (margin -20.0 %)") in msg  # fmt: skip
     assert "stroke" not in msg
-    assert "scale the test's force by at most 0.8333 (peak force 500 N) to pass every limit" in msg
+    assert "scale the test's force by at most 0.8333 (peak force 499.9 N) to pass every limit" in msg
+    assert "(--peak-force 499.9)" in msg  # the exact 500 N meets the limit to the last bit only
     d = err.value.details
     assert [(e["quantity"], e["compensator"]) for e in d["limits_exceeded"]] == [("velocity", "baseline")]
     assert d["limits_exceeded"][0]["value"] == pytest.approx(1.2)
     assert d["limits_exceeded"][0]["margin"] == pytest.approx(-0.2)
-    assert d["largest_passing_peak"] == pytest.approx(500.0) and d["peak_unit"] == "N"
+    assert d["largest_passing_peak"] == pytest.approx(500.0, rel=1e-3) and d["peak_unit"] == "N"
     with pytest.raises(InputError) as err:
         plan_force(uses, peak_force=1000.0)
     assert str(err.value).count("against its limit") == 2  # both exceeded, worst first

@@ -101,14 +101,15 @@ PASSING_DIGITS = 4
 
 
 def at_most(value: float, digits: int = PASSING_DIGITS) -> float:
-    """``value`` rounded *down* to ``digits`` significant figures: the figure a refusal
-    offers as passing, so that the value printed (``:.4g``) and given back passes too
-    (rounded to nearest, 35.0958 N printed as 35.1 N is refused again)."""
+    """``value`` rounded *down* to ``digits`` significant figures, strictly below it: the
+    figure a refusal offers as passing, so that the value printed (``:.4g``) and given
+    back passes too (rounded to nearest, 35.0958 N printed as 35.1 N was refused again;
+    a limit met exactly, 500 N, may be missed by the last bit, so 499.9 N is offered)."""
     if not (math.isfinite(value) and value > 0):
         return value
-    step = 10.0 ** (math.floor(math.log10(value)) - digits + 1)
-    down = math.floor(value / step * (1 + 1e-12)) * step  # 1e-12: a value already on the grid
-    return float(f"{min(down, value):.{digits}g}")
+    below = value * (1 - 1e-9)
+    step = 10.0 ** (math.floor(math.log10(below)) - digits + 1)
+    return float(f"{math.floor(below / step) * step:.{digits}g}")
 
 
 def figure(value: float, unit: str, reference: float | None = None) -> str:
@@ -193,14 +194,19 @@ class LimitRefusal:
     option: str | None = None
 
     def __post_init__(self) -> None:
-        # What is offered as passing is rounded down (at_most), so that it passes as given.
-        object.__setattr__(self, "scale_factor", at_most(self.scale_factor))
+        # What is offered as passing is rounded down (at_most), so that it passes as given:
+        # the factor, and the peak computed from the exact factor.
+        exact = self.scale_factor
+        object.__setattr__(self, "scale_factor", at_most(exact))
+        object.__setattr__(self, "_exact_scale_factor", exact)
 
     @property
     def largest_passing_peak(self) -> float | None:
-        """The peak of the same signal scaled by :attr:`scale_factor` (rounded down to
-        :data:`PASSING_DIGITS` significant figures)."""
-        return None if self.peak is None else at_most(self.scale_factor * self.peak)
+        """The peak of the same signal scaled by the largest factor that passes, rounded
+        down (:func:`at_most`), as the option the refusal names gives it."""
+        if self.peak is None:
+            return None
+        return at_most(getattr(self, "_exact_scale_factor", self.scale_factor) * self.peak)
 
     def remedy(self) -> str:
         """The end of the refusal's line: ``scale <what> by at most K (<peak name> P) to
