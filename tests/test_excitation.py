@@ -206,7 +206,8 @@ def test_a_limit_refusal_names_only_the_limits_exceeded_and_the_level_that_passe
     assert acc["value"] == pytest.approx(ext["acceleration"]) and acc["margin"] == pytest.approx(-1.0)
     assert d["scale_factor"] == pytest.approx(scale, rel=1e-3) and d["scaled"] == "the signal"
     assert d["peak"] == reference.peak and d["peak_unit"] == "m"
-    assert d["largest_passing_peak"] == pytest.approx(d["scale_factor"] * reference.peak)
+    assert d["largest_passing_peak"] == pytest.approx(d["scale_factor"] * reference.peak, rel=1e-3)
+    assert d["largest_passing_peak"] < 0.5 * reference.peak  # rounded down, strictly
     from dataclasses import replace
 
     scaled = replace(reference, amplitudes=reference.amplitudes * scale * 0.9999)
