@@ -356,6 +356,16 @@ def test_add_refuses_an_output_that_is_an_input(small_campaign, tmp_path, cli):
     assert not (d / "campaign.toml").exists()
 
 
+def test_add_refuses_a_file_no_reader_takes(tmp_path, cli):
+    """An outside pass registered garbage.bin at exit 0; only `campaign run` failed it."""
+    d = tmp_path / "c"
+    junk = tmp_path / "garbage.bin"
+    junk.write_bytes(b"\x00\x01 not a log" * 40)
+    r = cli("campaign", "add", d, junk)
+    assert r.code == 2 and "garbage.bin: not a log forcetune reads (no MCAP magic" in r.err
+    assert len(r.err.strip().splitlines()) == 1
+
+
 def test_the_registry_keeps_paths_relative_inside_the_campaign(tmp_path):
     d = CampaignDirectory(tmp_path / "c")
     assert d.stored(tmp_path / "c" / "logs" / "a.mcap") == "logs/a.mcap"

@@ -688,7 +688,11 @@ def _references(cids, identified, compensators, rules, hint, spec):
         coeffs = compensators.get(cid) if cid is not None else None
         references[cid] = reference_for(cid, coeffs, first, rules, hint, spec)
         if references[cid] is None:
-            notes.append(f"nothing to compare the runs under {cid} with")
+            under = f"compensator {cid}" if cid is not None else "no compensator"
+            notes.append(
+                f"nothing to compare the runs under {under} with (no identified run or model"
+                " to measure their drift from)"
+            )
     return references, notes
 
 

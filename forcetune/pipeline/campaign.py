@@ -57,6 +57,7 @@ from forcetune.campaign.work import (
 )
 from forcetune.errors import InputError
 from forcetune.fileio import check_inputs, check_new, command_inputs, write_bytes, write_text
+from forcetune.logs.formats.dispatch import unreadable_reason
 from forcetune.parallel import ExecutorOptions, check_reachable, run_map
 from forcetune.progress import Progress, Steps
 
@@ -180,6 +181,10 @@ def add_to_campaign(
                 check_inputs([p])
             except InputError as exc:
                 result.refused.append(str(exc))
+                continue
+            unreadable = unreadable_reason(p)
+            if unreadable is not None:
+                result.refused.append(unreadable)
                 continue
             result.runs.append(
                 register_run(

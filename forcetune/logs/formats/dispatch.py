@@ -32,6 +32,7 @@ from forcetune.logs.formats.csv_log import read_csv_log
 from forcetune.logs.log import Log
 from forcetune.logs.mcap import reader as mcap_reader
 from forcetune.logs.mcap.container import open_mcap
+from forcetune.logs.mcap.records import MAGIC as MCAP_MAGIC_BYTES
 from forcetune.logs.mcap.stream import stream_log
 from forcetune.logs.stream import LogStream, stream_of
 from forcetune.logs.suggest import suggest_hint
@@ -89,6 +90,25 @@ def format_name(path: str | os.PathLike) -> str:
     if is_csv(path):
         return "CSV"
     return FORMAT_NAMES.get(channel_format(path) or "", "MCAP")
+
+
+def unreadable_reason(path: str | os.PathLike) -> str | None:
+    """Why ``path`` is no log forcetune reads, judged from its name and first bytes only
+    (None: a CSV by its suffix, a file of named channels, or one that starts as an MCAP
+    does); what a reader finds further in is for the reader to say."""
+    if is_csv(path) or channel_format(path) is not None:
+        return None
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(len(MCAP_MAGIC_BYTES))
+    except OSError as exc:
+        return f"{path}: cannot be read ({exc.strerror})"
+    if head == MCAP_MAGIC_BYTES:
+        return None
+    return (
+        f"{path}: not a log forcetune reads (no MCAP magic at its start, and not CSV"
+        " (.csv, .tsv, .txt), RPC III, TDMS or HDF5)"
+    )
 
 
 def source_word(path: str | os.PathLike) -> str:
