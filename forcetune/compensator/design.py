@@ -578,7 +578,7 @@ def spring_lever(
                    force=True, find_levers=False)  # fmt: skip
         ok = r.control_met and (r.stroke is None or r.stroke.ok is not False)
         a = r.chosen.assessment
-        stroke = "" if r.stroke is None else f"; the force test then needs {r.stroke.describe()}"
+        stroke = "" if r.stroke is None else f"; on that spring {r.stroke.describe()}"
         tried = Lever(
             "softer spring",
             f"fit a softer spring, k_LC = {k:.4g} N/m ({factor:.2g} of {k0:.4g}; sensitivity"

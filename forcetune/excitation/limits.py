@@ -21,6 +21,7 @@ from forcetune.rig.limits import (
     LimitRefusal,
     RigLimits,
     at_most,
+    figure,
     largest_scale,
 )
 
@@ -56,10 +57,11 @@ class LimitCheck:
         return self.value <= self.limit
 
     def describe(self) -> str:
-        """One line: quantity, value, limit and margin."""
+        """One line: quantity, value, limit and margin (lengths and velocities below 1 in
+        mm and mm/s, as the other limit refusals print them)."""
         return (
-            f"{self.quantity} {self.value:.4g} {self.unit} vs limit {self.limit:.4g} {self.unit}"
-            f" (margin {100 * self.margin:+.1f} %)"
+            f"{self.quantity} {figure(self.value, self.unit, self.limit)} vs limit"
+            f" {figure(self.limit, self.unit)} (margin {100 * self.margin:+.1f} %)"
         )
 
     def to_dict(self) -> dict:
@@ -204,7 +206,7 @@ def enforce_limits(ms: Multisine, limits: RigLimits) -> list[LimitCheck]:
     if refusal is not None:
         raise InputError(
             "excitation exceeds the rig's limits: "
-            + "; ".join(c.describe() for c in checks if not c.ok)
+            + "; ".join(c.describe() for c in sorted(checks, key=lambda c: c.margin) if not c.ok)
             + f"; {refusal.remedy()}",
             details=refusal.details(),
         )
