@@ -210,7 +210,10 @@ def test_a_stroke_check_names_only_what_it_exceeds():
     text = vel.describe()
     assert vel.exceeded == ["velocity"] and "stroke" not in text
     assert "2.02 m/s of piston velocity against a limit of 1.2 m/s (margin -68.3 %)" in text
-    assert f"scale the force by at most {1.2 / 2.02:.4g} (peak force {500 * 1.2 / 2.02:.4g} N)" in text
+    from forcetune.rig.limits import at_most  # rounded down: what is printed passes
+
+    assert (f"scale the force by at most {at_most(1.2 / 2.02):.4g} (peak force"
+            f" {at_most(500 * 1.2 / 2.02):.4g} N)") in text  # fmt: skip
     assert vel.refusal().details()["limits_exceeded"][0]["quantity"] == "velocity"
     ok = StrokeCheck("a 50 N sine", 0.01, 0.01, 0.01, None, 3.0, 0.2, None, 50.0)
     assert ok.ok is None and ok.largest_scale is None and "margin" not in ok.describe()
