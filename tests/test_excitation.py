@@ -193,7 +193,8 @@ def test_a_limit_refusal_names_only_the_limits_exceeded_and_the_level_that_passe
         enforce_limits(reference, limits)
     msg = str(err.value)
     assert "velocity" not in msg
-    assert re.search(r"stroke .* vs limit .* \(margin -11\.1 %\); acceleration .* \(margin -100\.0 %\)", msg)
+    # worst first, lengths in mm as the other refusals print them
+    assert re.search(r"acceleration .* \(margin -100\.0 %\); stroke 2 mm vs limit 1\.8 mm \(margin -11\.1 %\)", msg)
     scale = float(re.search(r"; scale the signal by at most ([0-9.e+-]+) \(peak ", msg)[1])
     assert scale == pytest.approx(0.5, rel=1e-3)
     peak_mm = float(re.search(r"\(peak ([0-9.]+) mm\) to pass every limit \(--peak", msg)[1])
