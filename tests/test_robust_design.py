@@ -317,3 +317,46 @@ def test_a_loosely_identified_structure_is_covered_to_a_physical_range_and_warne
     (note,) = coverage_shortfalls(loose, drift)
     assert "c_st uncertain by +-36 %" in note and "--periods" in note
     assert coverage_shortfalls(model, drift) == []
+
+
+def test_the_sensor_noise_through_the_design_is_what_the_simulator_runs():
+    """tune's figure of what the sensors' noise alone makes the command do (the x_st and
+    load-cell noise of the rig file through G_y, G_f and the closed loop) against the
+    simulator's force-mode run of the same design with f_des = 0: the RMS of x_cmd agrees
+    to its estimate's own scatter (16 s of samples); ten times the load cell's noise on a
+    design that feeds it back uses more of the velocity limit than tune lets pass."""
+    from dataclasses import replace
+
+    from forcetune.compensator.design import (
+        NOISE_REFUSE_FRACTION,
+        Checks,
+        drift_of,
+        refusals,
+        resolve_setting,
+    )  # fmt: skip
+    from forcetune.compensator.sensor_noise import command_noise
+    from forcetune.simulator import simulate
+
+    r = designs.robust(1)
+    noise = r.sensor_noise
+    assert noise is not None and noise.x_cmd_rms > 0 and r.summary()["sensor_noise"]["uses"]
+    rig = lr.rig(1)
+    run = simulate(rig, np.zeros(20 * 1024), mode="force", coefficients=r.coefficients, seed=3)
+    x_cmd = run.log.signal("x_cmd").values[4 * 1024:]
+    assert np.std(x_cmd) == pytest.approx(noise.x_cmd_rms, rel=0.05)
+    # The load cell twenty times noisier (1 N -> 20 N RMS): the command noise, which is
+    # mostly the load cell's through G_f, uses about the whole velocity limit: refused.
+    loud_f = replace(rig.sensors.f, noise_rms=20 * rig.sensors.f.noise_rms)
+    loud = replace(rig, sensors=replace(rig.sensors, f=loud_f))
+    model = designs.simulated_model(1)
+    options = TuneOptions(spec=designs.TARGET_SPEC[1])
+    setting = resolve_setting(model, options, loud)
+    grid, _ = design_grid(model, options.band_hz, setting.sample_rate_hz, setting.reference, "m")
+    plants = plant_set(model, grid, drift_of(options, setting, grid.band_hz[1]))
+    louder = command_noise(r.coefficients, plants, loud, setting.stroke, setting.velocity)
+    assert louder.velocity_rms > 10 * noise.velocity_rms
+    assert noise.uses()["velocity"] < 0.1 < NOISE_REFUSE_FRACTION < louder.uses()["velocity"]
+    checks = Checks(r.stability, None, None, r.conditioning, None, r.chosen.assessment, r.drift,
+                    louder)  # fmt: skip
+    refused = [x for x in refusals(r.chosen, checks) if "sensors' noise alone" in x]
+    assert refused and "--force-feedback off" in refused[0] and "of the velocity limit" in refused[0]

@@ -457,6 +457,8 @@ def _print(result: TuneResult) -> None:
         f" (limit {req.max_command_gain:g}); noise gain x_st -> x_cmd {co['x_st_noise_gain']:.3g},"
         f" load cell -> k_LC x_cmd {co['f_noise_gain']:.3g} (limit {req.max_noise_gain:g})"
     )
+    if result.sensor_noise is not None:
+        typer.echo(f"sensor noise: {result.sensor_noise.describe()}")
     if result.stroke is not None:
         ok = {True: "ok", False: "OVER", None: "no limit given"}[result.stroke.ok]
         typer.echo(f"stroke: {result.stroke.describe()} ({ok})")

@@ -66,6 +66,7 @@ from forcetune.compensator.plant_set import (
 )
 from forcetune.compensator.robust_design import low_frequency_delay, search_designed_delay
 from forcetune.compensator.robustness import MonteCarlo, monte_carlo
+from forcetune.compensator.sensor_noise import CommandNoise, command_noise
 from forcetune.compensator.stability import (
     LoopStability,
     inner_loop_stays_stable,
@@ -92,6 +93,11 @@ SINGLE_PRECISION_WARNING = 1e-3
 #: A design may be worse than C2 = 1 by this much (complex error) before it is refused:
 #: the measurement's own noise at a line.
 NO_WORSE_TOLERANCE = 1e-3
+#: The fraction of the stroke or velocity limit the sensors' noise alone (its peaks:
+#: :data:`~forcetune.compensator.sensor_noise.PEAK_FACTOR` RMS) may use before tune warns,
+#: and before it refuses the design (the test's own motion needs the rest).
+NOISE_WARN_FRACTION = 0.25
+NOISE_REFUSE_FRACTION = 0.5
 
 __all__ = [
     "DEFAULT_MAX_COMMAND_GAIN",
@@ -393,6 +399,7 @@ class Checks:
     worse_than_c2_one: tuple[float, float] | None
     c2_one: Assessment
     drift: DriftRanges
+    sensor_noise: CommandNoise | None = None
 
 
 def conditioning(coefficients: Coefficients, f_hz: np.ndarray) -> dict[str, float]:
@@ -446,7 +453,10 @@ def check(
         options.robust_spec,
     )  # fmt: skip
     worse = worse_than(chosen.assessment, base, plants, NO_WORSE_TOLERANCE)
-    return Checks(stab, mc, st, conditioning(c, f_band), worse, base, plants.drift)
+    noise = None
+    if setting.rig is not None:
+        noise = command_noise(c, plants, setting.rig, setting.stroke, setting.velocity)
+    return Checks(stab, mc, st, conditioning(c, f_band), worse, base, plants.drift, noise)
 
 
 def attainability(
@@ -726,7 +736,23 @@ def refusals(chosen: Candidate, checks: Checks) -> list[str]:
             f"the designed delay is negative ({1e3 * chosen.assessment.designed_delay_s:.3g} ms):"
             " the force would have to arrive before it is asked for"
         )
+    noise = checks.sensor_noise
+    if noise is not None and max(noise.uses().values(), default=0.0) > NOISE_REFUSE_FRACTION:
+        out.append(
+            f"{noise.describe()}: over {100 * NOISE_REFUSE_FRACTION:.0f} % of a limit before the"
+            " test asks for anything (" + noise_remedy(chosen) + ")"
+        )
     return out
+
+
+def noise_remedy(chosen: Candidate) -> str:
+    """What lowers the command noise of ``chosen``, in words."""
+    if chosen.force_feedback:
+        return (
+            "without force feedback, --force-feedback off; a quieter load cell; or a stiffer"
+            " spring, which turns the load cell's noise into less command"
+        )
+    return "a quieter x_st sensor, or a lower --max-noise-gain"
 
 
 def spec_shortfall(attain: Attainability, levers: list[Lever]) -> str:
@@ -892,6 +918,7 @@ def design(
             "x_st_noise_gain": a.x_st_noise_gain,
             "f_noise_gain": a.f_noise_gain,
         },
+        sensor_noise=checks.sensor_noise,
         rig=None if setting.rig is None else setting.rig.name,
         lines=int(grid.is_line[band].sum()),
         choice_reason=reason,
@@ -902,6 +929,14 @@ def design(
 
 def _warnings(chosen: Candidate, checks: Checks) -> list[str]:
     out = []
+    noise = checks.sensor_noise
+    if noise is not None and NOISE_WARN_FRACTION < max(noise.uses().values(), default=0.0) <= (
+        NOISE_REFUSE_FRACTION
+    ):
+        out.append(
+            f"{noise.describe()}: the test's own motion has less of the limits left"
+            f" ({noise_remedy(chosen)})"
+        )
     if checks.conditioning["single"] > SINGLE_PRECISION_WARNING:
         out.append(
             "run the filters in double precision: rounded to single precision the coefficients"

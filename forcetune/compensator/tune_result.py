@@ -20,6 +20,7 @@ from forcetune.compensator.drift import DriftRanges
 from forcetune.compensator.levers import Lever
 from forcetune.compensator.prediction import TrackingError
 from forcetune.compensator.robustness import MonteCarlo
+from forcetune.compensator.sensor_noise import CommandNoise
 from forcetune.compensator.stability import LoopStability
 from forcetune.compensator.stroke import StrokeCheck
 from forcetune.compensator.synthesis import Requirements
@@ -132,6 +133,9 @@ class TuneResult:
         Relative error of the filters' direct form in single precision.
     costs : dict
         Closed-loop command and noise gains above the band.
+    sensor_noise : CommandNoise or None
+        The command and piston motion the rig's sensor noise makes through the design
+        (with a rig file).
     rig : str or None
     lines : int
         Measured lines of the band.
@@ -157,6 +161,7 @@ class TuneResult:
     requirements: Requirements
     conditioning: dict[str, float]
     costs: dict[str, float]
+    sensor_noise: CommandNoise | None = None
     rig: str | None = None
     lines: int = 0
     choice_reason: str = ""
@@ -262,6 +267,7 @@ class TuneResult:
             "stroke": None if self.stroke is None else self.stroke.to_dict(),
             "conditioning": self.conditioning,
             "costs": dict(self.costs),
+            "sensor_noise": None if self.sensor_noise is None else self.sensor_noise.to_dict(),
             "response": resp,
             "warnings": list(self.warnings),
             "files": [str(f) for f in self.files],
