@@ -37,7 +37,7 @@ import hashlib
 import math
 import os
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -713,7 +713,8 @@ def robustness_shortfalls(checks: Checks) -> list[str]:
 def refusals(chosen: Candidate, checks: Checks) -> list[str]:
     """What keeps the design from being written without ``force`` whatever lever is
     pulled (empty: nothing): unstable, over-stroke, worse than ``C2 = 1``, a negative
-    designed delay."""
+    designed delay, the sensors' noise alone over :data:`NOISE_REFUSE_FRACTION` of a
+    limit."""
     out = []
     s = checks.stability
     if not s.stable:
@@ -771,7 +772,7 @@ def refusal(
     attain: Attainability,
     levers: list[Lever],
     checks: Checks,
-    loose: list[str] = (),
+    loose: Sequence[str] = (),
 ) -> Refused:
     """The error that refuses the design, in one line: what no lever changes (unstable,
     over a limit, worse than ``C2 = 1``, a negative designed delay), then, where the specs
