@@ -193,12 +193,14 @@ class LimitRefusal:
     peak_name: str = "peak"
     option: str | None = None
 
+    #: The factor before rounding (the peak is computed from it).
+    exact_scale_factor: float = field(init=False, repr=False)
+
     def __post_init__(self) -> None:
         # What is offered as passing is rounded down (at_most), so that it passes as given:
         # the factor, and the peak computed from the exact factor.
-        exact = self.scale_factor
-        object.__setattr__(self, "scale_factor", at_most(exact))
-        object.__setattr__(self, "_exact_scale_factor", exact)
+        object.__setattr__(self, "exact_scale_factor", self.scale_factor)
+        object.__setattr__(self, "scale_factor", at_most(self.scale_factor))
 
     @property
     def largest_passing_peak(self) -> float | None:
@@ -206,7 +208,7 @@ class LimitRefusal:
         down (:func:`at_most`), as the option the refusal names gives it."""
         if self.peak is None:
             return None
-        return at_most(getattr(self, "_exact_scale_factor", self.scale_factor) * self.peak)
+        return at_most(self.exact_scale_factor * self.peak)
 
     def remedy(self) -> str:
         """The end of the refusal's line: ``scale <what> by at most K (<peak name> P) to
